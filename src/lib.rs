@@ -1,2 +1,16 @@
 //! odegrud: GRU-D and neural-ODE classifiers for irregularly sampled, partially
 //! observed clinical time series (PhysioNet 2012).
+//!
+//! Layout (one concept per file):
+//! - [`data`]: PhysioNet 2012 reader, tensorisation, folds, HDF5 cache, batches.
+//! - [`ode`]: Butcher tableaux and the explicit Runge-Kutta solvers on the candle tape.
+//! - [`models`]: GRU-D, the GRU baselines and the neural-ODE models.
+//! - [`train`]: configs, trainer, metrics, checkpoints.
+//! - [`cli`]: the thin command-line front end.
+
+pub mod cli;
+pub mod data;
+pub mod models;
+pub mod ode;
+pub mod train;
+pub mod util;

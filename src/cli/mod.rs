@@ -1,0 +1,3 @@
+//! Command-line front end: one file per subcommand, each a thin wrapper over the library.
+
+pub mod prepare;

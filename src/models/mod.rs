@@ -1,0 +1,1 @@
+//! Classifiers: GRU-D, GRU baselines, ODE-GRU-D, ODE-RNN, Latent ODE.

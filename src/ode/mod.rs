@@ -1,0 +1,1 @@
+//! ODE solvers written on candle tensors so that the tape differentiates through them.

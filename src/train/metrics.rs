@@ -1,0 +1,1 @@
+//! Classification metrics: AUROC, AUPRC, accuracy, Brier score, bootstrap intervals.

@@ -1,0 +1,5 @@
+//! Small shared helpers: seeded RNG, memory readings, large-stack threads, atomic writes.
+
+pub mod mem;
+pub mod rng;
+pub mod stack;
