@@ -1,0 +1,64 @@
+//! `odegrud train`: trains one model on one fold from a YAML config.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+
+use super::data_args::DataArgs;
+use crate::train::checkpoint::RunDir;
+use crate::train::config::ExperimentConfig;
+use crate::train::session::load_data;
+use crate::train::trainer::train;
+use crate::util::stack::with_big_stack;
+
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// Experiment config (YAML), e.g. configs/mortality/grud.yaml.
+    #[arg(long)]
+    pub config: PathBuf,
+    /// Override a config value: --set optimizer.lr=5e-4 (repeatable).
+    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
+    pub overrides: Vec<String>,
+    /// Cross-validation fold (sets training.fold).
+    #[arg(long)]
+    pub fold: Option<usize>,
+    /// Seed of initialisation, dropout and shuffling (sets training.seed).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Parent folder of the run folder (sets output.dir).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Continue the run from its last checkpoint.
+    #[arg(long)]
+    pub resume: bool,
+    #[command(flatten)]
+    pub data: DataArgs,
+}
+
+impl TrainArgs {
+    /// The flags that change the config, as `--set` overrides (so the saved config records them).
+    fn overrides(&self) -> Vec<String> {
+        let mut all = self.overrides.clone();
+        if let Some(f) = self.fold {
+            all.push(format!("training.fold={f}"));
+        }
+        if let Some(s) = self.seed {
+            all.push(format!("training.seed={s}"));
+        }
+        if let Some(o) = &self.out {
+            all.push(format!("output.dir={}", o.display()));
+        }
+        all
+    }
+}
+
+pub fn run(args: TrainArgs) -> Result<()> {
+    let cfg = ExperimentConfig::load(&args.config, &args.overrides())?;
+    let data = load_data(&cfg, &args.data)?;
+    let run = RunDir::new(cfg.output.dir.join(cfg.run_name()));
+    eprintln!("run folder: {}", run.root.display());
+    let resume = args.resume;
+    let summary = with_big_stack(move || train(&cfg, &data, &run, resume))?;
+    println!("{}", serde_json::to_string_pretty(&summary)?);
+    Ok(())
+}

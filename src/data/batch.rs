@@ -1,0 +1,193 @@
+//! Mini-batches: padded, normalised, per-step tensors for the models.
+//!
+//! Each step's data is its own `(B, D)` tensor in a `Vec`, built once from the
+//! sequences. Models walk the steps without slicing a large tensor (slicing a
+//! tensor per step makes candle's backward pass quadratic in the sequence length).
+
+use candle_core::{DType, Device, Tensor};
+
+use super::{Normalizer, Sequence};
+
+/// Which channels of the prepared data a model sees, and how they are normalised.
+#[derive(Debug, Clone)]
+pub struct ChannelView {
+    /// Column indices into the prepared data's channels, in model input order.
+    pub columns: Vec<usize>,
+    /// z-score mean per selected column.
+    pub mean: Vec<f32>,
+    /// z-score standard deviation per selected column.
+    pub std: Vec<f32>,
+}
+
+impl ChannelView {
+    /// Selects `columns` and takes their statistics from `norm` (fitted on the whole channel set).
+    pub fn new(columns: Vec<usize>, norm: &Normalizer) -> Self {
+        let mean = columns.iter().map(|&c| norm.mean[c]).collect();
+        let std = columns.iter().map(|&c| norm.std[c]).collect();
+        Self { columns, mean, std }
+    }
+
+    /// Number of model input channels D.
+    pub fn width(&self) -> usize {
+        self.columns.len()
+    }
+}
+
+/// A padded batch of B sequences with T = the longest length in the batch.
+///
+/// Padded steps (step >= length) have zero mask, zero gap and `valid = 0`; models
+/// keep the hidden state unchanged there, so the state after step T-1 is each
+/// patient's state at its own last step.
+#[derive(Debug, Clone)]
+pub struct Batch {
+    /// T tensors of shape (B, D): z-scored values, 0 where unobserved.
+    pub x: Vec<Tensor>,
+    /// T tensors of shape (B, D): 1 observed, 0 not.
+    pub m: Vec<Tensor>,
+    /// T tensors of shape (B, D): hours since each channel was last observed.
+    pub delta: Vec<Tensor>,
+    /// T tensors of shape (B, D): z-scored last observation, 0 (the mean) before the first.
+    pub x_last: Vec<Tensor>,
+    /// T tensors of shape (B,): hours since the previous step (0 at step 0 and on padding).
+    pub gap: Vec<Tensor>,
+    /// T tensors of shape (B,): the step's time in hours (padding repeats the last time).
+    pub time: Vec<Tensor>,
+    /// T tensors of shape (B, 1): 1 where the step is real, 0 on padding.
+    pub valid: Vec<Tensor>,
+    /// (B, K) labels in {0, 1}.
+    pub labels: Tensor,
+    /// True sequence lengths, B values.
+    pub lengths: Vec<usize>,
+    /// Record ids, B values.
+    pub record_ids: Vec<u32>,
+}
+
+impl Batch {
+    /// Builds a batch from sequences and their (K-wide) label rows.
+    pub fn new(
+        seqs: &[&Sequence],
+        labels: &[Vec<f32>],
+        view: &ChannelView,
+        device: &Device,
+    ) -> candle_core::Result<Self> {
+        let b = seqs.len();
+        let d = view.width();
+        let t_max = seqs.iter().map(|s| s.len()).max().unwrap_or(0).max(1);
+        let d_all = seqs
+            .first()
+            .map(|s| s.x.len() / s.len().max(1))
+            .unwrap_or(d);
+        let mut steps = StepBuffers::new(t_max, b, d);
+        for (row, seq) in seqs.iter().enumerate() {
+            steps.fill_row(row, seq, d_all, view);
+        }
+        let k = labels.first().map(|l| l.len()).unwrap_or(1);
+        let flat: Vec<f32> = labels.iter().flatten().copied().collect();
+        Ok(Self {
+            x: steps.tensors(&steps.x, d, device)?,
+            m: steps.tensors(&steps.m, d, device)?,
+            delta: steps.tensors(&steps.delta, d, device)?,
+            x_last: steps.tensors(&steps.x_last, d, device)?,
+            gap: steps.vectors(&steps.gap, device)?,
+            time: steps.vectors(&steps.time, device)?,
+            valid: steps.tensors(&steps.valid, 1, device)?,
+            labels: Tensor::from_vec(flat, (b, k), device)?,
+            lengths: seqs.iter().map(|s| s.len()).collect(),
+            record_ids: seqs.iter().map(|s| s.record_id).collect(),
+        })
+    }
+
+    /// Number of sequences B.
+    pub fn size(&self) -> usize {
+        self.lengths.len()
+    }
+
+    /// Number of padded steps T.
+    pub fn steps(&self) -> usize {
+        self.x.len()
+    }
+
+    /// Model input channels D.
+    pub fn channels(&self) -> usize {
+        self.x.first().map(|t| t.dim(1).unwrap_or(0)).unwrap_or(0)
+    }
+
+    /// Converts every tensor to `dtype` (the builders make f32).
+    pub fn to_dtype(&self, dtype: DType) -> candle_core::Result<Self> {
+        let conv = |v: &[Tensor]| v.iter().map(|t| t.to_dtype(dtype)).collect::<candle_core::Result<Vec<_>>>();
+        Ok(Self {
+            x: conv(&self.x)?,
+            m: conv(&self.m)?,
+            delta: conv(&self.delta)?,
+            x_last: conv(&self.x_last)?,
+            gap: conv(&self.gap)?,
+            time: conv(&self.time)?,
+            valid: conv(&self.valid)?,
+            labels: self.labels.to_dtype(dtype)?,
+            lengths: self.lengths.clone(),
+            record_ids: self.record_ids.clone(),
+        })
+    }
+}
+
+/// Step-major host buffers: `x[t][row * d + j]`.
+struct StepBuffers {
+    x: Vec<Vec<f32>>,
+    m: Vec<Vec<f32>>,
+    delta: Vec<Vec<f32>>,
+    x_last: Vec<Vec<f32>>,
+    gap: Vec<Vec<f32>>,
+    time: Vec<Vec<f32>>,
+    valid: Vec<Vec<f32>>,
+}
+
+impl StepBuffers {
+    fn new(t: usize, b: usize, d: usize) -> Self {
+        let zeros = |w: usize| vec![vec![0f32; b * w]; t];
+        Self {
+            x: zeros(d),
+            m: zeros(d),
+            delta: zeros(d),
+            x_last: zeros(d),
+            gap: zeros(1),
+            time: zeros(1),
+            valid: zeros(1),
+        }
+    }
+
+    fn fill_row(&mut self, row: usize, seq: &Sequence, d_all: usize, view: &ChannelView) {
+        let d = view.width();
+        let len = seq.len();
+        for t in 0..self.x.len() {
+            if t >= len {
+                // Padding: keep the last time and the last delta so that decays stay put.
+                self.time[t][row] = seq.times.last().copied().unwrap_or(0.0);
+                continue;
+            }
+            self.valid[t][row] = 1.0;
+            self.time[t][row] = seq.times[t];
+            self.gap[t][row] = if t == 0 { 0.0 } else { seq.times[t] - seq.times[t - 1] };
+            for (j, &c) in view.columns.iter().enumerate() {
+                let src = t * d_all + c;
+                let dst = row * d + j;
+                let (mean, std) = (view.mean[j], view.std[j]);
+                let observed = seq.m[src] > 0.5;
+                self.m[t][dst] = if observed { 1.0 } else { 0.0 };
+                self.x[t][dst] = if observed { (seq.x[src] - mean) / std } else { 0.0 };
+                let last = seq.x_last[src];
+                self.x_last[t][dst] = if last.is_nan() { 0.0 } else { (last - mean) / std };
+                self.delta[t][dst] = seq.delta[src];
+            }
+        }
+    }
+
+    fn tensors(&self, bufs: &[Vec<f32>], w: usize, device: &Device) -> candle_core::Result<Vec<Tensor>> {
+        bufs.iter()
+            .map(|v| Tensor::from_slice(v, (v.len() / w, w), device))
+            .collect()
+    }
+
+    fn vectors(&self, bufs: &[Vec<f32>], device: &Device) -> candle_core::Result<Vec<Tensor>> {
+        bufs.iter().map(|v| Tensor::from_slice(v, v.len(), device)).collect()
+    }
+}

@@ -1,0 +1,58 @@
+//! A plain GRU over imputed inputs: the shared body of GRU-Mean, GRU-Forward and
+//! GRU-Simple (paper section 3). Each baseline is an [`Imputation`] rule.
+
+use candle_core::{Result, Tensor};
+use candle_nn::VarBuilder;
+
+use super::gru_cell::{keep_on_padding, GruCell};
+use super::head::Head;
+use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::data::batch::Batch;
+
+/// How a baseline turns a step's (x, m, delta, x_last) into the GRU's input.
+pub trait Imputation: std::fmt::Debug + Send + Sync {
+    /// GRU input width for D channels.
+    fn input_width(&self, channels: usize) -> usize;
+    /// The GRU input at step `t`, (B, input_width).
+    fn input(&self, batch: &Batch, t: usize) -> Result<Tensor>;
+}
+
+/// Parameters: `cell.*`, `head.*`.
+#[derive(Debug)]
+pub struct ImputedGru<I: Imputation> {
+    imputation: I,
+    cell: GruCell,
+    head: Head,
+    hidden: usize,
+}
+
+impl<I: Imputation> ImputedGru<I> {
+    pub fn new(imputation: I, cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+        let width = imputation.input_width(dims.channels);
+        Ok(Self {
+            imputation,
+            cell: GruCell::new(width, cfg.hidden, vb.pp("cell"))?,
+            head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
+            hidden: cfg.hidden,
+        })
+    }
+}
+
+impl<I: Imputation> Classifier for ImputedGru<I> {
+    fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
+        let mut h = Tensor::zeros((batch.size(), self.hidden), batch.x[0].dtype(), batch.x[0].device())?;
+        for t in 0..batch.steps() {
+            let u = self.imputation.input(batch, t)?;
+            let h_new = self.cell.step(&u, &h)?;
+            h = keep_on_padding(&h, &h_new, &batch.valid[t])?;
+        }
+        Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
+    }
+}
+
+/// Forward filling in z-scored space: m x + (1 - m) x_last, where x_last is 0
+/// (the training mean) before a channel's first observation. (B, D)
+pub fn forward_fill(batch: &Batch, t: usize) -> Result<Tensor> {
+    let m = &batch.m[t];
+    (m * &batch.x[t])? + (m.affine(-1.0, 1.0)? * &batch.x_last[t])?
+}

@@ -1,0 +1,82 @@
+//! The GRU cell in Che et al.'s form, shared by GRU-D, the GRU baselines,
+//! ODE-GRU-D and ODE-RNN.
+//!
+//! r = sigma(W_r u + U_r h + b_r), z = sigma(W_z u + U_z h + b_z),
+//! h_tilde = tanh(W u + U (r * h) + b), h' = (1 - z) h + z h_tilde,
+//! where u is the step's input (for GRU-D, u = [x_hat; m], so W and V of the
+//! paper are the two halves of one input matrix).
+
+use candle_core::{Result, Tensor};
+use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
+
+/// GRU cell with input width `input` and hidden width `hidden`.
+///
+/// Parameters: `input.weight` (3H, input), `input.bias` (3H), rows ordered
+/// [r; z; candidate]; `hidden_rz.weight` (2H, H); `hidden_n.weight` (H, H).
+#[derive(Debug, Clone)]
+pub struct GruCell {
+    input: Linear,
+    hidden_rz: Linear,
+    hidden_n: Linear,
+    hidden: usize,
+}
+
+/// The part of the gates that depends only on the step's input, `(B, 3H)` split
+/// into `rz` `(B, 2H)` and `n` `(B, H)`. Computed once per step and reused by
+/// every right-hand-side evaluation of an ODE solve.
+#[derive(Debug, Clone)]
+pub struct InputPart {
+    rz: Tensor,
+    n: Tensor,
+}
+
+impl GruCell {
+    pub fn new(input: usize, hidden: usize, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            input: linear(input, 3 * hidden, vb.pp("input"))?,
+            hidden_rz: linear_no_bias(hidden, 2 * hidden, vb.pp("hidden_rz"))?,
+            hidden_n: linear_no_bias(hidden, hidden, vb.pp("hidden_n"))?,
+            hidden,
+        })
+    }
+
+    pub fn hidden_size(&self) -> usize {
+        self.hidden
+    }
+
+    /// `u`: (B, input) -> the input part of the gates.
+    pub fn input_part(&self, u: &Tensor) -> Result<InputPart> {
+        let pre = self.input.forward(u)?;
+        Ok(InputPart {
+            rz: pre.narrow(1, 0, 2 * self.hidden)?,
+            n: pre.narrow(1, 2 * self.hidden, self.hidden)?,
+        })
+    }
+
+    /// The update gate z and candidate h_tilde at hidden state `h` (B, H).
+    pub fn gates(&self, inp: &InputPart, h: &Tensor) -> Result<(Tensor, Tensor)> {
+        let rz = candle_nn::ops::sigmoid(&(&inp.rz + self.hidden_rz.forward(h)?)?)?;
+        let r = rz.narrow(1, 0, self.hidden)?;
+        let z = rz.narrow(1, self.hidden, self.hidden)?;
+        let h_tilde = (&inp.n + self.hidden_n.forward(&(r * h)?)?)?.tanh()?;
+        Ok((z, h_tilde))
+    }
+
+    /// dh = z * (h_tilde - h): the GRU update as a velocity. One Euler step of
+    /// length 1 from h is exactly the discrete GRU update.
+    pub fn velocity(&self, inp: &InputPart, h: &Tensor) -> Result<Tensor> {
+        let (z, h_tilde) = self.gates(inp, h)?;
+        z * (h_tilde - h)?
+    }
+
+    /// The discrete update h' = h + z * (h_tilde - h) = (1 - z) h + z h_tilde.
+    pub fn step(&self, u: &Tensor, h: &Tensor) -> Result<Tensor> {
+        let inp = self.input_part(u)?;
+        h + self.velocity(&inp, h)?
+    }
+}
+
+/// Keeps `h_prev` where the step is padding: `valid` (B, 1) is 1 on real steps.
+pub fn keep_on_padding(h_prev: &Tensor, h_new: &Tensor, valid: &Tensor) -> Result<Tensor> {
+    h_prev + (h_new - h_prev)?.broadcast_mul(valid)?
+}

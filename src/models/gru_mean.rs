@@ -1,0 +1,21 @@
+//! GRU-Mean: missing values replaced by the training mean (paper eq. x_mean).
+
+use candle_core::{Result, Tensor};
+
+use super::gru::Imputation;
+use crate::data::batch::Batch;
+
+/// In z-scored space the training mean is 0, so m x (x is 0 where unobserved)
+/// is exactly m x + (1 - m) x_mean.
+#[derive(Debug, Clone, Copy)]
+pub struct MeanImputation;
+
+impl Imputation for MeanImputation {
+    fn input_width(&self, channels: usize) -> usize {
+        channels
+    }
+
+    fn input(&self, batch: &Batch, t: usize) -> Result<Tensor> {
+        &batch.m[t] * &batch.x[t]
+    }
+}

@@ -1,0 +1,92 @@
+//! GRU-D (Che et al. 2018): a GRU whose input and hidden state decay with the
+//! time since each variable was last observed (MODELS.md 2.1).
+
+use candle_core::{Result, Tensor};
+use candle_nn::VarBuilder;
+
+use super::decay::{impute_with_decay, HiddenDecay, InputDecay};
+use super::gru_cell::{keep_on_padding, GruCell, InputPart};
+use super::head::Head;
+use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::data::batch::Batch;
+
+/// The decay-and-impute front of a GRU-D step, shared with ODE-GRU-D.
+///
+/// Parameters: `decay_x.{weight,bias}` (D), `decay_h.{weight (H, D), bias (H)}`,
+/// `cell.*` (a [`GruCell`] on [x_hat; m], input width 2D).
+#[derive(Debug, Clone)]
+pub struct GrudFront {
+    pub decay_x: InputDecay,
+    pub decay_h: HiddenDecay,
+    pub cell: GruCell,
+}
+
+impl GrudFront {
+    pub fn new(dims: &Dims, hidden: usize, vb: &VarBuilder) -> Result<Self> {
+        Ok(Self {
+            decay_x: InputDecay::new(dims.channels, vb.pp("decay_x"))?,
+            decay_h: HiddenDecay::new(dims.channels, hidden, vb.pp("decay_h"))?,
+            cell: GruCell::new(2 * dims.channels, hidden, vb.pp("cell"))?,
+        })
+    }
+
+    /// For step `t`: the decayed hidden state h_hat (B, H) and the gates' input part.
+    pub fn prepare_step(&self, batch: &Batch, t: usize, h: &Tensor) -> Result<(Tensor, InputPart)> {
+        let gamma_x = self.decay_x.gamma(&batch.delta[t])?;
+        let gamma_h = self.decay_h.gamma(&batch.delta[t])?;
+        decayed_step_inputs(&self.cell, batch, t, h, &gamma_x, &gamma_h)
+    }
+}
+
+/// GRU-D's step inputs from given decays (shared with Extended ODE-GRU-D, whose
+/// decays come from ODE solves): h_hat = gamma_h h (B, H) and the gates' input
+/// part for u = [x_hat; m].
+pub fn decayed_step_inputs(
+    cell: &GruCell,
+    batch: &Batch,
+    t: usize,
+    h: &Tensor,
+    gamma_x: &Tensor,
+    gamma_h: &Tensor,
+) -> Result<(Tensor, InputPart)> {
+    let x_hat = impute_with_decay(&batch.x[t], &batch.m[t], &batch.x_last[t], gamma_x)?;
+    let h_hat = (gamma_h * h)?;
+    let u = Tensor::cat(&[&x_hat, &batch.m[t]], 1)?;
+    Ok((h_hat, cell.input_part(&u)?))
+}
+
+/// GRU-D classifier. Parameters: `front.*`, `head.*`.
+#[derive(Debug, Clone)]
+pub struct GruD {
+    front: GrudFront,
+    head: Head,
+    hidden: usize,
+}
+
+impl GruD {
+    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+        Ok(Self {
+            front: GrudFront::new(dims, cfg.hidden, &vb.pp("front"))?,
+            head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
+            hidden: cfg.hidden,
+        })
+    }
+
+    /// The hidden state at each patient's last step, (B, H).
+    pub fn encode(&self, batch: &Batch) -> Result<Tensor> {
+        let mut h = Tensor::zeros((batch.size(), self.hidden), batch.x[0].dtype(), batch.x[0].device())?;
+        for t in 0..batch.steps() {
+            let (h_hat, inp) = self.front.prepare_step(batch, t, &h)?;
+            let h_new = (&h_hat + self.front.cell.velocity(&inp, &h_hat)?)?;
+            h = keep_on_padding(&h, &h_new, &batch.valid[t])?;
+        }
+        Ok(h)
+    }
+}
+
+impl Classifier for GruD {
+    fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
+        let h = self.encode(batch)?;
+        Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
+    }
+}

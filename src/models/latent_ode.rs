@@ -1,0 +1,213 @@
+//! The Latent ODE (Rubanova et al. 2019, MODELS.md 2.6) with an RNN or ODE-RNN
+//! encoder, optionally with a Poisson process on the observation times.
+//!
+//! - Encoder, run backwards in time over [x * m; m; gap] (RNN) or [x * m; m]
+//!   (ODE-RNN, whose ODE carries the gaps); linear heads give mu and softplus sigma
+//!   of q(z0).
+//! - Decoder: z(s_i) = ODESolve(g, z0, 0 -> s_i), solved step by step over the gaps;
+//!   x is decoded by a linear layer; a Gaussian likelihood with fixed std on observed
+//!   entries only.
+//! - Poisson: lambda(t) = softplus(linear(z(t))) per variable; the likelihood adds
+//!   sum over observed (i, d) of log lambda_d(s_i) minus the integral of lambda over
+//!   [0, s_L], carried as extra ODE state.
+//! - Loss: -(likelihood - kl_coef KL(q(z0) || N(0, I))) + ce_weight BCE(classifier(z0)).
+//!   The trainer adds the BCE with weight 1, so this model returns the rest divided by
+//!   ce_weight (Adam is invariant to the overall scale). Like Rubanova's code, the
+//!   likelihoods are means per observed entry and KL a mean per latent dimension;
+//!   the Poisson term has weight 0.1 as there.
+//! - Evaluation classifies the mean of q(z0).
+
+use candle_core::{Result, Tensor, D};
+use candle_nn::{linear, Linear, Module, VarBuilder};
+use serde::{Deserialize, Serialize};
+
+use super::ext_ode_grud::softplus;
+use super::gru_cell::{keep_on_padding, GruCell};
+use super::mlp::TanhMlp;
+use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
+use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::data::batch::Batch;
+use crate::ode::{solve_scaled, SolveStats, SolverConfig};
+
+/// The Latent ODE's encoder.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum EncoderKind {
+    Rnn,
+    Ode,
+}
+
+/// Weight of the Poisson log-likelihood in the ELBO (as in Rubanova et al.'s code).
+pub const POISSON_WEIGHT: f64 = 0.1;
+
+enum Encoder {
+    Rnn { cell: GruCell, hidden: usize },
+    Ode(OdeRnnEncoder),
+}
+
+/// Parameters: `encoder.*`, `q_mu.*`, `q_sigma.*` (H -> latent), `dynamics.*`
+/// (latent -> units -> latent), `decoder.*` (latent -> D), `intensity.*`
+/// (latent -> D, Poisson only), `classifier.*` (latent -> units -> K).
+pub struct LatentOde {
+    encoder: Encoder,
+    q_mu: Linear,
+    q_sigma: Linear,
+    dynamics: TanhMlp,
+    decoder: Linear,
+    intensity: Option<Linear>,
+    classifier: TanhMlp,
+    latent: usize,
+    solver: SolverConfig,
+    time_scale: f64,
+    obs_std: f64,
+    ce_weight: f64,
+    kl_warmup_epochs: usize,
+}
+
+/// Closed-form KL(N(mu, sigma^2) || N(0, 1)) per element: (sigma^2 + mu^2 - 1)/2 - log sigma.
+pub fn kl_standard_normal(mu: &Tensor, sigma: &Tensor) -> Result<Tensor> {
+    let var = sigma.sqr()?;
+    ((var + mu.sqr()?)?.affine(0.5, -0.5)? - sigma.log()?)
+}
+
+/// Gaussian log-density of `x` under N(mean, std^2) on observed entries, as the
+/// mean over each sample's observed entries, (B,). Unobserved entries (m = 0) do not
+/// contribute. `x`, `mean`, `m`: (B, T, D).
+pub fn masked_gaussian_loglik(x: &Tensor, mean: &Tensor, m: &Tensor, std: f64) -> Result<Tensor> {
+    let z = ((x - mean)? / std)?;
+    let log_norm = -(std.ln() + 0.5 * (2.0 * std::f64::consts::PI).ln());
+    let per = z.sqr()?.affine(-0.5, log_norm)?;
+    let total = (per * m)?.sum((1, 2))?;
+    let count = m.sum((1, 2))?.clamp(1.0, f64::INFINITY)?;
+    total / count
+}
+
+impl LatentOde {
+    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+        let d = dims.channels;
+        let hidden = cfg.hidden;
+        let latent = cfg.latent_dim.unwrap_or(20);
+        let units = cfg.ode_units.unwrap_or(hidden);
+        let solver = cfg.solver_or_default();
+        let time_scale = cfg.time_scale.unwrap_or(48.0);
+        let encoder = match cfg.encoder.unwrap_or(EncoderKind::Rnn) {
+            EncoderKind::Rnn => Encoder::Rnn { cell: GruCell::new(2 * d + 1, hidden, vb.pp("encoder").pp("cell"))?, hidden },
+            EncoderKind::Ode => {
+                Encoder::Ode(OdeRnnEncoder::new(2 * d, hidden, units, solver.clone(), time_scale, &vb.pp("encoder"))?)
+            }
+        };
+        let intensity = if cfg.poisson.unwrap_or(false) { Some(linear(latent, d, vb.pp("intensity"))?) } else { None };
+        Ok(Self {
+            encoder,
+            q_mu: linear(hidden, latent, vb.pp("q_mu"))?,
+            q_sigma: linear(hidden, latent, vb.pp("q_sigma"))?,
+            dynamics: TanhMlp::new(latent, units, latent, vb.pp("dynamics"))?,
+            decoder: linear(latent, d, vb.pp("decoder"))?,
+            intensity,
+            classifier: TanhMlp::new(latent, units, dims.tasks, vb.pp("classifier"))?,
+            latent,
+            solver,
+            time_scale,
+            obs_std: cfg.obs_std.unwrap_or(0.5),
+            ce_weight: cfg.ce_weight.unwrap_or(100.0),
+            kl_warmup_epochs: cfg.kl_warmup_epochs.unwrap_or(10),
+        })
+    }
+
+    /// The encoder's summary of each sequence, (B, H), read backwards in time.
+    fn encode(&self, batch: &Batch, stats: &mut SolveStats) -> Result<Tensor> {
+        match &self.encoder {
+            Encoder::Ode(enc) => enc.run(batch, &masked_inputs(batch)?, true, stats),
+            Encoder::Rnn { cell, hidden } => {
+                let mut h = Tensor::zeros((batch.size(), *hidden), batch.x[0].dtype(), batch.x[0].device())?;
+                for t in (0..batch.steps()).rev() {
+                    let gap = batch.gap[t].affine(1.0 / self.time_scale, 0.0)?.unsqueeze(1)?;
+                    let u = Tensor::cat(&[&(&batch.x[t] * &batch.m[t])?, &batch.m[t], &gap], 1)?;
+                    h = keep_on_padding(&h, &cell.step(&u, &h)?, &batch.valid[t])?;
+                }
+                Ok(h)
+            }
+        }
+    }
+
+    /// q(z0): (mu, sigma), each (B, latent).
+    pub fn posterior(&self, batch: &Batch, stats: &mut SolveStats) -> Result<(Tensor, Tensor)> {
+        let h = self.encode(batch, stats)?;
+        let mu = self.q_mu.forward(&h)?;
+        let sigma = softplus(&self.q_sigma.forward(&h)?)?.affine(1.0, 1e-4)?;
+        Ok((mu, sigma))
+    }
+
+    /// z at every step time, (B, T, latent), and (Poisson) the intensity integral
+    /// over [0, s_L] per variable, (B, D).
+    pub fn decode_path(&self, z0: &Tensor, batch: &Batch, stats: &mut SolveStats) -> Result<(Tensor, Option<Tensor>)> {
+        let d = self.decoder.weight().dim(0)?;
+        let mut state = match &self.intensity {
+            Some(_) => Tensor::cat(&[z0, &Tensor::zeros((z0.dim(0)?, d), z0.dtype(), z0.device())?], 1)?,
+            None => z0.clone(),
+        };
+        let mut path = Vec::with_capacity(batch.steps());
+        for t in 0..batch.steps() {
+            // Step 0 starts at time 0: its duration is s_0 itself.
+            let hours = if t == 0 { (&batch.time[0] * batch.valid[0].squeeze(1)?)? } else { batch.gap[t].clone() };
+            let rhs = |_tau: f64, y: &Tensor| self.augmented_rhs(y);
+            let sol = solve_scaled(&self.solver, &rhs, &state, &hours.affine(1.0 / self.time_scale, 0.0)?)
+                .map_err(candle_core::Error::wrap)?;
+            *stats += sol.stats;
+            state = sol.y;
+            path.push(state.narrow(1, 0, self.latent)?);
+        }
+        let integral = match &self.intensity {
+            // The integral is in hours / time_scale units; convert to hours.
+            Some(_) => Some(state.narrow(1, self.latent, d)?.affine(self.time_scale, 0.0)?),
+            None => None,
+        };
+        Ok((Tensor::stack(&path, 1)?, integral))
+    }
+
+    /// d[z; Lambda]/dt = [g(z); lambda(z)] (the second part only with Poisson).
+    fn augmented_rhs(&self, y: &Tensor) -> Result<Tensor> {
+        match &self.intensity {
+            None => self.dynamics.forward(y),
+            Some(int) => {
+                let z = y.narrow(1, 0, self.latent)?;
+                Tensor::cat(&[&self.dynamics.forward(&z)?, &softplus(&int.forward(&z)?)?], 1)
+            }
+        }
+    }
+
+    /// The negative ELBO divided by ce_weight (a scalar), given z0 ~ q.
+    fn elbo_loss(&self, batch: &Batch, mu: &Tensor, sigma: &Tensor, z0: &Tensor, epoch: usize, stats: &mut SolveStats) -> Result<Tensor> {
+        let (path, integral) = self.decode_path(z0, batch, stats)?;
+        let x = Tensor::stack(&batch.x, 1)?;
+        let m = Tensor::stack(&batch.m, 1)?;
+        let x_mean = self.decoder.forward(&path)?;
+        let mut loglik = masked_gaussian_loglik(&x, &x_mean, &m, self.obs_std)?;
+        if let (Some(int), Some(lambda_int)) = (&self.intensity, integral) {
+            let log_lambda = softplus(&int.forward(&path)?)?.affine(1.0, 1e-8)?.log()?;
+            let observed = (log_lambda * &m)?.sum((1, 2))?;
+            let count = m.sum((1, 2))?.clamp(1.0, f64::INFINITY)?;
+            let pois = ((observed - lambda_int.sum(D::Minus1)?)? / count)?;
+            loglik = (loglik + pois.affine(POISSON_WEIGHT, 0.0)?)?;
+        }
+        let kl = kl_standard_normal(mu, sigma)?.mean(D::Minus1)?;
+        let kl_coef = if self.kl_warmup_epochs == 0 { 1.0 } else { (epoch as f64 / self.kl_warmup_epochs as f64).min(1.0) };
+        let neg_elbo = (kl.affine(kl_coef, 0.0)? - loglik)?.mean_all()?;
+        neg_elbo.affine(1.0 / self.ce_weight, 0.0)
+    }
+}
+
+impl Classifier for LatentOde {
+    fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
+        let mut stats = SolveStats::default();
+        let (mu, sigma) = self.posterior(batch, &mut stats)?;
+        if !ctx.train {
+            return Ok(ModelOutput { logits: self.classifier.forward(&mu)?, aux_loss: None, stats });
+        }
+        let eps: Vec<f32> = (0..mu.elem_count()).map(|_| ctx.rng.normal() as f32).collect();
+        let eps = Tensor::from_vec(eps, mu.shape(), mu.device())?.to_dtype(mu.dtype())?;
+        let z0 = (&mu + (&sigma * eps)?)?;
+        let aux = self.elbo_loss(batch, &mu, &sigma, &z0, ctx.epoch, &mut stats)?;
+        Ok(ModelOutput { logits: self.classifier.forward(&z0)?, aux_loss: Some(aux), stats })
+    }
+}

@@ -1,0 +1,106 @@
+//! ODE-RNN (Rubanova et al. 2019, MODELS.md 2.5): between observations the hidden
+//! state follows dh/dt = f(h) (a tanh MLP); at each observation a GRU cell takes
+//! [x * m; m]. A classifier MLP reads the last hidden state.
+
+use candle_core::{Result, Tensor};
+use candle_nn::VarBuilder;
+
+use super::gru_cell::{keep_on_padding, GruCell};
+use super::head::Head;
+use super::mlp::TanhMlp;
+use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::data::batch::Batch;
+use crate::ode::{solve_scaled, SolveStats, SolverConfig};
+
+/// An ODE-RNN over a batch, forwards or backwards in time.
+/// Parameters: `ode_func.*` (H -> units -> H), `cell.*` (GRU on [x*m; m], input 2D).
+#[derive(Debug, Clone)]
+pub struct OdeRnnEncoder {
+    ode_func: TanhMlp,
+    cell: GruCell,
+    hidden: usize,
+    solver: SolverConfig,
+    time_scale: f64,
+}
+
+impl OdeRnnEncoder {
+    pub fn new(input: usize, hidden: usize, units: usize, solver: SolverConfig, time_scale: f64, vb: &VarBuilder) -> Result<Self> {
+        Ok(Self {
+            ode_func: TanhMlp::new(hidden, units, hidden, vb.pp("ode_func"))?,
+            cell: GruCell::new(input, hidden, vb.pp("cell"))?,
+            hidden,
+            solver,
+            time_scale,
+        })
+    }
+
+    /// Evolves `h` (B, H) over per-sample durations in hours (B,).
+    fn evolve(&self, h: &Tensor, hours: &Tensor, stats: &mut SolveStats) -> Result<Tensor> {
+        let rhs = |_tau: f64, h: &Tensor| self.ode_func.forward(h);
+        let sol = solve_scaled(&self.solver, &rhs, h, &hours.affine(1.0 / self.time_scale, 0.0)?)
+            .map_err(candle_core::Error::wrap)?;
+        *stats += sol.stats;
+        Ok(sol.y)
+    }
+
+    /// The state after the last real step of each sample (B, H). `inputs[t]` is
+    /// the GRU input at step t (B, input). Forwards, the state is evolved over
+    /// gap[t] before step t; backwards (from each sample's last step to its first),
+    /// backwards in time over gap[t + 1] before step t.
+    pub fn run(&self, batch: &Batch, inputs: &[Tensor], backwards: bool, stats: &mut SolveStats) -> Result<Tensor> {
+        let steps = batch.steps();
+        let mut h = Tensor::zeros((batch.size(), self.hidden), inputs[0].dtype(), inputs[0].device())?;
+        let order: Vec<usize> = if backwards { (0..steps).rev().collect() } else { (0..steps).collect() };
+        for t in order {
+            // Backwards, time runs from s_{t+1} down to s_t: a negative duration.
+            let gap = if !backwards {
+                Some(batch.gap[t].clone())
+            } else if t + 1 < steps {
+                Some(batch.gap[t + 1].neg()?)
+            } else {
+                None
+            };
+            let h_ode = match gap {
+                Some(g) => self.evolve(&h, &g, stats)?,
+                None => h.clone(),
+            };
+            let h_new = self.cell.step(&inputs[t], &h_ode)?;
+            h = keep_on_padding(&h, &h_new, &batch.valid[t])?;
+        }
+        Ok(h)
+    }
+}
+
+/// [x * m; m] for every step: the observation input of ODE-RNN (x is already 0 where unobserved).
+pub fn masked_inputs(batch: &Batch) -> Result<Vec<Tensor>> {
+    (0..batch.steps()).map(|t| Tensor::cat(&[&(&batch.x[t] * &batch.m[t])?, &batch.m[t]], 1)).collect()
+}
+
+/// ODE-RNN classifier. Parameters: `encoder.*`, `head.*`.
+#[derive(Debug, Clone)]
+pub struct OdeRnn {
+    encoder: OdeRnnEncoder,
+    head: Head,
+}
+
+impl OdeRnn {
+    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+        let encoder = OdeRnnEncoder::new(
+            2 * dims.channels,
+            cfg.hidden,
+            cfg.ode_units.unwrap_or(cfg.hidden),
+            cfg.solver_or_default(),
+            cfg.time_scale.unwrap_or(48.0),
+            &vb.pp("encoder"),
+        )?;
+        Ok(Self { encoder, head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))? })
+    }
+}
+
+impl Classifier for OdeRnn {
+    fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
+        let mut stats = SolveStats::default();
+        let h = self.encoder.run(batch, &masked_inputs(batch)?, false, &mut stats)?;
+        Ok(ModelOutput { logits: self.head.forward(&h, ctx)?, aux_loss: None, stats })
+    }
+}

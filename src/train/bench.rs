@@ -1,0 +1,55 @@
+//! Training throughput: samples per second of the optimisation loop alone (no
+//! validation, no checkpoints), for comparing implementations and models.
+
+use anyhow::Result;
+use serde::Serialize;
+
+use super::config::ExperimentConfig;
+use super::optim::Adam;
+use super::trainer::{train_pass, RunData};
+use crate::data::PreparedData;
+use crate::models::Instance;
+use crate::util::mem::peak_rss_bytes;
+
+/// One JSON line of `odegrud bench-train`.
+#[derive(Debug, Clone, Serialize)]
+pub struct ThroughputReport {
+    #[serde(rename = "impl")]
+    pub implementation: String,
+    pub model: String,
+    pub samples_per_sec: f64,
+    pub epochs: usize,
+    pub n_train: usize,
+    pub seconds: f64,
+    pub threads: usize,
+    /// Right-hand-side evaluations per epoch (forward passes; 0 for discrete models).
+    pub nfe_per_epoch: f64,
+    pub peak_rss_mib: f64,
+}
+
+/// Trains `epochs` epochs on the config's training fold and times them.
+pub fn measure_throughput(cfg: &ExperimentConfig, data: &PreparedData, epochs: usize) -> Result<ThroughputReport> {
+    std::env::set_var("RAYON_NUM_THREADS", cfg.training.threads.to_string());
+    let rd = RunData::new(cfg, data)?;
+    let inst = Instance::new(&cfg.model, &rd.card.dims, cfg.training.seed, &candle_core::Device::Cpu)?;
+    let mut adam = Adam::new(inst.named_vars(), &cfg.optimizer)?;
+    let (mut seconds, mut samples, mut nfe) = (0f64, 0usize, 0usize);
+    for epoch in 0..epochs {
+        let pass = train_pass(cfg, &rd, &inst, &mut adam, epoch, None, |_| {})?;
+        seconds += pass.seconds;
+        samples += pass.samples;
+        nfe += pass.solver.nfe;
+        eprintln!("bench epoch {}/{epochs}: {:.1}s, {:.0} samples/s", epoch + 1, pass.seconds, pass.samples as f64 / pass.seconds);
+    }
+    Ok(ThroughputReport {
+        implementation: "odegrud".into(),
+        model: cfg.model.kind.name().into(),
+        samples_per_sec: samples as f64 / seconds.max(1e-9),
+        epochs,
+        n_train: rd.train.len(),
+        seconds,
+        threads: cfg.training.threads,
+        nfe_per_epoch: nfe as f64 / epochs.max(1) as f64,
+        peak_rss_mib: peak_rss_bytes().unwrap_or(0) as f64 / (1024.0 * 1024.0),
+    })
+}

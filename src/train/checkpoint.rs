@@ -1,0 +1,216 @@
+//! Run folders and checkpoints.
+//!
+//! A run folder `checkpoints/<run>/` holds:
+//! - `config.yaml`: the resolved experiment config;
+//! - `model.json`: the [`ModelCard`] (config, input channels, normalisation, sizes);
+//! - `last/` and `best/`: checkpoints, each `weights.safetensors` (+ `optimizer.safetensors`
+//!   in `last/`) and `state.json` ([`TrainerState`] with the SHA-256 of each file);
+//! - `metrics.jsonl` (one line per epoch), `summary.json`, `curves.svg`.
+//!
+//! A checkpoint is written into a fresh `<name>.tmp/` folder and swapped in with
+//! renames, so a crash leaves either the old or the new checkpoint, never a mix;
+//! a file whose checksum does not match is reported as corrupt.
+
+use std::collections::{BTreeMap, HashMap};
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+
+use super::config::ExperimentConfig;
+use crate::models::Dims;
+use crate::util::atomic::{sha256_hex, write_atomic};
+
+/// Everything besides the weights that is needed to use a trained model.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct ModelCard {
+    pub config: ExperimentConfig,
+    /// Model input channels, in column order.
+    pub channels: Vec<String>,
+    /// z-score mean per input channel (from the training split only).
+    pub mean: Vec<f32>,
+    /// z-score std per input channel.
+    pub std: Vec<f32>,
+    pub dims: Dims,
+    pub task_names: Vec<String>,
+}
+
+/// Where the loop stands; saved with every checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct TrainerState {
+    /// Epochs completed.
+    pub epochs_done: usize,
+    /// Epoch (0-based) of the best validation AUROC so far.
+    pub best_epoch: Option<usize>,
+    pub best_val_auroc: f64,
+    pub epochs_since_best: usize,
+    pub adam_step: u64,
+    /// True once early stopping or the epoch budget ended training.
+    pub finished: bool,
+    /// SHA-256 of each file in the checkpoint folder, by file name.
+    #[serde(default)]
+    pub files: BTreeMap<String, String>,
+}
+
+impl TrainerState {
+    pub fn fresh() -> Self {
+        Self {
+            epochs_done: 0,
+            best_epoch: None,
+            best_val_auroc: f64::NEG_INFINITY,
+            epochs_since_best: 0,
+            adam_step: 0,
+            finished: false,
+            files: BTreeMap::new(),
+        }
+    }
+}
+
+/// A loaded checkpoint.
+pub struct Checkpoint {
+    pub weights: HashMap<String, Tensor>,
+    pub optimizer: Option<HashMap<String, Tensor>>,
+    pub state: TrainerState,
+}
+
+/// Paths inside a run folder.
+#[derive(Debug, Clone)]
+pub struct RunDir {
+    pub root: PathBuf,
+}
+
+impl RunDir {
+    pub fn new(root: impl Into<PathBuf>) -> Self {
+        Self { root: root.into() }
+    }
+    pub fn config(&self) -> PathBuf {
+        self.root.join("config.yaml")
+    }
+    pub fn card(&self) -> PathBuf {
+        self.root.join("model.json")
+    }
+    pub fn last(&self) -> PathBuf {
+        self.root.join("last")
+    }
+    pub fn best(&self) -> PathBuf {
+        self.root.join("best")
+    }
+    pub fn metrics(&self) -> PathBuf {
+        self.root.join("metrics.jsonl")
+    }
+    pub fn summary(&self) -> PathBuf {
+        self.root.join("summary.json")
+    }
+    pub fn curves(&self) -> PathBuf {
+        self.root.join("curves.svg")
+    }
+
+    /// Whether a `last` checkpoint exists (or its backup from an interrupted swap).
+    pub fn has_checkpoint(&self) -> bool {
+        self.last().join("state.json").exists() || backup_of(&self.last()).join("state.json").exists()
+    }
+
+    pub fn write_card(&self, card: &ModelCard) -> Result<()> {
+        write_atomic(&self.card(), serde_json::to_string_pretty(card)?.as_bytes())
+    }
+
+    pub fn read_card(&self) -> Result<ModelCard> {
+        read_card(&self.card())
+    }
+}
+
+/// Reads a `model.json`; the error names the file.
+pub fn read_card(path: &Path) -> Result<ModelCard> {
+    let text = std::fs::read_to_string(path).with_context(|| {
+        format!("cannot read {}: is this a run folder made by `odegrud train`?", path.display())
+    })?;
+    serde_json::from_str(&text).with_context(|| format!("{} is corrupt or from another version", path.display()))
+}
+
+fn backup_of(dir: &Path) -> PathBuf {
+    dir.with_extension("old")
+}
+
+/// Serialises named tensors to safetensors bytes with optional string metadata.
+pub fn safetensors_bytes(tensors: &HashMap<String, Tensor>, metadata: Option<HashMap<String, String>>) -> Result<Vec<u8>> {
+    let mut sorted: Vec<(&String, &Tensor)> = tensors.iter().collect();
+    sorted.sort_by(|a, b| a.0.cmp(b.0));
+    safetensors::serialize(sorted, metadata).context("cannot serialise tensors")
+}
+
+/// Writes a checkpoint folder atomically (see the module docs).
+pub fn save_checkpoint(
+    dir: &Path,
+    weights: &HashMap<String, Tensor>,
+    optimizer: Option<&HashMap<String, Tensor>>,
+    state: &TrainerState,
+) -> Result<()> {
+    let tmp = dir.with_extension("tmp");
+    if tmp.exists() {
+        std::fs::remove_dir_all(&tmp)?;
+    }
+    std::fs::create_dir_all(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
+    let mut state = state.clone();
+    state.files.clear();
+    let mut files = vec![("weights.safetensors", safetensors_bytes(weights, None)?)];
+    if let Some(opt) = optimizer {
+        files.push(("optimizer.safetensors", safetensors_bytes(opt, None)?));
+    }
+    for (name, bytes) in &files {
+        write_atomic(&tmp.join(name), bytes)?;
+        state.files.insert(name.to_string(), sha256_hex(bytes));
+    }
+    write_atomic(&tmp.join("state.json"), serde_json::to_string_pretty(&state)?.as_bytes())?;
+    swap_in(&tmp, dir)
+}
+
+/// Replaces `dir` by `tmp`: dir -> dir.old, tmp -> dir, remove dir.old.
+fn swap_in(tmp: &Path, dir: &Path) -> Result<()> {
+    let old = backup_of(dir);
+    if old.exists() {
+        std::fs::remove_dir_all(&old)?;
+    }
+    if dir.exists() {
+        std::fs::rename(dir, &old)?;
+    }
+    std::fs::rename(tmp, dir)?;
+    if old.exists() {
+        std::fs::remove_dir_all(&old)?;
+    }
+    Ok(())
+}
+
+/// Loads and verifies a checkpoint folder. A missing folder falls back to the
+/// backup an interrupted swap leaves; a checksum mismatch is reported as corrupt.
+pub fn load_checkpoint(dir: &Path, device: &Device) -> Result<Checkpoint> {
+    let dir = if dir.join("state.json").exists() { dir.to_path_buf() } else { backup_of(dir) };
+    let state_path = dir.join("state.json");
+    let text = std::fs::read_to_string(&state_path)
+        .with_context(|| format!("no checkpoint at {}", state_path.display()))?;
+    let state: TrainerState = serde_json::from_str(&text)
+        .with_context(|| format!("checkpoint {} is corrupt: state.json does not parse", dir.display()))?;
+    let weights = load_verified(&dir, "weights.safetensors", &state, device)?
+        .with_context(|| format!("checkpoint {} is corrupt: weights.safetensors is missing", dir.display()))?;
+    let optimizer = load_verified(&dir, "optimizer.safetensors", &state, device)?;
+    Ok(Checkpoint { weights, optimizer, state })
+}
+
+fn load_verified(dir: &Path, name: &str, state: &TrainerState, device: &Device) -> Result<Option<HashMap<String, Tensor>>> {
+    let Some(expected) = state.files.get(name) else {
+        return Ok(None);
+    };
+    let path = dir.join(name);
+    let bytes = std::fs::read(&path).with_context(|| format!("checkpoint {} is corrupt: cannot read {name}", dir.display()))?;
+    let got = sha256_hex(&bytes);
+    if &got != expected {
+        bail!(
+            "checkpoint {} is corrupt: {name} has sha256 {got}, state.json recorded {expected}; \
+             retrain (delete the run folder) or restore the file",
+            dir.display()
+        );
+    }
+    let tensors = candle_core::safetensors::load_buffer(&bytes, device)
+        .with_context(|| format!("checkpoint {} is corrupt: {name} is not a safetensors file", dir.display()))?;
+    Ok(Some(tensors))
+}

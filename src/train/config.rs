@@ -1,0 +1,299 @@
+//! Experiment configs: YAML files with `data`, `model`, `optimizer`, `training`
+//! and `output` sections. Unknown keys and wrong types are errors that name the
+//! file and the key; `--set section.key=value` overrides any value; the resolved
+//! config is saved with each run.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::models::ModelConfig;
+
+/// The prediction problem.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Problem {
+    /// In-hospital death (K = 1).
+    Mortality,
+    /// [death, length of stay < 3 days, cardiac condition, surgical recovery] (K = 4).
+    Multitask,
+}
+
+impl Problem {
+    pub fn tasks(&self) -> usize {
+        match self {
+            Problem::Mortality => 1,
+            Problem::Multitask => 4,
+        }
+    }
+
+    pub fn task_names(&self) -> &'static [&'static str] {
+        match self {
+            Problem::Mortality => &["mortality"],
+            Problem::Multitask => &["mortality", "los_lt_3", "cardiac", "surgery"],
+        }
+    }
+
+    pub fn name(&self) -> &'static str {
+        match self {
+            Problem::Mortality => "mortality",
+            Problem::Multitask => "multitask",
+        }
+    }
+}
+
+fn default_set() -> String {
+    "a".into()
+}
+fn default_resolution() -> u32 {
+    60
+}
+fn default_lr() -> f64 {
+    1e-3
+}
+fn default_beta1() -> f64 {
+    0.9
+}
+fn default_beta2() -> f64 {
+    0.999
+}
+fn default_eps() -> f64 {
+    1e-8
+}
+fn default_clip() -> Option<f64> {
+    Some(1.0)
+}
+fn default_epochs() -> usize {
+    30
+}
+fn default_batch() -> usize {
+    64
+}
+fn default_eval_batch() -> usize {
+    256
+}
+fn default_patience() -> usize {
+    10
+}
+fn default_threads() -> usize {
+    1
+}
+fn default_out_dir() -> PathBuf {
+    PathBuf::from("checkpoints")
+}
+
+/// `data:` where the records are and how they are prepared.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DataConfig {
+    /// Folder with `set-<set>.tar.gz` (or `set-<set>/`) and `Outcomes-<set>.txt`;
+    /// when absent, `PHYSIONET_DIR` is used. A command-line flag beats both.
+    #[serde(default)]
+    pub dir: Option<PathBuf>,
+    #[serde(default = "default_set")]
+    pub set: String,
+    /// HDF5 cache of the prepared tensors; default `checkpoints/cache/set-<set>-<res>min-seed<seed>.h5`.
+    #[serde(default)]
+    pub cache: Option<PathBuf>,
+    pub problem: Problem,
+    #[serde(default = "default_resolution")]
+    pub resolution_minutes: u32,
+    /// Seed of the 5-fold split (kept apart from the training seed so folds stay fixed).
+    #[serde(default)]
+    pub split_seed: u64,
+    /// Channels left out of the model input (the multi-task problem must drop ICUType).
+    #[serde(default)]
+    pub exclude_channels: Vec<String>,
+    /// Skip malformed record lines (counted) instead of failing.
+    #[serde(default)]
+    pub lenient: bool,
+}
+
+/// `optimizer:` Adam with optional decoupled weight decay and gradient clipping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OptimizerConfig {
+    #[serde(default = "default_lr")]
+    pub lr: f64,
+    #[serde(default)]
+    pub weight_decay: f64,
+    #[serde(default = "default_beta1")]
+    pub beta1: f64,
+    #[serde(default = "default_beta2")]
+    pub beta2: f64,
+    #[serde(default = "default_eps")]
+    pub eps: f64,
+    /// Clip the global gradient L2 norm to this value; `null` disables clipping.
+    #[serde(default = "default_clip")]
+    pub grad_clip: Option<f64>,
+}
+
+/// `training:` the loop.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainingConfig {
+    #[serde(default = "default_epochs")]
+    pub epochs: usize,
+    #[serde(default = "default_batch")]
+    pub batch_size: usize,
+    #[serde(default = "default_eval_batch")]
+    pub eval_batch_size: usize,
+    /// Stop after this many epochs without a better validation AUROC.
+    #[serde(default = "default_patience")]
+    pub patience: usize,
+    /// Seed of initialisation, dropout and shuffling.
+    #[serde(default)]
+    pub seed: u64,
+    /// Cross-validation fold (0-based) whose test part is held out.
+    #[serde(default)]
+    pub fold: usize,
+    /// CPU threads for candle's kernels (1 was fastest for these sizes on 2 cores).
+    #[serde(default = "default_threads")]
+    pub threads: usize,
+    /// Cap on training batches per epoch (for smoke tests); `null` = all.
+    #[serde(default)]
+    pub max_batches_per_epoch: Option<usize>,
+}
+
+/// `output:` where the run folder goes.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OutputConfig {
+    #[serde(default = "default_out_dir")]
+    pub dir: PathBuf,
+    /// Run folder name; default `<problem>-<model>-fold<k>-seed<s>`.
+    #[serde(default)]
+    pub run_name: Option<String>,
+}
+
+impl Default for OutputConfig {
+    fn default() -> Self {
+        Self { dir: default_out_dir(), run_name: None }
+    }
+}
+
+/// A whole experiment.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExperimentConfig {
+    pub data: DataConfig,
+    pub model: ModelConfig,
+    pub optimizer: OptimizerConfig,
+    pub training: TrainingConfig,
+    #[serde(default)]
+    pub output: OutputConfig,
+}
+
+impl ExperimentConfig {
+    /// Reads `path`, applies `overrides` (`section.key=value`, value in YAML syntax) and validates.
+    pub fn load(path: &Path, overrides: &[String]) -> Result<Self> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("cannot read config {}", path.display()))?;
+        Self::from_yaml(&text, &path.display().to_string(), overrides)
+    }
+
+    /// As [`Self::load`] from text; `origin` names the source in errors.
+    pub fn from_yaml(text: &str, origin: &str, overrides: &[String]) -> Result<Self> {
+        // Parse the file as written first, so that its errors carry line numbers.
+        let parsed: Self = serde_saphyr::from_str(text)
+            .map_err(|e| anyhow::anyhow!("config {origin}: {e}"))?;
+        let cfg = if overrides.is_empty() {
+            parsed
+        } else {
+            let mut value = serde_json::to_value(&parsed)?;
+            for ov in overrides {
+                apply_override(&mut value, ov).with_context(|| format!("--set {ov}"))?;
+            }
+            serde_path_to_error::deserialize(value).map_err(|e| {
+                anyhow::anyhow!("config {origin} with --set overrides: key `{}`: {}", e.path(), e.inner())
+            })?
+        };
+        cfg.validate().map_err(|e| anyhow::anyhow!("config {origin}: {e}"))?;
+        Ok(cfg)
+    }
+
+    /// Checks values and combinations; the error names the key and the fix.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        self.model.validate()?;
+        if !(1..=60).contains(&self.data.resolution_minutes) {
+            return Err(format!(
+                "data.resolution_minutes = {} must be between 1 and 60",
+                self.data.resolution_minutes
+            ));
+        }
+        if self.data.problem == Problem::Multitask && !self.data.exclude_channels.iter().any(|c| c == "ICUType") {
+            return Err("data.problem = multitask needs `exclude_channels: [ICUType]`: two of its labels \
+                        (cardiac, surgery) are derived from ICUType, so it must not be an input"
+                .into());
+        }
+        if self.optimizer.lr <= 0.0 || !self.optimizer.lr.is_finite() {
+            return Err(format!("optimizer.lr = {} must be positive", self.optimizer.lr));
+        }
+        if let Some(c) = self.optimizer.grad_clip {
+            if c <= 0.0 {
+                return Err(format!("optimizer.grad_clip = {c} must be positive or null"));
+            }
+        }
+        if self.training.batch_size == 0 || self.training.eval_batch_size == 0 {
+            return Err("training.batch_size and training.eval_batch_size must be at least 1".into());
+        }
+        if self.training.epochs == 0 {
+            return Err("training.epochs must be at least 1".into());
+        }
+        if self.training.threads == 0 {
+            return Err("training.threads must be at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The run folder name unless `output.run_name` sets one.
+    pub fn run_name(&self) -> String {
+        self.output.run_name.clone().unwrap_or_else(|| {
+            format!(
+                "{}-{}-fold{}-seed{}",
+                self.data.problem.name(),
+                self.model.kind.name(),
+                self.training.fold,
+                self.training.seed
+            )
+        })
+    }
+
+    /// The resolved config as YAML (saved with each run).
+    pub fn to_yaml(&self) -> Result<String> {
+        serde_saphyr::to_string(self).map_err(|e| anyhow::anyhow!("cannot write config as YAML: {e}"))
+    }
+}
+
+/// Sets `section.key[.sub]=value` in a JSON tree; the value is parsed as YAML
+/// (so `1e-3`, `true`, `null`, `[a, b]` and plain strings all work).
+fn apply_override(root: &mut serde_json::Value, ov: &str) -> Result<()> {
+    let Some((path, raw)) = ov.split_once('=') else {
+        bail!("expected section.key=value");
+    };
+    let value: serde_json::Value = serde_saphyr::from_str(raw)
+        .map_err(|e| anyhow::anyhow!("value `{raw}` is not valid YAML: {e}"))?;
+    let keys: Vec<&str> = path.trim().split('.').collect();
+    if keys.len() < 2 {
+        bail!("`{path}` names no section: write section.key=value, e.g. optimizer.lr=1e-3");
+    }
+    let mut node = root;
+    for (i, key) in keys.iter().enumerate() {
+        let obj = node
+            .as_object_mut()
+            .ok_or_else(|| anyhow::anyhow!("`{}` is not a section", keys[..i].join(".")))?;
+        if i + 1 == keys.len() {
+            obj.insert((*key).to_string(), value);
+            return Ok(());
+        }
+        if !obj.contains_key(*key) {
+            bail!("unknown section `{}`", keys[..=i].join("."));
+        }
+        node = obj.get_mut(*key).expect("checked above");
+        if node.is_null() {
+            *node = serde_json::Value::Object(Default::default());
+        }
+    }
+    Ok(())
+}

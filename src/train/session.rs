@@ -1,0 +1,66 @@
+//! Loading what a command needs from a config: the prepared data (through the
+//! HDF5 cache) and a trained model from a run folder.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result};
+use candle_core::Device;
+
+use super::checkpoint::{load_checkpoint, ModelCard, RunDir};
+use super::config::ExperimentConfig;
+use crate::cli::data_args::DataArgs;
+use crate::data::{PrepSettings, PreparedData};
+use crate::models::Instance;
+
+/// The cache file a config uses: `data.cache`, or one named by its settings.
+pub fn cache_path(cfg: &ExperimentConfig) -> PathBuf {
+    cfg.data.cache.clone().unwrap_or_else(|| {
+        PathBuf::from(format!(
+            "checkpoints/cache/set-{}-{}min-split{}.h5",
+            cfg.data.set, cfg.data.resolution_minutes, cfg.data.split_seed
+        ))
+    })
+}
+
+/// The preparation settings a config implies.
+pub fn prep_settings(cfg: &ExperimentConfig) -> PrepSettings {
+    PrepSettings {
+        resolution_minutes: cfg.data.resolution_minutes,
+        seed: cfg.data.split_seed,
+        lenient: cfg.data.lenient,
+        ..PrepSettings::default()
+    }
+}
+
+/// Prepared data for a config, through its cache (rebuilt when inputs or settings changed).
+pub fn load_data(cfg: &ExperimentConfig, flags: &DataArgs) -> Result<PreparedData> {
+    let paths = flags.resolve(cfg.data.dir.as_deref(), &cfg.data.set)?;
+    let cache = cache_path(cfg);
+    if let Some(parent) = cache.parent() {
+        std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    PreparedData::load_or_prepare(&paths.records, &paths.outcomes, &cache, &prep_settings(cfg))
+}
+
+/// A trained model: its card and the best weights of a run folder.
+pub struct TrainedModel {
+    pub card: ModelCard,
+    pub instance: Instance,
+}
+
+impl TrainedModel {
+    /// Loads `run/model.json` and `run/best/`.
+    pub fn from_run(run: &Path, device: &Device) -> Result<Self> {
+        let run = RunDir::new(run);
+        let card = run.read_card()?;
+        let ckpt = load_checkpoint(&run.best(), device)?;
+        Self::from_parts(card, &ckpt.weights, device).with_context(|| format!("loading {}", run.best().display()))
+    }
+
+    /// Builds the card's model and sets its weights.
+    pub fn from_parts(card: ModelCard, weights: &std::collections::HashMap<String, candle_core::Tensor>, device: &Device) -> Result<Self> {
+        let instance = Instance::new(&card.config.model, &card.dims, 0, device)?;
+        instance.load_weights(weights)?;
+        Ok(Self { card, instance })
+    }
+}

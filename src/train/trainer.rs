@@ -1,0 +1,432 @@
+//! The training loop: seeded shuffling and dropout, Adam with clipping, early
+//! stopping on validation AUROC, checkpoints every epoch, `--resume`.
+//!
+//! Reproducibility: epoch e's shuffle and dropout streams are derived from
+//! (seed, e), so a run resumed from the checkpoint after epoch e draws exactly
+//! the numbers an uninterrupted run draws, and ends with the same result.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use candle_core::{Device, Tensor};
+use indicatif::{ProgressBar, ProgressStyle};
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::{load_checkpoint, save_checkpoint, ModelCard, RunDir, TrainerState};
+use super::config::{ExperimentConfig, Problem};
+use super::inference::predict;
+use super::loss::bce_with_logits;
+use super::metrics::{task_metrics, TaskMetrics};
+use super::optim::Adam;
+use super::plot::{write_svg, Panel, Series};
+use crate::data::batch::{Batch, ChannelView};
+use crate::data::{PreparedData, Sequence};
+use crate::models::{Dims, ForwardCtx, Instance};
+use crate::ode::SolveStats;
+use crate::util::atomic::write_atomic;
+use crate::util::mem::peak_rss_bytes;
+use crate::util::rng::Rng;
+
+/// One line of `metrics.jsonl`.
+#[derive(Debug, Clone, Serialize, Deserialize, PartialEq)]
+pub struct EpochRecord {
+    pub epoch: usize,
+    pub train_loss: f64,
+    pub val_loss: f64,
+    pub val_auroc: f64,
+    pub val_auprc: f64,
+    pub seconds: f64,
+    pub train_samples_per_sec: f64,
+    pub peak_rss_mib: f64,
+    /// ODE solver statistics of the epoch's training forward passes.
+    pub solver: SolveStats,
+}
+
+/// `summary.json`: the outcome of a run.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct RunSummary {
+    pub run: String,
+    pub model: String,
+    pub problem: String,
+    pub fold: usize,
+    pub seed: u64,
+    pub epochs_run: usize,
+    pub best_epoch: Option<usize>,
+    pub best_val_auroc: f64,
+    pub test: TaskMetrics,
+    pub mean_epoch_seconds: f64,
+    pub train_samples_per_sec: f64,
+    pub peak_rss_mib: f64,
+    /// Mean right-hand-side evaluations per training epoch (forward passes).
+    pub mean_epoch_nfe: f64,
+}
+
+/// The data a run sees: channel view, labels and the fold's index sets.
+pub struct RunData<'a> {
+    pub data: &'a PreparedData,
+    pub view: ChannelView,
+    pub card: ModelCard,
+    pub train: Vec<usize>,
+    pub val: Vec<usize>,
+    pub test: Vec<usize>,
+}
+
+impl<'a> RunData<'a> {
+    /// Selects the config's fold, channels and normalisation from prepared data.
+    pub fn new(cfg: &ExperimentConfig, data: &'a PreparedData) -> Result<Self> {
+        let fold = cfg.training.fold;
+        let split = data.folds.get(fold).with_context(|| {
+            format!("training.fold = {fold}, but the prepared data has {} folds (0..{})", data.folds.len(), data.folds.len())
+        })?;
+        let view = channel_view(cfg, data, fold)?;
+        let problem = cfg.data.problem;
+        let card = ModelCard {
+            config: cfg.clone(),
+            channels: view.columns.iter().map(|&c| data.channels[c].clone()).collect(),
+            mean: view.mean.clone(),
+            std: view.std.clone(),
+            dims: Dims { channels: view.width(), tasks: problem.tasks() },
+            task_names: problem.task_names().iter().map(|s| s.to_string()).collect(),
+        };
+        Ok(Self { data, view, card, train: split.train.clone(), val: split.val.clone(), test: split.test.clone() })
+    }
+
+    fn seqs(&self, idx: &[usize]) -> Vec<&'a Sequence> {
+        idx.iter().map(|&i| &self.data.sequences[i]).collect()
+    }
+
+    fn labels(&self, idx: &[usize]) -> Vec<Vec<f32>> {
+        idx.iter().map(|&i| task_labels(&self.data.labels[i], self.card.config.data.problem)).collect()
+    }
+}
+
+/// The label row of one record for a problem.
+pub fn task_labels(all: &[f32; 4], problem: Problem) -> Vec<f32> {
+    match problem {
+        Problem::Mortality => vec![all[0]],
+        Problem::Multitask => all.to_vec(),
+    }
+}
+
+/// The model's input channels: all prepared channels minus `data.exclude_channels`.
+pub fn channel_view(cfg: &ExperimentConfig, data: &PreparedData, fold: usize) -> Result<ChannelView> {
+    for name in &cfg.data.exclude_channels {
+        if !data.channels.iter().any(|c| c == name) {
+            bail!("data.exclude_channels names `{name}`, which is not a channel; channels are: {}", data.channels.join(", "));
+        }
+    }
+    let columns = (0..data.channels.len())
+        .filter(|&c| !cfg.data.exclude_channels.contains(&data.channels[c]))
+        .collect();
+    let norm = data.normalizers.get(fold).context("no normaliser for this fold")?;
+    Ok(ChannelView::new(columns, norm))
+}
+
+/// Trains (or resumes) the run in `run` and returns its summary.
+pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, resume: bool) -> Result<RunSummary> {
+    std::env::set_var("RAYON_NUM_THREADS", cfg.training.threads.to_string());
+    let device = Device::Cpu;
+    let rd = RunData::new(cfg, data)?;
+    let inst = Instance::new(&cfg.model, &rd.card.dims, cfg.training.seed, &device)?;
+    let mut adam = Adam::new(inst.named_vars(), &cfg.optimizer)?;
+    let mut state = start_or_resume(cfg, run, resume, &rd, &inst, &mut adam, &device)?;
+    let mut history = read_history(run, state.epochs_done)?;
+
+    let batches_per_epoch = batches_per_epoch(cfg, rd.train.len());
+    let bar = progress_bar((cfg.training.epochs - state.epochs_done.min(cfg.training.epochs)) * batches_per_epoch);
+    let mut best_weights: Option<HashMap<String, Tensor>> = None;
+    while !state.finished && state.epochs_done < cfg.training.epochs {
+        let epoch = state.epochs_done;
+        let record = run_epoch(cfg, &rd, &inst, &mut adam, epoch, &bar, run, &device)?;
+        state.adam_step = adam.step;
+        state.epochs_done += 1;
+        if record.val_auroc > state.best_val_auroc {
+            state.best_val_auroc = record.val_auroc;
+            state.best_epoch = Some(epoch);
+            state.epochs_since_best = 0;
+            let snap = inst.snapshot()?;
+            save_checkpoint(&run.best(), &snap, None, &state)?;
+            best_weights = Some(snap);
+        } else {
+            state.epochs_since_best += 1;
+        }
+        state.finished = state.epochs_since_best >= cfg.training.patience || state.epochs_done == cfg.training.epochs;
+        save_checkpoint(&run.last(), &inst.snapshot()?, Some(&adam.state_tensors()?), &state)?;
+        bar.println(epoch_line(cfg, &record, &state));
+        history.push(record);
+        write_history(run, &history)?;
+        write_curves(run, &history)?;
+    }
+    bar.finish_and_clear();
+    finish(cfg, run, &rd, &inst, &state, &history, best_weights, &device)
+}
+
+fn start_or_resume(
+    cfg: &ExperimentConfig,
+    run: &RunDir,
+    resume: bool,
+    rd: &RunData,
+    inst: &Instance,
+    adam: &mut Adam,
+    device: &Device,
+) -> Result<TrainerState> {
+    if run.has_checkpoint() && !resume {
+        bail!(
+            "run folder {} already holds a checkpoint: pass --resume to continue it, or choose another --out / output.run_name",
+            run.root.display()
+        );
+    }
+    std::fs::create_dir_all(&run.root).with_context(|| format!("cannot create {}", run.root.display()))?;
+    if !run.has_checkpoint() {
+        write_atomic(&run.config(), cfg.to_yaml()?.as_bytes())?;
+        run.write_card(&rd.card)?;
+        return Ok(TrainerState::fresh());
+    }
+    let saved = run.read_card()?;
+    if saved.config != *cfg {
+        bail!(
+            "--resume: the config differs from the one saved in {}; resume with the same config and --set values",
+            run.config().display()
+        );
+    }
+    let ckpt = load_checkpoint(&run.last(), device)?;
+    inst.load_weights(&ckpt.weights).with_context(|| format!("resuming {}", run.last().display()))?;
+    let opt = ckpt.optimizer.context("the last checkpoint has no optimizer state")?;
+    adam.load_state(&opt, ckpt.state.adam_step, &run.last())?;
+    eprintln!("resuming {} after epoch {}", run.root.display(), ckpt.state.epochs_done);
+    Ok(ckpt.state)
+}
+
+fn batches_per_epoch(cfg: &ExperimentConfig, n_train: usize) -> usize {
+    let full = n_train.div_ceil(cfg.training.batch_size);
+    cfg.training.max_batches_per_epoch.map_or(full, |m| m.min(full))
+}
+
+/// What one pass over the training batches did.
+#[derive(Debug, Clone, Default)]
+pub struct PassStats {
+    /// Sum over samples of the training loss.
+    pub loss_sum: f64,
+    pub samples: usize,
+    pub solver: SolveStats,
+    pub seconds: f64,
+}
+
+/// One epoch of optimisation over `rd.train`, shuffled by (seed, epoch).
+/// `on_batch` sees the running mean loss after each batch.
+pub fn train_pass(
+    cfg: &ExperimentConfig,
+    rd: &RunData,
+    inst: &Instance,
+    adam: &mut Adam,
+    epoch: usize,
+    nonfinite_dir: Option<&RunDir>,
+    mut on_batch: impl FnMut(f64),
+) -> Result<PassStats> {
+    let start = Instant::now();
+    let seed = cfg.training.seed;
+    let device = Device::Cpu;
+    let mut order = rd.train.clone();
+    Rng::derive(seed, &format!("shuffle-{epoch}")).shuffle(&mut order);
+    let mut dropout_rng = Rng::derive(seed, &format!("dropout-{epoch}"));
+    let mut pass = PassStats::default();
+    let n_batches = batches_per_epoch(cfg, order.len());
+    for (b, idx) in order.chunks(cfg.training.batch_size).take(n_batches).enumerate() {
+        let batch = Batch::new(&rd.seqs(idx), &rd.labels(idx), &rd.view, &device)?;
+        let mut ctx = ForwardCtx { train: true, rng: &mut dropout_rng, epoch };
+        let out = inst.model.forward(&batch, &mut ctx)?;
+        pass.solver += out.stats;
+        let mut loss = bce_with_logits(&out.logits, &batch.labels)?;
+        if let Some(aux) = &out.aux_loss {
+            loss = (loss + aux)?;
+        }
+        let value = loss.to_scalar::<f32>()? as f64;
+        if !value.is_finite() {
+            return Err(nonfinite_loss(inst, nonfinite_dir, value, epoch, b));
+        }
+        let grads = loss.backward()?;
+        adam.apply(&grads).with_context(|| format!("epoch {epoch}, batch {b}"))?;
+        pass.loss_sum += value * idx.len() as f64;
+        pass.samples += idx.len();
+        on_batch(pass.loss_sum / pass.samples as f64);
+    }
+    pass.seconds = start.elapsed().as_secs_f64();
+    Ok(pass)
+}
+
+/// Saves the weights before the failing batch (when a run folder is given) and
+/// returns the error that says where they are and what to change.
+fn nonfinite_loss(inst: &Instance, run: Option<&RunDir>, value: f64, epoch: usize, batch: usize) -> anyhow::Error {
+    let mut msg = format!("the training loss became {value} in epoch {epoch}, batch {batch}");
+    if let Some(run) = run {
+        let dir = run.root.join("nonfinite");
+        match inst.snapshot().map_err(anyhow::Error::from).and_then(|w| save_checkpoint(&dir, &w, None, &TrainerState::fresh())) {
+            Ok(()) => msg.push_str(&format!(
+                ": the weights before this batch are saved in {}, the last good epoch in {}",
+                dir.display(),
+                run.last().display()
+            )),
+            Err(e) => msg.push_str(&format!(" (and saving the weights failed: {e:#})")),
+        }
+    }
+    anyhow::anyhow!("{msg}; lower optimizer.lr or set optimizer.grad_clip")
+}
+
+#[allow(clippy::too_many_arguments)]
+fn run_epoch(
+    cfg: &ExperimentConfig,
+    rd: &RunData,
+    inst: &Instance,
+    adam: &mut Adam,
+    epoch: usize,
+    bar: &ProgressBar,
+    run: &RunDir,
+    device: &Device,
+) -> Result<EpochRecord> {
+    let start = Instant::now();
+    let pass = train_pass(cfg, rd, inst, adam, epoch, Some(run), |loss| {
+        bar.set_message(format!("epoch {}/{} loss {loss:.4}", epoch + 1, cfg.training.epochs));
+        bar.inc(1);
+    })?;
+    let (val_metrics, val_loss) = score(cfg, rd, inst, &rd.val, device)?;
+    Ok(EpochRecord {
+        epoch,
+        train_loss: pass.loss_sum / pass.samples.max(1) as f64,
+        val_loss,
+        val_auroc: val_metrics.mean_auroc,
+        val_auprc: val_metrics.mean_auprc,
+        seconds: start.elapsed().as_secs_f64(),
+        train_samples_per_sec: pass.samples as f64 / pass.seconds.max(1e-9),
+        peak_rss_mib: peak_rss_bytes().unwrap_or(0) as f64 / (1024.0 * 1024.0),
+        solver: pass.solver,
+    })
+}
+
+/// Metrics and mean BCE of the model on an index set.
+pub fn score(cfg: &ExperimentConfig, rd: &RunData, inst: &Instance, idx: &[usize], device: &Device) -> Result<(TaskMetrics, f64)> {
+    let k = rd.card.dims.tasks;
+    let probs = predict(inst.model.as_ref(), &rd.seqs(idx), k, &rd.view, cfg.training.eval_batch_size, device)?;
+    let labels: Vec<f64> = rd.labels(idx).into_iter().flatten().map(|v| v as f64).collect();
+    let names: Vec<&str> = rd.card.task_names.iter().map(|s| s.as_str()).collect();
+    let metrics = task_metrics(&probs, &labels, &names).map_err(|e| anyhow::anyhow!("scoring: {e}"))?;
+    Ok((metrics, mean_bce(&probs, &labels)))
+}
+
+fn mean_bce(probs: &[f64], labels: &[f64]) -> f64 {
+    let eps = 1e-12;
+    let total: f64 = probs
+        .iter()
+        .zip(labels)
+        .map(|(&p, &y)| -(y * p.max(eps).ln() + (1.0 - y) * (1.0 - p).max(eps).ln()))
+        .sum();
+    total / probs.len().max(1) as f64
+}
+
+fn progress_bar(total: usize) -> ProgressBar {
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(
+        ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} batches, {elapsed} elapsed, {eta} left")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+fn epoch_line(cfg: &ExperimentConfig, r: &EpochRecord, s: &TrainerState) -> String {
+    format!(
+        "epoch {:>3}/{} train loss {:.4}  val loss {:.4}  val AUROC {:.4}  AUPRC {:.4}  (best {:.4} @ {})  {:.1}s  {:.0} samples/s",
+        r.epoch + 1,
+        cfg.training.epochs,
+        r.train_loss,
+        r.val_loss,
+        r.val_auroc,
+        r.val_auprc,
+        s.best_val_auroc,
+        s.best_epoch.map_or(0, |e| e + 1),
+        r.seconds,
+        r.train_samples_per_sec
+    )
+}
+
+fn read_history(run: &RunDir, epochs_done: usize) -> Result<Vec<EpochRecord>> {
+    let Ok(text) = std::fs::read_to_string(run.metrics()) else {
+        return Ok(Vec::new());
+    };
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
+        let rec: EpochRecord = serde_json::from_str(line)
+            .with_context(|| format!("{} line {}: not an epoch record", run.metrics().display(), i + 1))?;
+        // Epochs after the checkpoint (from a run killed mid-write) are dropped; they are rerun.
+        if rec.epoch < epochs_done {
+            out.push(rec);
+        }
+    }
+    Ok(out)
+}
+
+fn write_history(run: &RunDir, history: &[EpochRecord]) -> Result<()> {
+    let mut text = String::new();
+    for r in history {
+        text.push_str(&serde_json::to_string(r)?);
+        text.push('\n');
+    }
+    write_atomic(&run.metrics(), text.as_bytes())
+}
+
+fn write_curves(run: &RunDir, history: &[EpochRecord]) -> Result<()> {
+    let series = |name: &str, f: fn(&EpochRecord) -> f64| Series {
+        name: name.into(),
+        points: history.iter().map(|r| ((r.epoch + 1) as f64, f(r))).collect(),
+    };
+    let panels = [
+        Panel {
+            title: "loss".into(),
+            y_label: "BCE".into(),
+            series: vec![series("train", |r| r.train_loss), series("validation", |r| r.val_loss)],
+        },
+        Panel {
+            title: "validation".into(),
+            y_label: "score".into(),
+            series: vec![series("AUROC", |r| r.val_auroc), series("AUPRC", |r| r.val_auprc)],
+        },
+    ];
+    write_svg(&run.curves(), &panels).with_context(|| format!("cannot write {}", run.curves().display()))
+}
+
+#[allow(clippy::too_many_arguments)]
+fn finish(
+    cfg: &ExperimentConfig,
+    run: &RunDir,
+    rd: &RunData,
+    inst: &Instance,
+    state: &TrainerState,
+    history: &[EpochRecord],
+    best_weights: Option<HashMap<String, Tensor>>,
+    device: &Device,
+) -> Result<RunSummary> {
+    let best = match best_weights {
+        Some(w) => w,
+        None => load_checkpoint(&run.best(), device)?.weights,
+    };
+    inst.load_weights(&best)?;
+    let (test, _) = score(cfg, rd, inst, &rd.test, device)?;
+    let n = history.len().max(1) as f64;
+    let summary = RunSummary {
+        run: cfg.run_name(),
+        model: cfg.model.kind.name().into(),
+        problem: cfg.data.problem.name().into(),
+        fold: cfg.training.fold,
+        seed: cfg.training.seed,
+        epochs_run: state.epochs_done,
+        best_epoch: state.best_epoch,
+        best_val_auroc: state.best_val_auroc,
+        test,
+        mean_epoch_seconds: history.iter().map(|r| r.seconds).sum::<f64>() / n,
+        train_samples_per_sec: history.iter().map(|r| r.train_samples_per_sec).sum::<f64>() / n,
+        peak_rss_mib: history.iter().map(|r| r.peak_rss_mib).fold(0.0, f64::max),
+        mean_epoch_nfe: history.iter().map(|r| r.solver.nfe as f64).sum::<f64>() / n,
+    };
+    write_atomic(&run.summary(), serde_json::to_string_pretty(&summary)?.as_bytes())?;
+    Ok(summary)
+}
