@@ -1,1 +1,23 @@
 //! ODE solvers written on candle tensors so that the tape differentiates through them.
+//!
+//! - [`tableau`]: Butcher tableaux as data (euler, midpoint, rk4, dopri5).
+//! - [`step`]: the one generic explicit Runge-Kutta step that interprets them.
+//! - [`controller`]: error norm, step-size factor and initial step for dopri5.
+//! - [`fixed`] / [`adaptive`]: the fixed-step and adaptive integration loops.
+//! - [`solve()`] / [`solve_scaled()`]: the entry points, with [`SolverConfig`] and [`SolveError`].
+//!
+//! See `docs/ode.md` for usage and measured costs.
+
+pub mod adaptive;
+pub mod config;
+pub mod controller;
+pub mod error;
+pub mod finite;
+pub mod fixed;
+pub mod solve;
+pub mod step;
+pub mod tableau;
+
+pub use config::{Method, SolverConfig};
+pub use error::{NonFiniteKind, SolveError};
+pub use solve::{solve, solve_scaled, OdeRhs, Solution, SolveStats};

@@ -1,0 +1,132 @@
+//! Entry points: [`solve`] over an interval and [`solve_scaled`] for a batch of
+//! per-sample durations (MODELS.md 2.7), dispatching on [`Method`].
+
+use std::ops::AddAssign;
+
+use candle_core::Tensor;
+use serde::Serialize;
+
+use super::adaptive::{integrate_adaptive, AdaptiveLimits};
+use super::config::{Method, SolverConfig};
+use super::controller::StepController;
+use super::error::SolveError;
+use super::fixed::integrate_fixed;
+
+/// A right-hand side `dy/dt = f(t, y)`. `y` has any shape `S` (usually `(B, H)`);
+/// the result must have shape `S` and the same dtype and device.
+pub trait OdeRhs {
+    fn eval(&self, t: f64, y: &Tensor) -> candle_core::Result<Tensor>;
+}
+
+impl<F: Fn(f64, &Tensor) -> candle_core::Result<Tensor>> OdeRhs for F {
+    fn eval(&self, t: f64, y: &Tensor) -> candle_core::Result<Tensor> {
+        self(t, y)
+    }
+}
+
+/// Work done by one or more solves (add them with `+=` to total over a batch or epoch).
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize)]
+pub struct SolveStats {
+    /// Right-hand-side evaluations (including the initial-step probe of dopri5).
+    pub nfe: usize,
+    /// Accepted steps (for fixed-step methods, the number of steps).
+    pub accepted: usize,
+    /// Rejected trial steps (always 0 for fixed-step methods).
+    pub rejected: usize,
+}
+
+impl AddAssign for SolveStats {
+    fn add_assign(&mut self, o: Self) {
+        self.nfe += o.nfe;
+        self.accepted += o.accepted;
+        self.rejected += o.rejected;
+    }
+}
+
+/// The state at the end of the solve (same shape and dtype as `y0`, on the tape)
+/// and what it cost.
+#[derive(Debug, Clone)]
+pub struct Solution {
+    pub y: Tensor,
+    pub stats: SolveStats,
+}
+
+/// Integrates `dy/dt = f(t, y)` from `t0` to `t1` (`t1 >= t0`) starting at `y0`.
+///
+/// `y0` may have any shape and be f32 or f64; the result has the same. The tape
+/// differentiates through every accepted step (but not through step-size
+/// selection). `t1 == t0` returns `y0` unchanged with zero statistics.
+pub fn solve(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, t0: f64, t1: f64) -> Result<Solution, SolveError> {
+    let solver = cfg.method.name();
+    cfg.validate().map_err(|reason| SolveError::InvalidConfig { solver, reason })?;
+    if !(t0.is_finite() && t1.is_finite()) || t1 < t0 {
+        return Err(SolveError::InvalidInput {
+            solver,
+            reason: format!("the interval [{t0}, {t1}] must be finite with t1 >= t0"),
+        });
+    }
+    if t1 == t0 {
+        return Ok(Solution { y: y0.clone(), stats: SolveStats::default() });
+    }
+    let tab = cfg.method.tableau();
+    match cfg.method {
+        Method::Euler | Method::Midpoint | Method::Rk4 => integrate_fixed(&tab, cfg.steps, f, y0, t0, t1),
+        Method::Dopri5 => {
+            // validate() guarantees both tolerances are present.
+            let (rtol, atol) = (cfg.rtol.unwrap_or(1e-3), cfg.atol.unwrap_or(1e-4));
+            let error_order = tab.error_order.expect("dopri5 has an error estimator");
+            let ctrl = StepController::new(rtol, atol, error_order);
+            let limits = AdaptiveLimits { max_steps: cfg.max_steps, min_step: cfg.min_step };
+            integrate_adaptive(&tab, &ctrl, limits, f, y0, t0, t1)
+        }
+    }
+}
+
+/// Reshapes `durations` `(B,)` to `(B, 1, ..., 1)` with the rank of `y0`, detached
+/// and in `y0`'s dtype, checking that every duration is finite.
+fn durations_column(solver: &'static str, y0: &Tensor, durations: &Tensor) -> Result<(Tensor, Vec<f64>), SolveError> {
+    let b = y0.dim(0)?;
+    if durations.dims() != [b] {
+        return Err(SolveError::InvalidInput {
+            solver,
+            reason: format!("durations must have shape ({b},) to match y0 {:?}, got {:?}", y0.dims(), durations.dims()),
+        });
+    }
+    let d = durations.detach().to_dtype(y0.dtype())?;
+    let host = d.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+    if let Some(bad) = host.iter().find(|x| !x.is_finite()) {
+        return Err(SolveError::InvalidInput { solver, reason: format!("durations contain {bad}") });
+    }
+    let mut shape = vec![1usize; y0.rank()];
+    shape[0] = b;
+    Ok((d.reshape(shape)?, host))
+}
+
+/// Solves a batch whose samples each integrate over their own duration (MODELS.md 2.7).
+///
+/// * `y0`: `(B, ...)`, f32 or f64.
+/// * `durations`: `(B,)`, same dtype (converted if not) and device; not differentiated.
+///
+/// Sample `b` solves `dy/dtau = d_b * f(tau, y)` over tau in [0, 1]; `f` receives
+/// tau and the whole batch. This equals solving `dy/dt = f` over `[0, d_b]` when
+/// `f` does not depend on time (the models' case); for a time-dependent `f` the
+/// time argument is tau, not real time. A zero duration leaves that row exactly
+/// (bit for bit) equal to `y0`. For dopri5 the batch shares one step sequence,
+/// so the error control covers the worst sample; `min_step` is in tau units.
+pub fn solve_scaled(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, durations: &Tensor) -> Result<Solution, SolveError> {
+    let solver = cfg.method.name();
+    let (d, host) = durations_column(solver, y0, durations)?;
+    if host.iter().all(|x| *x == 0.0) {
+        return Ok(Solution { y: y0.clone(), stats: SolveStats::default() });
+    }
+    let scaled = |tau: f64, y: &Tensor| -> candle_core::Result<Tensor> { f.eval(tau, y)?.broadcast_mul(&d) };
+    let mut sol = solve(cfg, &scaled, y0, 0.0, 1.0)?;
+    if host.iter().any(|x| *x == 0.0) {
+        // `y + 0 * k` is y except for signed zeros and 0 * inf; select y0 explicitly
+        // so padded steps are exact. The gradient flows to y0 on those rows.
+        let zero = d.eq(0.0)?.broadcast_as(y0.shape())?;
+        sol.y = zero.where_cond(y0, &sol.y)?;
+    }
+    Ok(sol)
+}
+
