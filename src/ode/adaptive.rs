@@ -10,6 +10,9 @@
 //! rejected and the step shrunk by the minimum factor (0.2), since overflow in a
 //! too-long step is common early in training; if that drives the step below
 //! `min_step`, the error is `NonFinite` (the real cause), not `StepTooSmall`.
+//!
+//! `min_step` is checked on every proposed step except the clipped last one,
+//! so it also catches steps that shrink through acceptances (e.g. a blow-up).
 //! An accepted state is always checked, so a NaN can never be returned silently.
 
 use candle_core::Tensor;
@@ -54,6 +57,8 @@ pub fn integrate_adaptive(
     let mut t = t0;
     let mut y = y0.clone();
     let mut after_reject = false;
+    // Set when the last trial step was rejected for a NaN/inf error estimate.
+    let mut bad: Option<NonFiniteKind> = None;
     while t < t1 {
         if stats.accepted + stats.rejected >= limits.max_steps {
             return Err(SolveError::TooManySteps { solver, t, t0, t1, max_steps: limits.max_steps });
@@ -62,6 +67,13 @@ pub fn integrate_adaptive(
         let remaining = t1 - t;
         let last = h >= remaining * 0.99;
         let h_try = if last { remaining } else { h };
+        // The clipped last step may legitimately be short; any other step may not.
+        if !last && h_try < limits.min_step {
+            return Err(match bad {
+                Some(kind) => SolveError::NonFinite { solver, t, what: "state", kind },
+                None => SolveError::StepTooSmall { solver, t, h: h_try, min_step: limits.min_step },
+            });
+        }
 
         let step = rk_step(tab, f, t, &y, h_try, Some(k1.clone()))?;
         stats.nfe += step.nfe;
@@ -78,23 +90,20 @@ pub fn integrate_adaptive(
             stats.accepted += 1;
             h = h_try * ctrl.factor(norm, after_reject);
             after_reject = false;
+            bad = None;
         } else {
-            // Reject: `step` is dropped here, taking its stages off the tape.
+            // Reject: `step` is dropped at the end of this iteration, taking its
+            // stages off the tape.
             stats.rejected += 1;
-            let (factor, bad) = if norm.is_finite() {
-                (ctrl.factor(norm, true).min(1.0), None)
+            if norm.is_finite() {
+                h = h_try * ctrl.factor(norm, true).min(1.0);
+                bad = None;
             } else {
-                // The error estimate overflowed; say which value the trial state holds.
-                (ctrl.min_factor, Some(non_finite(&step.y)?.unwrap_or(NonFiniteKind::Nan)))
-            };
-            h = h_try * factor;
-            after_reject = true;
-            if h < limits.min_step {
-                return Err(match bad {
-                    Some(kind) => SolveError::NonFinite { solver, t, what: "state", kind },
-                    None => SolveError::StepTooSmall { solver, t, h, min_step: limits.min_step },
-                });
+                // The error estimate overflowed; remember which value the trial state holds.
+                h = h_try * ctrl.min_factor;
+                bad = Some(non_finite(&step.y)?.unwrap_or(NonFiniteKind::Nan));
             }
+            after_reject = true;
         }
     }
     Ok(Solution { y, stats })
