@@ -67,7 +67,7 @@ pub struct LatentOde {
 /// Closed-form KL(N(mu, sigma^2) || N(0, 1)) per element: (sigma^2 + mu^2 - 1)/2 - log sigma.
 pub fn kl_standard_normal(mu: &Tensor, sigma: &Tensor) -> Result<Tensor> {
     let var = sigma.sqr()?;
-    ((var + mu.sqr()?)?.affine(0.5, -0.5)? - sigma.log()?)
+    (var + mu.sqr()?)?.affine(0.5, -0.5)? - sigma.log()?
 }
 
 /// Gaussian log-density of `x` under N(mean, std^2) on observed entries, as the

@@ -257,8 +257,13 @@ pub struct Instance {
 impl Instance {
     /// Builds `cfg` with parameters drawn from `seed` (f32 on `device`).
     pub fn new(cfg: &ModelConfig, dims: &Dims, seed: u64, device: &candle_core::Device) -> Result<Self> {
+        Self::with_dtype(cfg, dims, seed, candle_core::DType::F32, device)
+    }
+
+    /// As [`Self::new`] in another dtype (f64 for gradient checks).
+    pub fn with_dtype(cfg: &ModelConfig, dims: &Dims, seed: u64, dtype: candle_core::DType, device: &candle_core::Device) -> Result<Self> {
         let varmap = candle_nn::VarMap::new();
-        let vb = init::SeededInit::var_builder(&varmap, seed, candle_core::DType::F32, device);
+        let vb = init::SeededInit::var_builder(&varmap, seed, dtype, device);
         let model = build(cfg, dims, vb)?;
         Ok(Self { varmap, model })
     }

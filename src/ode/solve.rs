@@ -25,7 +25,7 @@ impl<F: Fn(f64, &Tensor) -> candle_core::Result<Tensor>> OdeRhs for F {
 }
 
 /// Work done by one or more solves (add them with `+=` to total over a batch or epoch).
-#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize)]
+#[derive(Debug, Default, Clone, Copy, PartialEq, Eq, Serialize, serde::Deserialize)]
 pub struct SolveStats {
     /// Right-hand-side evaluations (including the initial-step probe of dopri5).
     pub nfe: usize,

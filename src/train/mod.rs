@@ -1,13 +1,8 @@
 //! Training: experiment configs, the trainer loop, metrics and checkpoints.
 
-pub mod bench;
 pub mod checkpoint;
 pub mod config;
-pub mod export;
-pub mod inference;
 pub mod loss;
 pub mod metrics;
 pub mod optim;
 pub mod plot;
-pub mod session;
-pub mod trainer;

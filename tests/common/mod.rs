@@ -1,0 +1,139 @@
+//! Helpers shared by the model tests: tiny hand-made sequences and batches,
+//! and a central-difference gradient check.
+#![allow(dead_code)]
+
+use std::collections::HashMap;
+
+use candle_core::{DType, Device, Tensor};
+use odegrud::data::batch::{Batch, ChannelView};
+use odegrud::data::{Normalizer, Sequence};
+use odegrud::models::{Classifier, ForwardCtx, Instance};
+use odegrud::train::loss::bce_with_logits;
+use odegrud::util::rng::Rng;
+
+/// A sequence from rows of (time, values) where `None` is unobserved; delta and
+/// x_last follow GRU-D eq. 4 (delta_1 = 0; x_last NaN before the first observation).
+pub fn sequence(id: u32, rows: &[(f32, Vec<Option<f32>>)]) -> Sequence {
+    let d = rows[0].1.len();
+    let mut seq = Sequence {
+        record_id: id,
+        times: Vec::new(),
+        x: Vec::new(),
+        m: Vec::new(),
+        delta: Vec::new(),
+        x_last: Vec::new(),
+    };
+    let mut last = vec![f32::NAN; d];
+    let mut delta = vec![0f32; d];
+    let mut prev_m = vec![0f32; d];
+    for (t, (time, vals)) in rows.iter().enumerate() {
+        for j in 0..d {
+            if t > 0 {
+                let gap = time - rows[t - 1].0;
+                delta[j] = if prev_m[j] > 0.0 { gap } else { gap + delta[j] };
+            }
+            let obs = vals[j];
+            if let Some(v) = obs {
+                last[j] = v;
+            }
+            seq.x.push(obs.unwrap_or(0.0));
+            seq.m.push(if obs.is_some() { 1.0 } else { 0.0 });
+            seq.delta.push(delta[j]);
+            seq.x_last.push(last[j]);
+            prev_m[j] = if obs.is_some() { 1.0 } else { 0.0 };
+        }
+        seq.times.push(*time);
+    }
+    seq
+}
+
+/// Two short sequences over two channels (lengths 3 and 2), identity normalisation.
+pub fn tiny_sequences() -> Vec<Sequence> {
+    vec![
+        sequence(1, &[(0.0, vec![Some(0.5), None]), (1.0, vec![None, Some(-1.0)]), (3.0, vec![Some(1.5), None])]),
+        sequence(2, &[(0.0, vec![None, Some(0.2)]), (2.0, vec![Some(-0.7), Some(0.4)])]),
+    ]
+}
+
+pub fn identity_view(d: usize) -> ChannelView {
+    ChannelView::new((0..d).collect(), &Normalizer { mean: vec![0.0; d], std: vec![1.0; d] })
+}
+
+/// A batch of `seqs` with labels `[i % 2]` in `dtype`.
+pub fn batch_of(seqs: &[Sequence], tasks: usize, dtype: DType) -> Batch {
+    let refs: Vec<&Sequence> = seqs.iter().collect();
+    let labels: Vec<Vec<f32>> = (0..seqs.len()).map(|i| vec![(i % 2) as f32; tasks]).collect();
+    let d = seqs[0].x.len() / seqs[0].times.len();
+    Batch::new(&refs, &labels, &identity_view(d), &Device::Cpu).unwrap().to_dtype(dtype).unwrap()
+}
+
+/// Training-mode loss (BCE plus any auxiliary loss) with a fixed noise seed.
+pub fn loss_of(model: &dyn Classifier, batch: &Batch) -> Tensor {
+    let mut rng = Rng::new(11);
+    let mut ctx = ForwardCtx { train: true, rng: &mut rng, epoch: 3 };
+    let out = model.forward(batch, &mut ctx).unwrap();
+    let mut loss = bce_with_logits(&out.logits, &batch.labels).unwrap();
+    if let Some(aux) = out.aux_loss {
+        loss = (loss + aux).unwrap();
+    }
+    loss
+}
+
+/// Compares autograd with central differences (step `h`) on up to `per_var`
+/// entries of every parameter; returns the worst relative error.
+pub fn gradient_check(inst: &Instance, batch: &Batch, h: f64, per_var: usize) -> f64 {
+    let loss = loss_of(inst.model.as_ref(), batch);
+    let grads = loss.backward().unwrap();
+    let mut worst = 0f64;
+    let mut nonzero = 0usize;
+    for (name, var) in inst.named_vars() {
+        let base = var.as_tensor().flatten_all().unwrap().to_vec1::<f64>().unwrap();
+        let analytic = match grads.get(var.as_tensor()) {
+            Some(g) => g.flatten_all().unwrap().to_vec1::<f64>().unwrap(),
+            None => vec![0.0; base.len()],
+        };
+        let stride = (base.len() / per_var).max(1);
+        for i in (0..base.len()).step_by(stride).take(per_var) {
+            let eval = |delta: f64| {
+                let mut v = base.clone();
+                v[i] += delta;
+                var.set(&Tensor::from_vec(v, var.shape(), &Device::Cpu).unwrap()).unwrap();
+                loss_of(inst.model.as_ref(), batch).to_scalar::<f64>().unwrap()
+            };
+            let numeric = (eval(h) - eval(-h)) / (2.0 * h);
+            if numeric.abs() > 1e-8 {
+                nonzero += 1;
+            }
+            var.set(&Tensor::from_vec(base.clone(), var.shape(), &Device::Cpu).unwrap()).unwrap();
+            let err = (numeric - analytic[i]).abs() / (numeric.abs().max(analytic[i].abs()).max(1e-4));
+            assert!(err.is_finite(), "{name}[{i}]: non-finite gradient");
+            if err > worst {
+                worst = err;
+            }
+            if err > 1e-4 {
+                eprintln!("{name}[{i}]: numeric {numeric:e} analytic {:e}", analytic[i]);
+            }
+        }
+    }
+    assert!(nonzero > 0, "every checked gradient is zero: the check would be vacuous");
+    worst
+}
+
+/// Copies the weights of `from` into a map, renaming keys with `rename`.
+pub fn renamed(from: &Instance, rename: impl Fn(&str) -> String) -> HashMap<String, Tensor> {
+    from.snapshot().unwrap().into_iter().map(|(k, v)| (rename(&k), v)).collect()
+}
+
+/// Sets one named parameter of `inst` to `values`.
+pub fn set_param(inst: &Instance, name: &str, values: Vec<f64>) {
+    let (_, var) = inst.named_vars().into_iter().find(|(n, _)| n == name).unwrap_or_else(|| panic!("no parameter {name}"));
+    let t = Tensor::from_vec(values, var.shape(), &Device::Cpu).unwrap().to_dtype(var.dtype()).unwrap();
+    var.set(&t).unwrap();
+}
+
+/// The (B, K) logits of a model in evaluation mode, as f64 rows.
+pub fn eval_logits(model: &dyn Classifier, batch: &Batch) -> Vec<Vec<f64>> {
+    let mut rng = Rng::new(0);
+    let mut ctx = ForwardCtx { train: false, rng: &mut rng, epoch: 0 };
+    model.forward(batch, &mut ctx).unwrap().logits.to_dtype(DType::F64).unwrap().to_vec2::<f64>().unwrap()
+}
