@@ -170,6 +170,19 @@ impl ModelConfig {
         ]
     }
 
+    /// A name for run folders and tables: the kind, and for the Latent ODE its variant
+    /// (`latent_ode_rnn`, `latent_ode_ode`, `latent_ode_poisson`).
+    pub fn label(&self) -> String {
+        match self.kind {
+            ModelKind::LatentOde if self.poisson == Some(true) => "latent_ode_poisson".into(),
+            ModelKind::LatentOde => match self.encoder.unwrap_or(EncoderKind::Rnn) {
+                EncoderKind::Rnn => "latent_ode_rnn".into(),
+                EncoderKind::Ode => "latent_ode_ode".into(),
+            },
+            kind => kind.name().into(),
+        }
+    }
+
     /// The configured solver, or rk4 with one step per interval.
     pub fn solver_or_default(&self) -> SolverConfig {
         self.solver.clone().unwrap_or_else(|| SolverConfig::rk4(1))

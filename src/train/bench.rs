@@ -43,7 +43,7 @@ pub fn measure_throughput(cfg: &ExperimentConfig, data: &PreparedData, epochs: u
     }
     Ok(ThroughputReport {
         implementation: "odegrud".into(),
-        model: cfg.model.kind.name().into(),
+        model: cfg.model.label(),
         samples_per_sec: samples as f64 / seconds.max(1e-9),
         epochs,
         n_train: rd.train.len(),

@@ -162,7 +162,7 @@ pub struct TrainingConfig {
 pub struct OutputConfig {
     #[serde(default = "default_out_dir")]
     pub dir: PathBuf,
-    /// Run folder name; default `<problem>-<model>-fold<k>-seed<s>`.
+    /// Run folder name; default `<problem>-<model label>-fold<k>-seed<s>`.
     #[serde(default)]
     pub run_name: Option<String>,
 }
@@ -253,7 +253,7 @@ impl ExperimentConfig {
             format!(
                 "{}-{}-fold{}-seed{}",
                 self.data.problem.name(),
-                self.model.kind.name(),
+                self.model.label(),
                 self.training.fold,
                 self.training.seed
             )

@@ -414,7 +414,7 @@ fn finish(
     let n = history.len().max(1) as f64;
     let summary = RunSummary {
         run: cfg.run_name(),
-        model: cfg.model.kind.name().into(),
+        model: cfg.model.label(),
         problem: cfg.data.problem.name().into(),
         fold: cfg.training.fold,
         seed: cfg.training.seed,

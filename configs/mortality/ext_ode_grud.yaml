@@ -1,0 +1,31 @@
+# Extended ODE-GRU-D (paper section 5.2; MODELS.md 2.4)
+# on PhysioNet 2012 set-a, in-hospital mortality.
+# Run: odegrud train --config configs/mortality/ext_ode_grud.yaml [--fold K] [--seed S]
+data:
+  # dir: /path/to/physionet2012   # else --data-dir, else $PHYSIONET_DIR
+  set: a
+  problem: mortality
+  resolution_minutes: 60
+  split_seed: 0
+  exclude_channels: []
+model:
+  kind: ext_ode_grud
+  hidden: 64
+  dropout: 0.3
+  solver: {method: rk4, steps: 1}
+  interval: gap
+  time_scale: 1.0
+optimizer:
+  lr: 0.001
+  weight_decay: 0.0
+  grad_clip: 1.0
+training:
+  epochs: 40
+  batch_size: 64
+  eval_batch_size: 256
+  patience: 10
+  seed: 0
+  fold: 0
+  threads: 1
+output:
+  dir: checkpoints

@@ -1,0 +1,38 @@
+# Latent ODE with an ODE encoder (Rubanova et al. 2019; MODELS.md 2.6)
+# on PhysioNet 2012 set-a, the four-task problem (death, stay < 3 days, cardiac, surgical).
+# Run: odegrud train --config configs/multitask/latent_ode_ode.yaml [--fold K] [--seed S]
+data:
+  # dir: /path/to/physionet2012   # else --data-dir, else $PHYSIONET_DIR
+  set: a
+  problem: multitask
+  resolution_minutes: 60
+  split_seed: 0
+  # ICUType must not be an input: the cardiac and surgery labels derive from it.
+  exclude_channels: [ICUType]
+model:
+  kind: latent_ode
+  hidden: 64
+  dropout: 0.0
+  encoder: ode
+  poisson: false
+  latent_dim: 20
+  ode_units: 64
+  solver: {method: rk4, steps: 1}
+  time_scale: 48.0
+  obs_std: 0.5
+  ce_weight: 100.0
+  kl_warmup_epochs: 10
+optimizer:
+  lr: 0.001
+  weight_decay: 0.0
+  grad_clip: 1.0
+training:
+  epochs: 40
+  batch_size: 64
+  eval_batch_size: 256
+  patience: 10
+  seed: 0
+  fold: 0
+  threads: 1
+output:
+  dir: checkpoints

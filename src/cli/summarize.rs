@@ -1,0 +1,50 @@
+//! `odegrud summarize`: the results table of finished cross-validation runs.
+
+use std::path::PathBuf;
+
+use anyhow::{Context, Result};
+
+use crate::train::report::{markdown, read_summary, ModelRow};
+use crate::util::atomic::write_atomic;
+
+#[derive(Debug, clap::Args)]
+pub struct SummarizeArgs {
+    /// mortality or multitask.
+    #[arg(long)]
+    pub problem: String,
+    /// Entries: run-name stems; runs are <runs>/<problem>-<entry>-fold<k>/summary.json.
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub entries: Vec<String>,
+    /// Folds to collect.
+    #[arg(long, value_delimiter = ',', default_value = "0,1,2,3,4")]
+    pub folds: Vec<usize>,
+    /// Folder holding the run folders.
+    #[arg(long, default_value = "checkpoints")]
+    pub runs: PathBuf,
+    /// Writes <out>.md and <out>.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// The command that produced the runs, recorded in the table header.
+    #[arg(long, default_value = "scripts/reproduce.sh")]
+    pub command: String,
+}
+
+pub fn run(args: SummarizeArgs) -> Result<()> {
+    let mut rows = Vec::new();
+    for entry in &args.entries {
+        let summaries = args
+            .folds
+            .iter()
+            .map(|k| read_summary(&args.runs.join(format!("{}-{entry}-fold{k}", args.problem)).join("summary.json")))
+            .collect::<Result<Vec<_>>>()?;
+        rows.push(ModelRow::from_summaries(entry, &args.problem, &summaries));
+    }
+    if let Some(parent) = args.out.parent() {
+        std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+    }
+    let md = markdown(&args.problem, &rows, &args.command);
+    write_atomic(&args.out.with_extension("md"), md.as_bytes())?;
+    write_atomic(&args.out.with_extension("json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
+    print!("{md}");
+    Ok(())
+}
