@@ -1,8 +1,87 @@
-//! `odegrud prepare`: placeholder, replaced by the data pipeline.
+//! `odegrud prepare`: read PhysioNet records and outcomes, tensorise them, write the HDF5
+//! cache and print the report.
+
+use crate::data::{DataPaths, PrepSettings, PreparedData};
+use anyhow::{Context, Result};
+use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
-pub struct PrepareArgs {}
+pub struct PrepareArgs {
+    /// Records: a .tar.gz (e.g. set-a.tar.gz) or a folder of <RecordID>.txt files.
+    #[arg(long)]
+    pub records: Option<PathBuf>,
+    /// Outcomes file (e.g. Outcomes-a.txt).
+    #[arg(long)]
+    pub outcomes: Option<PathBuf>,
+    /// A folder holding set-<SET>.tar.gz (or set-<SET>/) and Outcomes-<SET>.txt.
+    #[arg(long)]
+    pub data_dir: Option<PathBuf>,
+    /// A YAML config whose `data_dir` key names the data folder (below the flags, above PHYSIONET_DIR).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Which set to look for in a data folder: a, b, c, ...
+    #[arg(long, default_value = "a")]
+    pub set: String,
+    /// The HDF5 cache to write (reused when it was built from the same inputs and settings).
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Time resolution of the steps, 1 to 60 minutes.
+    #[arg(long, default_value_t = 60)]
+    pub resolution_minutes: u32,
+    /// Seed of the stratified folds.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Number of folds.
+    #[arg(long, default_value_t = 5)]
+    pub folds: usize,
+    /// Skip and count malformed lines instead of failing.
+    #[arg(long)]
+    pub lenient: bool,
+    /// Print the report as JSON on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: PrepareArgs) -> anyhow::Result<()> {
-    anyhow::bail!("prepare is not implemented yet")
+#[derive(Debug, Default, serde::Deserialize)]
+struct DataConfig {
+    #[serde(default)]
+    data_dir: Option<PathBuf>,
+}
+
+/// The `data_dir` key of a YAML config (other keys are ignored here).
+pub fn config_data_dir(path: &Path) -> Result<Option<PathBuf>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
+    let cfg: DataConfig =
+        serde_saphyr::from_str(&text).map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
+    // A relative data_dir is relative to the config file's folder.
+    Ok(cfg.data_dir.map(|d| if d.is_relative() { path.parent().unwrap_or(Path::new(".")).join(d) } else { d }))
+}
+
+pub fn run(args: PrepareArgs) -> Result<()> {
+    let config_dir = match &args.config {
+        Some(c) => config_data_dir(c)?,
+        None => None,
+    };
+    let paths = DataPaths::resolve(
+        args.data_dir.as_deref(),
+        args.records.as_deref(),
+        args.outcomes.as_deref(),
+        config_dir.as_deref(),
+        &args.set,
+    )?;
+    let settings = PrepSettings {
+        resolution_minutes: args.resolution_minutes,
+        seed: args.seed,
+        n_folds: args.folds,
+        lenient: args.lenient,
+        ..PrepSettings::default()
+    };
+    let data = PreparedData::load_or_prepare(&paths.records, &paths.outcomes, &args.out, &settings)?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&data.report)?);
+    } else {
+        print!("{}", data.report.to_text());
+        println!("cache: {}", args.out.display());
+    }
+    Ok(())
 }

@@ -1,0 +1,266 @@
+//! The HDF5 cache of the prepared data, readable with h5py.
+//!
+//! Layout (N records, S steps in all, D = 41 channels; see docs/data.md):
+//! - `offsets` (N+1,) int64: record i's steps are rows `offsets[i]..offsets[i+1]`.
+//! - `times` (S,) f32 hours; `x`, `m`, `delta`, `x_last` (S, D) f32 (x_last NaN = never observed).
+//! - `record_ids` (N,) uint32; `labels` (N, 4) f32; `statics` (N, 4) f32 (NaN = not recorded);
+//!   `outcomes` (N, 5) f32 [SAPS-I, SOFA, Length_of_stay, Survival, In-hospital_death].
+//! - `channels` (D,), `tasks` (4,), `static_names` (4,), `outcome_names` (5,): UTF-8 strings.
+//! - `folds/<k>/train|val|test` int64 indices; `folds/<k>/mean|std` (D,) f32.
+//! - root attributes: `format`, `format_version`, the settings, `records_sha256`,
+//!   `outcomes_sha256`, `report_json`.
+
+use super::{FoldSplit, Normalizer, Outcome, PrepSettings, PreparedData, PrepareReport};
+use anyhow::{bail, ensure, Context, Result};
+use hdf5::types::VarLenUnicode;
+use hdf5::{Group, H5Type, Location};
+use std::path::Path;
+
+/// Bumped whenever the layout or the preparation rules change.
+pub const FORMAT_VERSION: u32 = 1;
+/// The `format` attribute of every odegrud cache.
+pub const FORMAT_NAME: &str = "odegrud-physionet2012";
+
+/// sha256 checksums of the inputs that produced the prepared data.
+#[derive(Debug, Clone, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+pub struct InputChecksums {
+    /// For a .tar.gz the file's sha256; for a folder a sha256 over sorted names and contents.
+    pub records_sha256: String,
+    pub outcomes_sha256: String,
+}
+
+const OUTCOME_NAMES: [&str; 5] = ["SAPS-I", "SOFA", "Length_of_stay", "Survival", "In-hospital_death"];
+
+fn vstr(s: &str) -> Result<VarLenUnicode> {
+    s.parse::<VarLenUnicode>().map_err(|e| anyhow::anyhow!("string {s:?} cannot be stored: {e}"))
+}
+
+fn write_ds<T: H5Type>(g: &Group, name: &str, data: &[T], shape: &[usize]) -> Result<()> {
+    let ds = match shape {
+        [a] => g.new_dataset::<T>().shape(*a).create(name)?,
+        [a, b] => g.new_dataset::<T>().shape((*a, *b)).create(name)?,
+        _ => bail!("unsupported rank"),
+    };
+    ensure!(data.len() == shape.iter().product::<usize>(), "{name}: {} values for shape {shape:?}", data.len());
+    if !data.is_empty() {
+        ds.write_raw(data)?;
+    }
+    Ok(())
+}
+
+fn write_strs(g: &Group, name: &str, items: &[&str]) -> Result<()> {
+    let v: Vec<VarLenUnicode> = items.iter().map(|s| vstr(s)).collect::<Result<_>>()?;
+    write_ds(g, name, &v, &[v.len()])
+}
+
+fn attr<T: H5Type>(l: &Location, name: &str, v: &T) -> Result<()> {
+    l.new_attr::<T>().create(name)?.write_scalar(v)?;
+    Ok(())
+}
+
+fn attr_str(l: &Location, name: &str, v: &str) -> Result<()> {
+    attr(l, name, &vstr(v)?)
+}
+
+fn read_ds<T: H5Type>(g: &Group, name: &str, shape: &[usize]) -> Result<Vec<T>> {
+    let ds = g.dataset(name).with_context(|| format!("dataset {name} missing"))?;
+    let got = ds.shape();
+    ensure!(got == shape, "dataset {name} has shape {got:?}, expected {shape:?}");
+    if shape.iter().product::<usize>() == 0 {
+        return Ok(Vec::new());
+    }
+    Ok(ds.read_raw::<T>()?)
+}
+
+fn read_len<T: H5Type>(g: &Group, name: &str) -> Result<Vec<T>> {
+    let ds = g.dataset(name).with_context(|| format!("dataset {name} missing"))?;
+    let n = ds.shape();
+    ensure!(n.len() == 1, "dataset {name} should be 1-dimensional, has shape {n:?}");
+    if n[0] == 0 {
+        return Ok(Vec::new());
+    }
+    Ok(ds.read_raw::<T>()?)
+}
+
+fn read_strs(g: &Group, name: &str) -> Result<Vec<String>> {
+    Ok(read_len::<VarLenUnicode>(g, name)?.iter().map(|s| s.as_str().to_string()).collect())
+}
+
+fn get_attr<T: H5Type>(l: &Location, name: &str) -> Result<T> {
+    l.attr(name).with_context(|| format!("attribute {name} missing"))?.read_scalar::<T>().with_context(|| format!("attribute {name}"))
+}
+
+fn get_attr_str(l: &Location, name: &str) -> Result<String> {
+    Ok(get_attr::<VarLenUnicode>(l, name)?.as_str().to_string())
+}
+
+fn idx_i64(v: &[usize]) -> Vec<i64> {
+    v.iter().map(|&i| i as i64).collect()
+}
+
+fn write_file(d: &PreparedData, path: &Path) -> Result<()> {
+    let f = hdf5::File::create(path)?;
+    let dd = d.num_channels();
+    let n = d.sequences.len();
+    let mut offsets = Vec::with_capacity(n + 1);
+    offsets.push(0i64);
+    let s_total: usize = d.sequences.iter().map(|s| s.len()).sum();
+    let (mut times, mut x, mut m, mut delta, mut xl) =
+        (Vec::with_capacity(s_total), Vec::with_capacity(s_total * dd), Vec::with_capacity(s_total * dd), Vec::with_capacity(s_total * dd), Vec::with_capacity(s_total * dd));
+    for s in &d.sequences {
+        ensure!(s.x.len() == s.len() * dd, "record {}: x has {} values for {} steps", s.record_id, s.x.len(), s.len());
+        times.extend_from_slice(&s.times);
+        x.extend_from_slice(&s.x);
+        m.extend_from_slice(&s.m);
+        delta.extend_from_slice(&s.delta);
+        xl.extend_from_slice(&s.x_last);
+        offsets.push(times.len() as i64);
+    }
+    write_ds(&f, "offsets", &offsets, &[n + 1])?;
+    write_ds(&f, "times", &times, &[s_total])?;
+    write_ds(&f, "x", &x, &[s_total, dd])?;
+    write_ds(&f, "m", &m, &[s_total, dd])?;
+    write_ds(&f, "delta", &delta, &[s_total, dd])?;
+    write_ds(&f, "x_last", &xl, &[s_total, dd])?;
+    let ids: Vec<u32> = d.sequences.iter().map(|s| s.record_id).collect();
+    write_ds(&f, "record_ids", &ids, &[n])?;
+    write_ds(&f, "labels", &d.labels.concat(), &[n, 4])?;
+    write_ds(&f, "statics", &d.statics.concat(), &[n, 4])?;
+    let outs: Vec<f32> = d
+        .outcomes
+        .iter()
+        .flat_map(|o| [o.saps1, o.sofa, o.length_of_stay, o.survival, o.in_hospital_death as u8 as f32])
+        .collect();
+    write_ds(&f, "outcomes", &outs, &[n, 5])?;
+    let outcome_ids: Vec<u32> = d.outcomes.iter().map(|o| o.record_id).collect();
+    write_ds(&f, "outcome_record_ids", &outcome_ids, &[n])?;
+    let ch: Vec<&str> = d.channels.iter().map(String::as_str).collect();
+    write_strs(&f, "channels", &ch)?;
+    write_strs(&f, "tasks", &super::labels::TASKS)?;
+    write_strs(&f, "static_names", &super::channels::STATIC)?;
+    write_strs(&f, "outcome_names", &OUTCOME_NAMES)?;
+    let folds = f.create_group("folds")?;
+    for (k, (fold, norm)) in d.folds.iter().zip(&d.normalizers).enumerate() {
+        let g = folds.create_group(&k.to_string())?;
+        write_ds(&g, "train", &idx_i64(&fold.train), &[fold.train.len()])?;
+        write_ds(&g, "val", &idx_i64(&fold.val), &[fold.val.len()])?;
+        write_ds(&g, "test", &idx_i64(&fold.test), &[fold.test.len()])?;
+        write_ds(&g, "mean", &norm.mean, &[dd])?;
+        write_ds(&g, "std", &norm.std, &[dd])?;
+    }
+    attr_str(&f, "format", FORMAT_NAME)?;
+    attr(&f, "format_version", &FORMAT_VERSION)?;
+    let s = &d.settings;
+    attr(&f, "resolution_minutes", &s.resolution_minutes)?;
+    attr(&f, "seed", &s.seed)?;
+    attr(&f, "n_folds", &(s.n_folds as u64))?;
+    attr(&f, "val_fraction_denominator", &(s.val_fraction_denominator as u64))?;
+    attr(&f, "lenient", &(s.lenient as u8))?;
+    attr_str(&f, "records_sha256", &d.input_checksums.records_sha256)?;
+    attr_str(&f, "outcomes_sha256", &d.input_checksums.outcomes_sha256)?;
+    attr_str(&f, "report_json", &serde_json::to_string(&d.report)?)?;
+    f.flush()?;
+    Ok(())
+}
+
+/// Writes the cache atomically: a temp file beside `path`, then a rename.
+pub fn save(d: &PreparedData, path: &Path) -> Result<()> {
+    let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let fname = path.file_name().with_context(|| format!("{} is not a file path", path.display()))?;
+    let tmp = dir.join(format!(".{}.tmp-{}", fname.to_string_lossy(), std::process::id()));
+    let r = write_file(d, &tmp).and_then(|_| std::fs::rename(&tmp, path).map_err(Into::into));
+    if r.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    r.with_context(|| format!("writing HDF5 cache {}", path.display()))
+}
+
+fn open(path: &Path) -> Result<hdf5::File> {
+    if !path.is_file() {
+        bail!("cache {} does not exist", path.display());
+    }
+    let f = hdf5::File::open(path).map_err(|e| anyhow::anyhow!("{}: not a readable HDF5 file ({e})", path.display()))?;
+    let fmt = get_attr_str(&f, "format").with_context(|| format!("{}: not an odegrud cache", path.display()))?;
+    ensure!(fmt == FORMAT_NAME, "{}: not an odegrud cache (format {fmt:?})", path.display());
+    let v: u32 = get_attr(&f, "format_version")?;
+    ensure!(v == FORMAT_VERSION, "{}: cache format version {v}, this build reads {FORMAT_VERSION}", path.display());
+    Ok(f)
+}
+
+fn settings_and_checksums(f: &hdf5::File) -> Result<(PrepSettings, InputChecksums)> {
+    let s = PrepSettings {
+        resolution_minutes: get_attr(f, "resolution_minutes")?,
+        seed: get_attr(f, "seed")?,
+        n_folds: get_attr::<u64>(f, "n_folds")? as usize,
+        val_fraction_denominator: get_attr::<u64>(f, "val_fraction_denominator")? as usize,
+        lenient: get_attr::<u8>(f, "lenient")? != 0,
+    };
+    let c = InputChecksums { records_sha256: get_attr_str(f, "records_sha256")?, outcomes_sha256: get_attr_str(f, "outcomes_sha256")? };
+    Ok((s, c))
+}
+
+/// Reads only the settings and input checksums of a cache (to decide whether to reuse it).
+pub fn read_header(path: &Path) -> Result<(PrepSettings, InputChecksums)> {
+    let f = open(path)?;
+    settings_and_checksums(&f).with_context(|| format!("reading cache {}", path.display()))
+}
+
+fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
+    let (settings, input_checksums) = settings_and_checksums(f)?;
+    let channels = read_strs(f, "channels")?;
+    let dd = channels.len();
+    let ids: Vec<u32> = read_len(f, "record_ids")?;
+    let n = ids.len();
+    let offsets: Vec<i64> = read_ds(f, "offsets", &[n + 1])?;
+    let s_total = *offsets.last().unwrap_or(&0) as usize;
+    ensure!(offsets[0] == 0 && offsets.windows(2).all(|w| w[0] < w[1]), "offsets are not strictly increasing from 0");
+    let times: Vec<f32> = read_ds(f, "times", &[s_total])?;
+    let x: Vec<f32> = read_ds(f, "x", &[s_total, dd])?;
+    let m: Vec<f32> = read_ds(f, "m", &[s_total, dd])?;
+    let delta: Vec<f32> = read_ds(f, "delta", &[s_total, dd])?;
+    let xl: Vec<f32> = read_ds(f, "x_last", &[s_total, dd])?;
+    let sequences = (0..n)
+        .map(|i| {
+            let (a, b) = (offsets[i] as usize, offsets[i + 1] as usize);
+            super::Sequence {
+                record_id: ids[i],
+                times: times[a..b].to_vec(),
+                x: x[a * dd..b * dd].to_vec(),
+                m: m[a * dd..b * dd].to_vec(),
+                delta: delta[a * dd..b * dd].to_vec(),
+                x_last: xl[a * dd..b * dd].to_vec(),
+            }
+        })
+        .collect();
+    let rows4 = |v: Vec<f32>| v.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect::<Vec<_>>();
+    let labels = rows4(read_ds(f, "labels", &[n, 4])?);
+    let statics = rows4(read_ds(f, "statics", &[n, 4])?);
+    let outs: Vec<f32> = read_ds(f, "outcomes", &[n, 5])?;
+    let outcome_ids: Vec<u32> = read_ds(f, "outcome_record_ids", &[n])?;
+    let outcomes = outs
+        .chunks_exact(5)
+        .zip(&outcome_ids)
+        .map(|(c, &id)| Outcome { record_id: id, saps1: c[0], sofa: c[1], length_of_stay: c[2], survival: c[3], in_hospital_death: c[4] > 0.5 })
+        .collect();
+    let fg = f.group("folds")?;
+    let (mut folds, mut normalizers) = (Vec::new(), Vec::new());
+    for k in 0..settings.n_folds {
+        let g = fg.group(&k.to_string()).with_context(|| format!("group folds/{k} missing"))?;
+        let idx = |name: &str| -> Result<Vec<usize>> {
+            let v: Vec<i64> = read_len(&g, name)?;
+            ensure!(v.iter().all(|&i| i >= 0 && (i as usize) < n), "folds/{k}/{name} holds an index out of range");
+            Ok(v.into_iter().map(|i| i as usize).collect())
+        };
+        folds.push(FoldSplit { train: idx("train")?, val: idx("val")?, test: idx("test")? });
+        normalizers.push(Normalizer { mean: read_ds(&g, "mean", &[dd])?, std: read_ds(&g, "std", &[dd])? });
+    }
+    let report: PrepareReport = serde_json::from_str(&get_attr_str(f, "report_json")?).context("attribute report_json")?;
+    Ok(PreparedData { channels, sequences, labels, statics, outcomes, folds, normalizers, settings, input_checksums, report })
+}
+
+/// Reads a whole cache; any problem is an error naming the file.
+pub fn load(path: &Path) -> Result<PreparedData> {
+    let f = open(path)?;
+    load_inner(&f).with_context(|| format!("reading cache {}: corrupt or incomplete", path.display()))
+}

@@ -1,0 +1,266 @@
+//! Locating the data (flag / config / `PHYSIONET_DIR`) and reading every record of a
+//! `.tar.gz` or an extracted folder, any set name.
+
+use super::record::{parse_record_text, LineIssues, ParsedRecord};
+use anyhow::{bail, Context, Result};
+use sha2::{Digest, Sha256};
+use std::cell::Cell;
+use std::io::Read;
+use std::path::{Path, PathBuf};
+use std::rc::Rc;
+
+/// The environment variable naming a folder with `set-<x>.tar.gz` (or `set-<x>/`) and
+/// `Outcomes-<x>.txt`.
+pub const ENV_DIR: &str = "PHYSIONET_DIR";
+
+/// Where the records and outcomes of one set are.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct DataPaths {
+    pub records: PathBuf,
+    pub outcomes: PathBuf,
+}
+
+impl DataPaths {
+    /// Precedence: explicit flags (`flag_records`/`flag_outcomes`, or a `flag_dir`) > the
+    /// config value (a folder) > the environment variable `PHYSIONET_DIR`. In a folder the
+    /// records are `set-<set>.tar.gz`, else `set-<set>/`, and the outcomes `Outcomes-<set>.txt`.
+    /// A missing folder or file is an error saying where it looked and how to fetch the data.
+    pub fn resolve(
+        flag_dir: Option<&Path>,
+        flag_records: Option<&Path>,
+        flag_outcomes: Option<&Path>,
+        config_dir: Option<&Path>,
+        set: &str,
+    ) -> Result<Self> {
+        let env_dir = std::env::var_os(ENV_DIR).filter(|v| !v.is_empty()).map(PathBuf::from);
+        let dir: Option<(PathBuf, String)> = if let Some(d) = flag_dir {
+            Some((d.to_path_buf(), "the --data-dir flag".into()))
+        } else if let Some(d) = config_dir {
+            Some((d.to_path_buf(), "the config's data_dir".into()))
+        } else {
+            env_dir.map(|d| (d, format!("the environment variable {ENV_DIR}")))
+        };
+        let hint = |looked: &str| {
+            format!(
+                "{looked}\nFetch the data with `scripts/fetch_physionet.sh DIR`, then pass --data-dir DIR, \
+                 set data_dir in the config, or export {ENV_DIR}=DIR (DIR must hold set-{set}.tar.gz or set-{set}/, \
+                 and Outcomes-{set}.txt)"
+            )
+        };
+        if let Some((d, from)) = &dir {
+            if !d.is_dir() {
+                bail!(hint(&format!("data folder {} (from {from}) does not exist or is not a folder", d.display())));
+            }
+        }
+        let records = match (flag_records, &dir) {
+            (Some(r), _) => {
+                if !r.exists() {
+                    bail!(hint(&format!("records {} (from the --records flag) do not exist", r.display())));
+                }
+                r.to_path_buf()
+            }
+            (None, Some((d, from))) => {
+                let tgz = d.join(format!("set-{set}.tar.gz"));
+                let folder = d.join(format!("set-{set}"));
+                if tgz.is_file() {
+                    tgz
+                } else if folder.is_dir() {
+                    folder
+                } else {
+                    bail!(hint(&format!(
+                        "no records in {} (from {from}): looked for {} and {}",
+                        d.display(),
+                        tgz.display(),
+                        folder.display()
+                    )));
+                }
+            }
+            (None, None) => bail!(hint(&format!(
+                "no data location given: looked for the --records/--data-dir flags, a data_dir config value and the environment variable {ENV_DIR}"
+            ))),
+        };
+        let outcomes = match (flag_outcomes, &dir) {
+            (Some(o), _) => {
+                if !o.is_file() {
+                    bail!(hint(&format!("outcomes file {} (from the --outcomes flag) does not exist", o.display())));
+                }
+                o.to_path_buf()
+            }
+            (None, Some((d, from))) => {
+                let o = d.join(format!("Outcomes-{set}.txt"));
+                if !o.is_file() {
+                    bail!(hint(&format!("no outcomes in {} (from {from}): looked for {}", d.display(), o.display())));
+                }
+                o
+            }
+            (None, None) => bail!(hint(&format!(
+                "no outcomes location given: looked for the --outcomes/--data-dir flags, a data_dir config value and the environment variable {ENV_DIR}"
+            ))),
+        };
+        Ok(Self { records, outcomes })
+    }
+}
+
+/// Every record of one source, sorted by record id.
+#[derive(Debug, Clone)]
+pub struct RecordSet {
+    pub records: Vec<ParsedRecord>,
+    /// Files with skipped lines (lenient mode), in reading order.
+    pub issues: Vec<LineIssues>,
+    /// sha256 of the input (see [`records_checksum`]).
+    pub sha256: String,
+}
+
+impl RecordSet {
+    /// Total number of skipped lines.
+    pub fn lines_skipped(&self) -> usize {
+        self.issues.iter().map(|i| i.count()).sum()
+    }
+}
+
+fn hex(d: impl AsRef<[u8]>) -> String {
+    d.as_ref().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// sha256 of a file's bytes, as lowercase hex.
+pub fn file_sha256(path: &Path) -> Result<String> {
+    let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
+    Ok(hex(Sha256::digest(&bytes)))
+}
+
+/// The checksum that identifies a records source: for a file (a .tar.gz) its sha256; for
+/// a folder a sha256 over its `*.txt` files sorted by name (name, NUL, length as u64 LE,
+/// contents, for each).
+pub fn records_checksum(path: &Path) -> Result<String> {
+    if path.is_dir() {
+        let mut h = Sha256::new();
+        for (name, file) in folder_files(path)? {
+            let bytes = std::fs::read(&file).with_context(|| format!("reading {}", file.display()))?;
+            hash_folder_entry(&mut h, &name, &bytes);
+        }
+        Ok(hex(h.finalize()))
+    } else {
+        file_sha256(path)
+    }
+}
+
+fn hash_folder_entry(h: &mut Sha256, name: &str, bytes: &[u8]) {
+    h.update(name.as_bytes());
+    h.update([0u8]);
+    h.update((bytes.len() as u64).to_le_bytes());
+    h.update(bytes);
+}
+
+fn is_record_name(name: &str) -> bool {
+    let base = name.rsplit('/').next().unwrap_or(name);
+    base.ends_with(".txt") && !base.starts_with('.')
+}
+
+/// `(file name, path)` of the record files in a folder, sorted by name.
+fn folder_files(dir: &Path) -> Result<Vec<(String, PathBuf)>> {
+    let mut files = Vec::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("listing records folder {}", dir.display()))? {
+        let e = e?;
+        let name = e.file_name().to_string_lossy().into_owned();
+        if is_record_name(&name) && e.file_type()?.is_file() {
+            files.push((name, e.path()));
+        }
+    }
+    files.sort();
+    Ok(files)
+}
+
+fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
+    let pb = indicatif::ProgressBar::with_draw_target(Some(len), indicatif::ProgressDrawTarget::stderr());
+    if let Ok(style) = indicatif::ProgressStyle::with_template("{msg} [{bar:30}] {percent:>3}% {elapsed}") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(format!("reading {what}"));
+    pb
+}
+
+/// Counts the bytes read through it (drives the progress bar while decompressing).
+struct CountingReader<'a> {
+    data: &'a [u8],
+    pos: Rc<Cell<u64>>,
+}
+
+impl Read for CountingReader<'_> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.data.read(buf)?;
+        self.pos.set(self.pos.get() + n as u64);
+        Ok(n)
+    }
+}
+
+/// Reads every record of a `.tar.gz` (or plain `.tar`) or of a folder of `*.txt` files,
+/// any set name. Files not ending in `.txt` are ignored. Records come back sorted by id;
+/// two files with one id are an error.
+pub fn read_records(path: &Path, lenient: bool) -> Result<RecordSet> {
+    let mut records = Vec::new();
+    let mut issues = Vec::new();
+    let mut push = |name: &str, text: &str| -> Result<()> {
+        let (rec, iss) = parse_record_text(name, text, lenient)?;
+        if !iss.is_empty() {
+            issues.push(iss);
+        }
+        records.push(rec);
+        Ok(())
+    };
+    let sha256 = if path.is_dir() {
+        let files = folder_files(path)?;
+        let prefix = path.file_name().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        let pb = progress(files.len() as u64, &path.display().to_string());
+        let mut h = Sha256::new();
+        for (name, file) in &files {
+            let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
+            hash_folder_entry(&mut h, name, &bytes);
+            let shown = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
+            let text = std::str::from_utf8(&bytes).with_context(|| format!("{shown}: not UTF-8 text"))?;
+            push(&shown, text)?;
+            pb.inc(1);
+        }
+        pb.finish_and_clear();
+        hex(h.finalize())
+    } else {
+        let bytes = std::fs::read(path).with_context(|| format!("reading records archive {}", path.display()))?;
+        let sha = hex(Sha256::digest(&bytes));
+        let pos = Rc::new(Cell::new(0u64));
+        let pb = progress(bytes.len() as u64, &path.display().to_string());
+        let reader = CountingReader { data: &bytes, pos: pos.clone() };
+        let inner: Box<dyn Read + '_> = if bytes.starts_with(&[0x1f, 0x8b]) {
+            Box::new(flate2::read::GzDecoder::new(std::io::BufReader::with_capacity(1 << 16, reader)))
+        } else {
+            Box::new(reader)
+        };
+        let mut archive = tar::Archive::new(inner);
+        let mut text = String::new();
+        let entries = archive.entries().with_context(|| format!("{}: not a tar archive", path.display()))?;
+        for entry in entries {
+            let mut entry = entry.with_context(|| format!("{}: corrupt tar archive", path.display()))?;
+            if !entry.header().entry_type().is_file() {
+                continue;
+            }
+            let name = entry.path()?.to_string_lossy().into_owned();
+            if !is_record_name(&name) {
+                continue;
+            }
+            text.clear();
+            entry.read_to_string(&mut text).with_context(|| format!("{}: reading {name}", path.display()))?;
+            push(&name, &text)?;
+            pb.set_position(pos.get());
+        }
+        pb.finish_and_clear();
+        sha
+    };
+    if records.is_empty() {
+        bail!("no record files (*.txt) found in {}", path.display());
+    }
+    records.sort_by_key(|r| r.record_id);
+    for w in records.windows(2) {
+        if w[0].record_id == w[1].record_id {
+            bail!("record id {} appears twice: {} and {}", w[0].record_id, w[0].name, w[1].name);
+        }
+    }
+    Ok(RecordSet { records, issues, sha256 })
+}

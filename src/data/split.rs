@@ -1,0 +1,77 @@
+//! Stratified k-fold split by mortality with a stratified validation part, seeded.
+
+use crate::util::rng::Rng;
+use anyhow::{bail, Result};
+
+/// One fold: indices into `PreparedData::sequences`, each sorted.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct FoldSplit {
+    pub train: Vec<usize>,
+    pub val: Vec<usize>,
+    pub test: Vec<usize>,
+}
+
+/// Stratified `n_folds`-fold split. Each stratum (label false / true) is shuffled once
+/// (stream "folds" of `seed`) and cut into `n_folds` contiguous slices of near-equal size;
+/// fold k's test set is the k-th slice of every stratum. Of the remaining records, a
+/// stratified `1 / val_fraction_denominator` (rounded, per stratum, stream "val-<k>") is
+/// the validation set and the rest is training.
+pub fn stratified_folds(labels: &[bool], n_folds: usize, val_fraction_denominator: usize, seed: u64) -> Result<Vec<FoldSplit>> {
+    if n_folds < 2 {
+        bail!("n_folds must be at least 2, got {n_folds}");
+    }
+    if val_fraction_denominator < 2 {
+        bail!("val_fraction_denominator must be at least 2, got {val_fraction_denominator}");
+    }
+    let mut rng = Rng::derive(seed, "folds");
+    let mut strata: [Vec<usize>; 2] = [Vec::new(), Vec::new()];
+    for (i, &y) in labels.iter().enumerate() {
+        strata[y as usize].push(i);
+    }
+    for s in strata.iter_mut() {
+        rng.shuffle(s);
+    }
+    let mut folds = Vec::with_capacity(n_folds);
+    for k in 0..n_folds {
+        let mut vrng = Rng::derive(seed, &format!("val-{k}"));
+        let (mut train, mut val, mut test) = (Vec::new(), Vec::new(), Vec::new());
+        for s in &strata {
+            let n = s.len();
+            let (a, b) = (k * n / n_folds, (k + 1) * n / n_folds);
+            test.extend_from_slice(&s[a..b]);
+            let mut rest: Vec<usize> = s[..a].iter().chain(&s[b..]).copied().collect();
+            rest.sort_unstable();
+            vrng.shuffle(&mut rest);
+            let n_val = (rest.len() + val_fraction_denominator / 2) / val_fraction_denominator;
+            val.extend_from_slice(&rest[..n_val]);
+            train.extend_from_slice(&rest[n_val..]);
+        }
+        train.sort_unstable();
+        val.sort_unstable();
+        test.sort_unstable();
+        folds.push(FoldSplit { train, val, test });
+    }
+    Ok(folds)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn partitions_every_fold_and_tests_cover_all_once() {
+        let labels: Vec<bool> = (0..103).map(|i| i % 7 == 0).collect();
+        let folds = stratified_folds(&labels, 5, 8, 3).unwrap();
+        let mut seen = vec![0; labels.len()];
+        for f in &folds {
+            let mut all: Vec<usize> = f.train.iter().chain(&f.val).chain(&f.test).copied().collect();
+            all.sort();
+            assert_eq!(all, (0..labels.len()).collect::<Vec<_>>());
+            for &i in &f.test {
+                seen[i] += 1;
+            }
+        }
+        assert!(seen.iter().all(|&c| c == 1));
+        assert!(stratified_folds(&labels, 1, 8, 0).is_err());
+    }
+}
