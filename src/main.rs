@@ -14,12 +14,30 @@ struct Cli {
 enum Command {
     /// Read PhysioNet records and outcomes, tensorise them and write the HDF5 cache.
     Prepare(cli::prepare::PrepareArgs),
+    /// Train one model on one cross-validation fold from a YAML config.
+    Train(cli::train::TrainArgs),
+    /// Score a run's best model on its test fold or on another PhysioNet-format set.
+    Evaluate(cli::evaluate::EvaluateArgs),
+    /// Write a run's best model as one self-contained .safetensors file.
+    Export(cli::export::ExportArgs),
+    /// Probabilities per record from an exported model.
+    Predict(cli::predict::PredictArgs),
+    /// Training throughput (samples per second) of a config, as one JSON line.
+    BenchTrain(cli::bench_train::BenchTrainArgs),
+    /// Results table (mean and std over folds) of finished runs.
+    Summarize(cli::summarize::SummarizeArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Prepare(args) => cli::prepare::run(args),
+        Command::Train(args) => cli::train::run(args),
+        Command::Evaluate(args) => cli::evaluate::run(args),
+        Command::Export(args) => cli::export::run(args),
+        Command::Predict(args) => cli::predict::run(args),
+        Command::BenchTrain(args) => cli::bench_train::run(args),
+        Command::Summarize(args) => cli::summarize::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -1,3 +1,10 @@
 //! Command-line front end: one file per subcommand, each a thin wrapper over the library.
 
+pub mod bench_train;
+pub mod data_args;
+pub mod evaluate;
+pub mod export;
+pub mod predict;
 pub mod prepare;
+pub mod summarize;
+pub mod train;

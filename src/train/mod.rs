@@ -1,8 +1,15 @@
 //! Training: experiment configs, the trainer loop, metrics and checkpoints.
 
+pub mod bench;
 pub mod checkpoint;
 pub mod config;
+pub mod evaluate;
+pub mod export;
+pub mod inference;
 pub mod loss;
 pub mod metrics;
 pub mod optim;
 pub mod plot;
+pub mod report;
+pub mod session;
+pub mod trainer;

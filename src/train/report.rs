@@ -76,12 +76,12 @@ impl ModelRow {
         let auprc: Vec<f64> = runs.iter().map(|r| r.test.mean_auprc).collect();
         let (auroc_mean, auroc_std) = mean_std(&auroc);
         let (auprc_mean, auprc_std) = mean_std(&auprc);
-        let task_names: Vec<String> = runs.first().map(|r| r.test.tasks.iter().map(|t| t.name.clone()).collect()).unwrap_or_default();
+        let task_names: Vec<String> = runs.first().map(|r| r.test.tasks.iter().map(|t| t.0.clone()).collect()).unwrap_or_default();
         let tasks = task_names
             .iter()
             .enumerate()
             .map(|(i, n)| {
-                let xs: Vec<f64> = runs.iter().map(|r| r.test.tasks[i].metrics.auroc).collect();
+                let xs: Vec<f64> = runs.iter().map(|r| r.test.tasks[i].1.auroc).collect();
                 let (m, s) = mean_std(&xs);
                 (n.clone(), m, s)
             })

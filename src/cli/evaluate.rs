@@ -1,0 +1,77 @@
+//! `odegrud evaluate`: scores a run's best model on its test fold, or on any
+//! PhysioNet-format set given by path, with the model's stored normalisation.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use candle_core::Device;
+
+use super::data_args::DataArgs;
+use crate::data::{PrepSettings, PreparedData};
+use crate::train::evaluate::evaluate;
+use crate::train::session::{load_data, TrainedModel};
+use crate::util::stack::with_big_stack;
+
+#[derive(Debug, clap::Args)]
+pub struct EvaluateArgs {
+    /// Run folder written by `odegrud train`.
+    #[arg(long)]
+    pub run: PathBuf,
+    /// Score every record of this set (a .tar.gz or folder; needs --outcomes) instead of the test fold.
+    #[arg(long)]
+    pub records: Option<PathBuf>,
+    /// Outcomes-*.txt for --records.
+    #[arg(long)]
+    pub outcomes: Option<PathBuf>,
+    /// Data folder for the test fold (else the run's data.dir, else PHYSIONET_DIR).
+    #[arg(long)]
+    pub data_dir: Option<PathBuf>,
+    /// Bootstrap resamples for the 95% intervals.
+    #[arg(long, default_value_t = 1000)]
+    pub bootstrap: usize,
+    /// Print JSON instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+pub fn run(args: EvaluateArgs) -> Result<()> {
+    let report = with_big_stack(move || score(&args).map(|r| (r, args.json)))?;
+    let (eval, json) = report;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&eval)?);
+    } else {
+        println!("{}: n = {}, positives = {}", eval.scored, eval.n, eval.positives);
+        println!("{:<28} {:>7} {:>17} {:>7} {:>17}", "task", "AUROC", "95% CI", "AUPRC", "95% CI");
+        for (name, t) in &eval.tasks {
+            println!(
+                "{:<28} {:>7.4} [{:.4}, {:.4}] {:>7.4} [{:.4}, {:.4}]",
+                name, t.metrics.auroc, t.auroc_ci95.lo, t.auroc_ci95.hi, t.metrics.auprc, t.auprc_ci95.lo, t.auprc_ci95.hi
+            );
+        }
+        if eval.tasks.len() > 1 {
+            println!("{:<28} {:>7.4} {:>17} {:>7.4}", "mean", eval.auroc, "", eval.auprc);
+        }
+    }
+    Ok(())
+}
+
+fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
+    let model = TrainedModel::from_run(&args.run, &Device::Cpu)?;
+    let cfg = &model.card.config;
+    match (&args.records, &args.outcomes) {
+        (Some(records), Some(outcomes)) => {
+            let settings = PrepSettings { resolution_minutes: cfg.data.resolution_minutes, lenient: cfg.data.lenient, ..PrepSettings::default() };
+            let data = PreparedData::prepare(records, outcomes, &settings)?;
+            let all: Vec<usize> = (0..data.sequences.len()).collect();
+            evaluate(&model, &data, &all, format!("all {} records of {}", all.len(), records.display()), args.bootstrap)
+        }
+        (None, None) => {
+            let flags = DataArgs { data_dir: args.data_dir.clone(), ..DataArgs::default() };
+            let data = load_data(cfg, &flags)?;
+            let fold = cfg.training.fold;
+            let test = data.folds[fold].test.clone();
+            evaluate(&model, &data, &test, format!("test fold {fold} of set {}", cfg.data.set), args.bootstrap)
+        }
+        _ => anyhow::bail!("--records and --outcomes go together: give both to score another set, or neither for the test fold"),
+    }
+}
