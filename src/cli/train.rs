@@ -8,7 +8,7 @@ use super::data_args::DataArgs;
 use crate::train::checkpoint::RunDir;
 use crate::train::config::ExperimentConfig;
 use crate::train::session::load_data;
-use crate::train::trainer::train;
+use crate::train::trainer::{train, TrainOptions};
 use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
@@ -57,8 +57,8 @@ pub fn run(args: TrainArgs) -> Result<()> {
     let data = load_data(&cfg, &args.data)?;
     let run = RunDir::new(cfg.output.dir.join(cfg.run_name()));
     eprintln!("run folder: {}", run.root.display());
-    let resume = args.resume;
-    let summary = with_big_stack(move || train(&cfg, &data, &run, resume))?;
+    let opts = TrainOptions { resume: args.resume, stop_after: None };
+    let summary = with_big_stack(move || train(&cfg, &data, &run, opts))?;
     println!("{}", serde_json::to_string_pretty(&summary)?);
     Ok(())
 }

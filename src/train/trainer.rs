@@ -123,8 +123,19 @@ pub fn channel_view(cfg: &ExperimentConfig, data: &PreparedData, fold: usize) ->
     Ok(ChannelView::new(columns, norm))
 }
 
-/// Trains (or resumes) the run in `run` and returns its summary.
-pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, resume: bool) -> Result<RunSummary> {
+/// How a call to [`train`] runs.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct TrainOptions {
+    /// Continue from the run folder's last checkpoint.
+    pub resume: bool,
+    /// Return after this many epochs in this call, as if killed (tests of `--resume`).
+    pub stop_after: Option<usize>,
+}
+
+/// Trains (or resumes) the run in `run` and returns its summary (`None` when
+/// `stop_after` ended the call before training finished).
+pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, opts: TrainOptions) -> Result<Option<RunSummary>> {
+    let resume = opts.resume;
     std::env::set_var("RAYON_NUM_THREADS", cfg.training.threads.to_string());
     let device = Device::Cpu;
     let rd = RunData::new(cfg, data)?;
@@ -136,7 +147,13 @@ pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, resume: 
     let batches_per_epoch = batches_per_epoch(cfg, rd.train.len());
     let bar = progress_bar((cfg.training.epochs - state.epochs_done.min(cfg.training.epochs)) * batches_per_epoch);
     let mut best_weights: Option<HashMap<String, Tensor>> = None;
+    let mut epochs_this_call = 0;
     while !state.finished && state.epochs_done < cfg.training.epochs {
+        if opts.stop_after == Some(epochs_this_call) {
+            bar.finish_and_clear();
+            return Ok(None);
+        }
+        epochs_this_call += 1;
         let epoch = state.epochs_done;
         let record = run_epoch(cfg, &rd, &inst, &mut adam, epoch, &bar, run, &device)?;
         state.adam_step = adam.step;
@@ -159,7 +176,7 @@ pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, resume: 
         write_curves(run, &history)?;
     }
     bar.finish_and_clear();
-    finish(cfg, run, &rd, &inst, &state, &history, best_weights, &device)
+    finish(cfg, run, &rd, &inst, &state, &history, best_weights, &device).map(Some)
 }
 
 fn start_or_resume(
@@ -262,11 +279,12 @@ fn nonfinite_loss(inst: &Instance, run: Option<&RunDir>, value: f64, epoch: usiz
     if let Some(run) = run {
         let dir = run.root.join("nonfinite");
         match inst.snapshot().map_err(anyhow::Error::from).and_then(|w| save_checkpoint(&dir, &w, None, &TrainerState::fresh())) {
-            Ok(()) => msg.push_str(&format!(
-                ": the weights before this batch are saved in {}, the last good epoch in {}",
-                dir.display(),
-                run.last().display()
-            )),
+            Ok(()) => {
+                msg.push_str(&format!(": the weights before this batch are saved in {}", dir.display()));
+                if run.has_checkpoint() {
+                    msg.push_str(&format!(", the last good epoch in {}", run.last().display()));
+                }
+            }
             Err(e) => msg.push_str(&format!(" (and saving the weights failed: {e:#})")),
         }
     }

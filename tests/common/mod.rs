@@ -137,3 +137,42 @@ pub fn eval_logits(model: &dyn Classifier, batch: &Batch) -> Vec<Vec<f64>> {
     let mut ctx = ForwardCtx { train: false, rng: &mut rng, epoch: 0 };
     model.forward(batch, &mut ctx).unwrap().logits.to_dtype(DType::F64).unwrap().to_vec2::<f64>().unwrap()
 }
+
+/// Writes `n` synthetic PhysioNet-format records into `dir/set-x/` and
+/// `dir/Outcomes-x.txt`: deaths have a higher heart rate and lower GCS, so a model
+/// can learn something in a few epochs. Returns (records folder, outcomes file).
+pub fn write_synthetic_set(dir: &std::path::Path, n: usize, seed: u64) -> (std::path::PathBuf, std::path::PathBuf) {
+    let mut rng = Rng::new(seed);
+    let records = dir.join("set-x");
+    std::fs::create_dir_all(&records).unwrap();
+    let mut outcomes = String::from("RecordID,SAPS-I,SOFA,Length_of_stay,Survival,In-hospital_death\n");
+    for i in 0..n {
+        let id = 200_000 + i as u32;
+        let death = rng.uniform() < 0.3;
+        let icu = 1 + rng.below(4);
+        let mut text = format!(
+            "Time,Parameter,Value\n00:00,RecordID,{id}\n00:00,Age,{}\n00:00,Gender,{}\n00:00,Height,-1\n00:00,ICUType,{icu}\n00:00,Weight,{:.1}\n",
+            40 + rng.below(50),
+            rng.below(2),
+            60.0 + 30.0 * rng.uniform()
+        );
+        let hours = 6 + rng.below(18);
+        for h in 0..hours {
+            let minute = rng.below(60);
+            if rng.uniform() < 0.8 {
+                let hr = 75.0 + if death { 25.0 } else { 0.0 } + 10.0 * rng.normal();
+                text.push_str(&format!("{h:02}:{minute:02},HR,{hr:.0}\n"));
+            }
+            if rng.uniform() < 0.3 {
+                let gcs = if death { 8 + rng.below(4) } else { 12 + rng.below(4) };
+                text.push_str(&format!("{h:02}:{minute:02},GCS,{gcs}\n"));
+            }
+        }
+        std::fs::write(records.join(format!("{id}.txt")), text).unwrap();
+        let los = 1 + rng.below(10);
+        outcomes.push_str(&format!("{id},10,3,{los},-1,{}\n", death as u8));
+    }
+    let out_path = dir.join("Outcomes-x.txt");
+    std::fs::write(&out_path, outcomes).unwrap();
+    (records, out_path)
+}

@@ -1,0 +1,168 @@
+//! The trainer end to end on small synthetic PhysioNet-format data: resume gives
+//! the same result as an uninterrupted run, corrupt checkpoints are reported,
+//! a non-finite loss stops with a saved checkpoint, and export + predict gives the
+//! probabilities that evaluation computes.
+
+mod common;
+
+use std::path::Path;
+
+use candle_core::Device;
+use common::write_synthetic_set;
+use odegrud::data::{PrepSettings, PreparedData, Sequence};
+use odegrud::train::checkpoint::{load_checkpoint, RunDir};
+use odegrud::train::config::ExperimentConfig;
+use odegrud::train::evaluate::{card_view, evaluate};
+use odegrud::train::export::{export_run, load_exported};
+use odegrud::train::inference::predict;
+use odegrud::train::session::TrainedModel;
+use odegrud::train::trainer::{train, RunSummary, TrainOptions};
+use odegrud::util::stack::with_big_stack;
+
+fn config(kind: &str, run_dir: &Path, extra: &[&str]) -> ExperimentConfig {
+    let text = format!(
+        "data:\n  set: x\n  problem: mortality\nmodel:\n  kind: {kind}\n  hidden: 8\n  dropout: 0.2\n\
+         optimizer:\n  lr: 0.01\ntraining:\n  epochs: 4\n  batch_size: 16\n  patience: 10\n  seed: 3\n\
+         output:\n  dir: {}\n",
+        run_dir.display()
+    );
+    let ov: Vec<String> = extra.iter().map(|s| s.to_string()).collect();
+    ExperimentConfig::from_yaml(&text, "test config", &ov).unwrap()
+}
+
+fn data(dir: &Path) -> PreparedData {
+    let (records, outcomes) = write_synthetic_set(dir, 120, 5);
+    PreparedData::prepare(&records, &outcomes, &PrepSettings::default()).unwrap()
+}
+
+fn run_train(cfg: &ExperimentConfig, data: &PreparedData, opts: TrainOptions) -> anyhow::Result<Option<RunSummary>> {
+    let (cfg, data) = (cfg.clone(), data.clone());
+    with_big_stack(move || train(&cfg, &data, &RunDir::new(cfg.output.dir.join(cfg.run_name())), opts))
+}
+
+fn weights_bits(run: &Path) -> Vec<(String, Vec<u32>)> {
+    let ckpt = load_checkpoint(&run.join("last"), &Device::Cpu).unwrap();
+    let mut w: Vec<_> = ckpt
+        .weights
+        .into_iter()
+        .map(|(k, v)| (k, v.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|x| x.to_bits()).collect()))
+        .collect();
+    w.sort();
+    w
+}
+
+#[test]
+fn a_resumed_run_ends_exactly_like_an_uninterrupted_one() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data(tmp.path());
+    for kind in ["grud", "ode_grud"] {
+        let a = config(kind, &tmp.path().join("a"), &[]);
+        let b = config(kind, &tmp.path().join("b"), &[]);
+        let full = run_train(&a, &data, TrainOptions::default()).unwrap().unwrap();
+        // "Kill" run b after two epochs, then resume it.
+        assert!(run_train(&b, &data, TrainOptions { resume: false, stop_after: Some(2) }).unwrap().is_none());
+        let resumed = run_train(&b, &data, TrainOptions { resume: true, stop_after: None }).unwrap().unwrap();
+        assert_eq!(full.epochs_run, resumed.epochs_run);
+        assert_eq!(full.best_epoch, resumed.best_epoch);
+        assert_eq!(full.test.mean_auroc, resumed.test.mean_auroc, "{kind}");
+        let (ra, rb) = (a.output.dir.join(a.run_name()), b.output.dir.join(b.run_name()));
+        assert_eq!(weights_bits(&ra), weights_bits(&rb), "{kind}: final weights differ");
+        let lines = |r: &Path| std::fs::read_to_string(r.join("metrics.jsonl")).unwrap().lines().count();
+        assert_eq!(lines(&rb), 4, "metrics.jsonl has one line per epoch");
+        for f in ["config.yaml", "model.json", "summary.json", "curves.svg", "best/weights.safetensors"] {
+            assert!(rb.join(f).exists(), "{f} missing");
+        }
+        // A different seed gives a different run (the equality above is not vacuous).
+        let c = config(kind, &tmp.path().join("c"), &["training.seed=4"]);
+        run_train(&c, &data, TrainOptions::default()).unwrap().unwrap();
+        assert_ne!(weights_bits(&c.output.dir.join(c.run_name())), weights_bits(&ra));
+    }
+}
+
+#[test]
+fn an_existing_run_needs_resume_and_the_same_config() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data(tmp.path());
+    let cfg = config("gru_mean", &tmp.path().join("r"), &["training.epochs=1"]);
+    run_train(&cfg, &data, TrainOptions::default()).unwrap();
+    let err = run_train(&cfg, &data, TrainOptions::default()).unwrap_err().to_string();
+    assert!(err.contains("--resume"), "{err}");
+    let other = config("gru_mean", &tmp.path().join("r"), &["training.epochs=1", "optimizer.lr=0.5"]);
+    let err = run_train(&other, &data, TrainOptions { resume: true, stop_after: None }).unwrap_err().to_string();
+    assert!(err.contains("config differs"), "{err}");
+}
+
+#[test]
+fn a_corrupt_checkpoint_is_reported_as_corrupt() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data(tmp.path());
+    let cfg = config("gru_forward", &tmp.path().join("r"), &[]);
+    run_train(&cfg, &data, TrainOptions { resume: false, stop_after: Some(1) }).unwrap();
+    let run = cfg.output.dir.join(cfg.run_name());
+    let weights = run.join("last/weights.safetensors");
+    let mut bytes = std::fs::read(&weights).unwrap();
+    let mid = bytes.len() / 2;
+    bytes[mid] ^= 0x55;
+    std::fs::write(&weights, &bytes).unwrap();
+    let err = format!("{:#}", run_train(&cfg, &data, TrainOptions { resume: true, stop_after: None }).unwrap_err());
+    assert!(err.contains("corrupt") && err.contains("weights.safetensors"), "{err}");
+    std::fs::write(run.join("last/state.json"), "{ not json").unwrap();
+    let err = format!("{:#}", run_train(&cfg, &data, TrainOptions { resume: true, stop_after: None }).unwrap_err());
+    assert!(err.contains("corrupt") && err.contains("state.json"), "{err}");
+}
+
+#[test]
+fn a_non_finite_loss_stops_with_a_clear_error_and_saved_weights() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data(tmp.path());
+    // A huge learning rate without clipping blows the weights up within a few steps.
+    let cfg = config("gru_simple", &tmp.path().join("r"), &["optimizer.lr=1e38", "optimizer.grad_clip=null"]);
+    let err = format!("{:#}", run_train(&cfg, &data, TrainOptions::default()).unwrap_err());
+    assert!(err.contains("loss became NaN") || err.contains("loss became inf"), "{err}");
+    assert!(err.contains("optimizer.lr"), "the message suggests the fix: {err}");
+    let run = cfg.output.dir.join(cfg.run_name());
+    assert!(run.join("nonfinite/weights.safetensors").exists());
+}
+
+#[test]
+fn export_then_predict_gives_the_probabilities_evaluate_computes() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data(tmp.path());
+    let cfg = config("ext_ode_grud", &tmp.path().join("r"), &["training.epochs=2"]);
+    run_train(&cfg, &data, TrainOptions::default()).unwrap().unwrap();
+    let run = cfg.output.dir.join(cfg.run_name());
+    let file = tmp.path().join("model.safetensors");
+    export_run(&run, &file).unwrap();
+
+    // The evaluation path: the run's best model on its test fold.
+    let trained = TrainedModel::from_run(&run, &Device::Cpu).unwrap();
+    let test = &data.folds[0].test;
+    let view = card_view(&trained.card, &data.channels).unwrap();
+    let seqs: Vec<&Sequence> = test.iter().map(|&i| &data.sequences[i]).collect();
+    let want = predict(trained.instance.model.as_ref(), &seqs, 1, &view, 7, &Device::Cpu).unwrap();
+    let eval = evaluate(&trained, &data, test, "test".into(), 50).unwrap();
+    assert_eq!(eval.n, test.len());
+
+    // The predict path: the exported file on the raw record files of the test fold.
+    let dir = tmp.path().join("test-records");
+    std::fs::create_dir_all(&dir).unwrap();
+    for s in &seqs {
+        let name = format!("{}.txt", s.record_id);
+        std::fs::copy(tmp.path().join("set-x").join(&name), dir.join(&name)).unwrap();
+    }
+    let (names, rows) = odegrud::cli::predict::predict_files(&file, &dir, false).unwrap();
+    assert_eq!(names, vec!["mortality".to_string()]);
+    assert_eq!(rows.len(), seqs.len());
+    for (i, (id, p)) in rows.iter().enumerate() {
+        assert_eq!(*id, seqs[i].record_id);
+        assert!((p[0] - want[i]).abs() < 1e-6, "record {id}: predict {} vs evaluate {}", p[0], want[i]);
+    }
+    // The file is self-contained: loading it needs nothing from the run folder.
+    std::fs::remove_dir_all(&run).unwrap();
+    assert!(load_exported(&file, &Device::Cpu).is_ok());
+    // A damaged model file is an error that names it.
+    let bad = tmp.path().join("bad.safetensors");
+    std::fs::write(&bad, &std::fs::read(&file).unwrap()[..100]).unwrap();
+    let err = format!("{:#}", load_exported(&bad, &Device::Cpu).err().unwrap());
+    assert!(err.contains("bad.safetensors"), "{err}");
+}
