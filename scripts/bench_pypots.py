@@ -11,6 +11,10 @@ training records and prints ONE JSON line on stdout, e.g.
 Everything else (PyPOTS's banner and logs) goes to stderr, so
 `python bench_pypots.py ... | tail -n1` or `| jq` works.
 
+Pass --threads explicitly and give the Rust side the same number: on a busy
+2-core machine torch's OpenMP threads spin-wait, and --threads 2 ran 13x slower
+than --threads 1 here while other jobs held the cores.
+
 Set up the environment first with scripts/bench_pypots_setup.sh, then e.g.
 
   .venv-bench/bin/python scripts/bench_pypots.py --h5 data/cache.h5 --fold 0 \
