@@ -34,7 +34,10 @@ pub enum MetricError {
 /// Checks lengths, finiteness and 0/1 labels; returns the number of positives.
 fn validate(scores: &[f64], labels: &[f64]) -> Result<usize, MetricError> {
     if scores.len() != labels.len() {
-        return Err(MetricError::LengthMismatch { scores: scores.len(), labels: labels.len() });
+        return Err(MetricError::LengthMismatch {
+            scores: scores.len(),
+            labels: labels.len(),
+        });
     }
     if scores.is_empty() {
         return Err(MetricError::Empty);
@@ -57,7 +60,10 @@ fn validate(scores: &[f64], labels: &[f64]) -> Result<usize, MetricError> {
 fn validate_two_class(scores: &[f64], labels: &[f64]) -> Result<usize, MetricError> {
     let positives = validate(scores, labels)?;
     if positives == 0 || positives == labels.len() {
-        return Err(MetricError::SingleClass { positives, n: labels.len() });
+        return Err(MetricError::SingleClass {
+            positives,
+            n: labels.len(),
+        });
     }
     Ok(positives)
 }
@@ -96,7 +102,10 @@ pub fn auroc(scores: &[f64], labels: &[f64]) -> Result<f64, MetricError> {
     for (start, end) in tie_groups(&order, scores) {
         // Average of ranks n-start, ..., n-end+1.
         let mean_rank = (n - start) as f64 - (end - start - 1) as f64 / 2.0;
-        let group_positives = order[start..end].iter().filter(|&&i| labels[i] == 1.0).count();
+        let group_positives = order[start..end]
+            .iter()
+            .filter(|&&i| labels[i] == 1.0)
+            .count();
         positive_rank_sum += mean_rank * group_positives as f64;
     }
     let p = positives as f64;
@@ -114,7 +123,10 @@ pub fn auprc(scores: &[f64], labels: &[f64]) -> Result<f64, MetricError> {
     let order = order_descending(scores);
     let (mut true_pos, mut previous_recall, mut ap) = (0usize, 0.0, 0.0);
     for (start, end) in tie_groups(&order, scores) {
-        true_pos += order[start..end].iter().filter(|&&i| labels[i] == 1.0).count();
+        true_pos += order[start..end]
+            .iter()
+            .filter(|&&i| labels[i] == 1.0)
+            .count();
         let precision = true_pos as f64 / end as f64; // `end` records predicted positive
         let recall = true_pos as f64 / positives;
         ap += (recall - previous_recall) * precision;
@@ -137,7 +149,11 @@ pub fn accuracy(scores_prob: &[f64], labels: &[f64], threshold: f64) -> Result<f
 /// Brier score: mean squared difference between probability and label (lower is better).
 pub fn brier(probs: &[f64], labels: &[f64]) -> Result<f64, MetricError> {
     validate(probs, labels)?;
-    let sum: f64 = probs.iter().zip(labels).map(|(p, y)| (p - y) * (p - y)).sum();
+    let sum: f64 = probs
+        .iter()
+        .zip(labels)
+        .map(|(p, y)| (p - y) * (p - y))
+        .sum();
     Ok(sum / labels.len() as f64)
 }
 
@@ -197,7 +213,10 @@ pub fn task_metrics(
 ) -> Result<TaskMetrics, MetricError> {
     let k = task_names.len();
     if probs.len() != labels.len() || (k > 0 && probs.len() % k != 0) {
-        return Err(MetricError::LengthMismatch { scores: probs.len(), labels: labels.len() });
+        return Err(MetricError::LengthMismatch {
+            scores: probs.len(),
+            labels: labels.len(),
+        });
     }
     if k == 0 || probs.is_empty() {
         return Err(MetricError::Empty);
@@ -207,9 +226,14 @@ pub fn task_metrics(
         let metrics = binary_metrics(&column(probs, j, k), &column(labels, j, k))?;
         tasks.push((name.to_string(), metrics));
     }
-    let mean = |f: fn(&BinaryMetrics) -> f64| tasks.iter().map(|(_, m)| f(m)).sum::<f64>() / k as f64;
+    let mean =
+        |f: fn(&BinaryMetrics) -> f64| tasks.iter().map(|(_, m)| f(m)).sum::<f64>() / k as f64;
     let (mean_auroc, mean_auprc) = (mean(|m| m.auroc), mean(|m| m.auprc));
-    Ok(TaskMetrics { tasks, mean_auroc, mean_auprc })
+    Ok(TaskMetrics {
+        tasks,
+        mean_auroc,
+        mean_auprc,
+    })
 }
 
 /// A confidence interval.
@@ -262,15 +286,22 @@ pub fn bootstrap_interval(
                 values.push(v);
                 redraws = 0;
             }
-            Err(MetricError::SingleClass { .. }) if redraws < MAX_CONSECUTIVE_REDRAWS => redraws += 1,
+            Err(MetricError::SingleClass { .. }) if redraws < MAX_CONSECUTIVE_REDRAWS => {
+                redraws += 1
+            }
             Err(MetricError::SingleClass { .. }) => {
-                return Err(MetricError::BootstrapExhausted { attempts: redraws + 1 })
+                return Err(MetricError::BootstrapExhausted {
+                    attempts: redraws + 1,
+                })
             }
             Err(e) => return Err(e),
         }
     }
     values.sort_by(f64::total_cmp);
-    Ok(Interval { lo: quantile_sorted(&values, 0.025), hi: quantile_sorted(&values, 0.975) })
+    Ok(Interval {
+        lo: quantile_sorted(&values, 0.025),
+        hi: quantile_sorted(&values, 0.975),
+    })
 }
 
 #[cfg(test)]
@@ -311,8 +342,14 @@ mod tests {
     #[test]
     fn auroc_perfect_and_inverted() {
         let labels = [0.0, 0.0, 1.0, 1.0, 1.0];
-        assert!(close(auroc(&[0.1, 0.2, 0.3, 0.4, 0.5], &labels).unwrap(), 1.0));
-        assert!(close(auroc(&[0.5, 0.4, 0.3, 0.2, 0.1], &labels).unwrap(), 0.0));
+        assert!(close(
+            auroc(&[0.1, 0.2, 0.3, 0.4, 0.5], &labels).unwrap(),
+            1.0
+        ));
+        assert!(close(
+            auroc(&[0.5, 0.4, 0.3, 0.2, 0.1], &labels).unwrap(),
+            0.0
+        ));
     }
 
     #[test]
@@ -361,7 +398,10 @@ mod tests {
 
     #[test]
     fn bad_input_is_an_error() {
-        let mismatch = Err(MetricError::LengthMismatch { scores: 2, labels: 3 });
+        let mismatch = Err(MetricError::LengthMismatch {
+            scores: 2,
+            labels: 3,
+        });
         assert_eq!(auroc(&[0.1, 0.2], &[0.0, 1.0, 0.0]), mismatch);
         assert_eq!(brier(&[0.1, 0.2], &[0.0, 1.0, 0.0]), mismatch);
         assert_eq!(auroc(&[], &[]), Err(MetricError::Empty));
@@ -371,7 +411,10 @@ mod tests {
         assert_eq!(auprc(&[0.1, f64::INFINITY, 0.3], &[0.0, 1.0, 0.0]), nan);
         assert_eq!(
             auroc(&[0.1, 0.2], &[0.0, 0.5]),
-            Err(MetricError::InvalidLabel { index: 1, value: 0.5 })
+            Err(MetricError::InvalidLabel {
+                index: 1,
+                value: 0.5
+            })
         );
     }
 
@@ -418,7 +461,10 @@ mod tests {
     fn synthetic(n: usize, seed: u64) -> (Vec<f64>, Vec<f64>) {
         let mut rng = Rng::new(seed);
         let labels: Vec<f64> = (0..n).map(|_| (rng.uniform() < 0.3) as u8 as f64).collect();
-        let probs = labels.iter().map(|&y| 1.0 / (1.0 + (-(rng.normal() + y)).exp())).collect();
+        let probs = labels
+            .iter()
+            .map(|&y| 1.0 / (1.0 + (-(rng.normal() + y)).exp()))
+            .collect();
         (probs, labels)
     }
 
@@ -437,7 +483,10 @@ mod tests {
         let wide = bootstrap_interval(&p[..200], &y[..200], auroc, 300, 5).unwrap();
         let narrow = bootstrap_interval(&p, &y, auroc, 300, 5).unwrap();
         // Width shrinks like 1/sqrt(n): about 3.9x here; ask for 2x.
-        assert!(narrow.hi - narrow.lo < (wide.hi - wide.lo) / 2.0, "{wide:?} {narrow:?}");
+        assert!(
+            narrow.hi - narrow.lo < (wide.hi - wide.lo) / 2.0,
+            "{wide:?} {narrow:?}"
+        );
     }
 
     #[test]
@@ -451,19 +500,27 @@ mod tests {
             bootstrap_interval(&p, &[0.0; 3], auroc, 50, 1).unwrap_err(),
             MetricError::SingleClass { positives: 0, n: 3 }
         );
-        assert_eq!(bootstrap_interval(&p, &y, auroc, 0, 1).unwrap_err(), MetricError::Empty);
+        assert_eq!(
+            bootstrap_interval(&p, &y, auroc, 0, 1).unwrap_err(),
+            MetricError::Empty
+        );
         // A metric that accepts the point estimate (first call) and then reports
         // a single class for every resample exhausts the redraw budget.
         thread_local!(static CALLS: std::cell::Cell<usize> = const { std::cell::Cell::new(0) });
         fn first_call_only(s: &[f64], l: &[f64]) -> Result<f64, MetricError> {
             match CALLS.with(|c| c.replace(c.get() + 1)) {
                 0 => auroc(s, l),
-                _ => Err(MetricError::SingleClass { positives: 0, n: s.len() }),
+                _ => Err(MetricError::SingleClass {
+                    positives: 0,
+                    n: s.len(),
+                }),
             }
         }
         assert_eq!(
             bootstrap_interval(&p, &y, first_call_only, 10, 1).unwrap_err(),
-            MetricError::BootstrapExhausted { attempts: MAX_CONSECUTIVE_REDRAWS + 1 }
+            MetricError::BootstrapExhausted {
+                attempts: MAX_CONSECUTIVE_REDRAWS + 1
+            }
         );
     }
 
@@ -490,8 +547,12 @@ mod tests {
         let mut rng = Rng::new(2012);
         for _ in 0..20 {
             // Rounded to one decimal: 11 distinct values among 200 records.
-            let scores: Vec<f64> = (0..200).map(|_| (rng.uniform() * 10.0).round() / 10.0).collect();
-            let labels: Vec<f64> = (0..200).map(|_| (rng.uniform() < 0.4) as u8 as f64).collect();
+            let scores: Vec<f64> = (0..200)
+                .map(|_| (rng.uniform() * 10.0).round() / 10.0)
+                .collect();
+            let labels: Vec<f64> = (0..200)
+                .map(|_| (rng.uniform() < 0.4) as u8 as f64)
+                .collect();
             let fast = auroc(&scores, &labels).unwrap();
             let slow = pairwise_auroc(&scores, &labels);
             assert!((fast - slow).abs() < 1e-12, "{fast} vs {slow}");
