@@ -88,6 +88,20 @@ fn exponential_decay() {
 }
 
 #[test]
+fn time_dependent_forcing() {
+    // y' = -y + sin(3t): exercises the stage times t + c_i h (the other problems are autonomous).
+    // Exact: y = A e^-t + (sin 3t - 3 cos 3t) / 10 with A = y0 + 3/10.
+    let y0v = [0.5, -1.0];
+    let y0 = tensor(&y0v, &[2]);
+    let f = |t: f64, y: &Tensor| y.affine(-1.0, (3.0 * t).sin());
+    let exact: Vec<f64> = y0v
+        .iter()
+        .map(|y| (y + 0.3) * (-T1).exp() + ((3.0 * T1).sin() - 3.0 * (3.0 * T1).cos()) / 10.0)
+        .collect();
+    check_problem("forced", &f, &y0, &exact, [3e-3, 2e-5, 1e-8, 2e-10]);
+}
+
+#[test]
 fn harmonic_oscillator() {
     // x' = v, v' = -w^2 x on a batch of two (x, v) states, shape (2, 2).
     let w = 2.0;

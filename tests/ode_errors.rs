@@ -22,7 +22,7 @@ fn nan_rhs_in_fixed_step_reports_solver_and_first_bad_time() {
         e => panic!("expected NonFinite, got {e:?}"),
     }
     let msg = err.to_string();
-    assert!(msg.starts_with("rk4: the state became NaN at t = 0.4"), "{msg}");
+    assert!(msg.starts_with("rk4: the state became NaN at t = 0.4;"), "{msg}");
     assert_eq!(err.solver(), Some("rk4"));
 }
 
@@ -30,7 +30,7 @@ fn nan_rhs_in_fixed_step_reports_solver_and_first_bad_time() {
 fn inf_rhs_says_inf() {
     let f = |_t: f64, y: &Tensor| y.affine(0.0, f64::INFINITY);
     let err = solve(&SolverConfig::euler(4), &f, &y0(), 0.0, 1.0).unwrap_err();
-    assert!(err.to_string().contains("euler: the state became inf at t = 0.25"), "{err}");
+    assert!(err.to_string().contains("euler: the state became inf at t = 0.25;"), "{err}");
 }
 
 #[test]
@@ -38,7 +38,7 @@ fn dopri5_nan_at_start_and_midway_are_errors() {
     let cfg = SolverConfig::dopri5(1e-6, 1e-8);
     let always = |_t: f64, y: &Tensor| y.affine(f64::NAN, 0.0);
     let err = solve(&cfg, &always, &y0(), 0.0, 1.0).unwrap_err();
-    assert!(err.to_string().contains("dopri5: the right-hand side became NaN at t = 0.0"), "{err}");
+    assert!(err.to_string().contains("dopri5: the right-hand side became NaN at t = 0;"), "{err}");
     // NaN only beyond t = 0.3: trial steps across it are rejected and shrunk until
     // min_step; the error must still say NaN (not a step-size failure), near t = 0.3.
     let later = |t: f64, y: &Tensor| if t > 0.3 { y.affine(f64::NAN, 0.0) } else { y.neg() };

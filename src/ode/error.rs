@@ -19,15 +19,23 @@ impl std::fmt::Display for NonFiniteKind {
     }
 }
 
+/// A time to six decimals without trailing zeros ("0.412", "0.3", "0").
+fn fmt_time(t: &f64) -> String {
+    let s = format!("{t:.6}");
+    let s = s.trim_end_matches('0').trim_end_matches('.');
+    if s == "-0" { "0".into() } else { s.into() }
+}
+
 /// A failed solve. `solver` is the method name ("rk4", "dopri5", ...) and `t`
 /// the time (in the solve's own units) at which the failure was detected.
 #[derive(Debug, Error)]
 pub enum SolveError {
     /// The state, or the right-hand side at an accepted state, contains NaN or inf.
     #[error(
-        "{solver}: the {what} became {kind} at t = {t:.6}; the right-hand side overflowed or \
+        "{solver}: the {what} became {kind} at t = {}; the right-hand side overflowed or \
          divided by zero: check the inputs and weights (a lower learning rate or gradient \
-         clipping often helps), or use smaller steps / tighter tolerances"
+         clipping often helps), or use smaller steps / tighter tolerances",
+        fmt_time(.t)
     )]
     NonFinite {
         solver: &'static str,
@@ -38,8 +46,9 @@ pub enum SolveError {
     },
     /// The adaptive step size was rejected down below `min_step`.
     #[error(
-        "{solver}: step size {h:.2e} fell below min_step {min_step:.0e} at t = {t:.6}; the \
-         problem may be stiff: loosen rtol/atol, lower min_step or use rk4 with more steps"
+        "{solver}: step size {h:.2e} fell below min_step {min_step:e} at t = {}; the \
+         problem may be stiff: loosen rtol/atol, lower min_step or use rk4 with more steps",
+        fmt_time(.t)
     )]
     StepTooSmall {
         solver: &'static str,
@@ -49,8 +58,9 @@ pub enum SolveError {
     },
     /// `max_steps` trial steps were taken before reaching the end of the interval.
     #[error(
-        "{solver}: gave up after max_steps = {max_steps} steps at t = {t:.6} of [{t0}, {t1}]; \
-         raise max_steps, loosen rtol/atol, or use a fixed-step method (rk4) if the problem is stiff"
+        "{solver}: gave up after max_steps = {max_steps} steps at t = {} of [{t0}, {t1}]; \
+         raise max_steps, loosen rtol/atol, or use a fixed-step method (rk4) if the problem is stiff",
+        fmt_time(.t)
     )]
     TooManySteps {
         solver: &'static str,
@@ -103,12 +113,15 @@ mod tests {
     fn messages_name_solver_time_and_fix() {
         let e = SolveError::StepTooSmall { solver: "dopri5", t: 0.412, h: 3.1e-11, min_step: 1e-10 };
         let s = e.to_string();
-        assert!(s.starts_with("dopri5: step size 3.10e-11 fell below min_step 1e-10 at t = 0.412"), "{s}");
+        assert!(s.starts_with("dopri5: step size 3.10e-11 fell below min_step 1e-10 at t = 0.412; the problem may be stiff"), "{s}");
         assert!(s.contains("loosen rtol/atol"), "{s}");
         let e = SolveError::TooManySteps { solver: "dopri5", t: 0.5, t0: 0.0, t1: 1.0, max_steps: 7 };
         assert!(e.to_string().contains("raise max_steps"));
         let e = SolveError::NonFinite { solver: "rk4", t: 0.25, what: "state", kind: NonFiniteKind::Nan };
-        assert!(e.to_string().contains("rk4: the state became NaN at t = 0.25"), "{e}");
+        assert!(e.to_string().contains("rk4: the state became NaN at t = 0.25;"), "{e}");
+        assert_eq!(fmt_time(&0.0), "0");
+        assert_eq!(fmt_time(&2.0), "2");
+        assert_eq!(fmt_time(&0.30000000000000004), "0.3");
         // anyhow can wrap it (std::error::Error + Send + Sync + 'static).
         let a: anyhow::Error = e.into();
         assert!(a.to_string().contains("NaN"));
