@@ -124,3 +124,29 @@ fn adaptive_dopri5_gradient_matches_finite_differences_at_tight_tolerance() {
     eprintln!("adaptive dopri5: FD mismatch {m:e}");
     assert!(m < 1e-7, "adaptive dopri5: tape vs FD differ by {m:e}");
 }
+
+#[test]
+fn rejected_trial_steps_are_not_on_the_tape() {
+    // Tag every right-hand-side evaluation by adding its own zero-valued Var; after
+    // backward, an evaluation is on the tape iff its tag has a gradient. On the
+    // tape must be exactly the 6 new stages of each accepted step (f(t0, y0) is
+    // the first step's k1; the last step's FSAL stage is never used): no stage of
+    // a rejected step, and not the initial-step probe.
+    use std::cell::RefCell;
+    let tags: RefCell<Vec<Var>> = RefCell::new(vec![]);
+    let f = |t: f64, y: &Tensor| {
+        let tag = Var::zeros(1, DType::F64, &Device::Cpu)?;
+        let out = y.affine(-1000.0, 1000.0 * t.cos())?.broadcast_add(tag.as_tensor())?; // tag is 0: values unchanged
+        tags.borrow_mut().push(tag);
+        Ok(out)
+    };
+    let y0 = Tensor::new(&[1.0f64, 0.5], &Device::Cpu).unwrap();
+    let sol = solve(&SolverConfig::dopri5(1e-6, 1e-8), &f, &y0, 0.0, 0.2).unwrap();
+    let s = sol.stats;
+    assert!(s.rejected > 0, "the stiff problem should reject some steps: {s:?}");
+    let grads = sol.y.sum_all().unwrap().backward().unwrap();
+    let tags = tags.borrow();
+    assert_eq!(tags.len(), s.nfe);
+    let on_tape = tags.iter().filter(|v| grads.get(v).is_some()).count();
+    assert_eq!(on_tape, 6 * s.accepted, "{s:?}: {on_tape} evaluations on the tape");
+}
