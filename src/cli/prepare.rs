@@ -77,11 +77,14 @@ pub fn run(args: PrepareArgs) -> Result<()> {
         ..PrepSettings::default()
     };
     let data = PreparedData::load_or_prepare(&paths.records, &paths.outcomes, &args.out, &settings)?;
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&data.report)?);
+    let text = if args.json {
+        format!("{}\n", serde_json::to_string_pretty(&data.report)?)
     } else {
-        print!("{}", data.report.to_text());
-        println!("cache: {}", args.out.display());
+        format!("{}cache: {}\n", data.report.to_text(), args.out.display())
+    };
+    use std::io::Write;
+    match std::io::stdout().lock().write_all(text.as_bytes()) {
+        Err(e) if e.kind() == std::io::ErrorKind::BrokenPipe => Ok(()), // e.g. `| head`
+        r => r.context("writing the report to stdout"),
     }
-    Ok(())
 }
