@@ -2,6 +2,7 @@
 //! cache and print the report.
 
 use crate::data::{DataPaths, PrepSettings, PreparedData};
+use crate::train::config::ExperimentConfig;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
@@ -16,7 +17,7 @@ pub struct PrepareArgs {
     /// A folder holding set-<SET>.tar.gz (or set-<SET>/) and Outcomes-<SET>.txt.
     #[arg(long)]
     pub data_dir: Option<PathBuf>,
-    /// A YAML config whose `data_dir` key names the data folder (below the flags, above PHYSIONET_DIR).
+    /// An experiment config whose `data.dir` names the data folder (below the flags, above PHYSIONET_DIR).
     #[arg(long)]
     pub config: Option<PathBuf>,
     /// Which set to look for in a data folder: a, b, c, ...
@@ -42,19 +43,9 @@ pub struct PrepareArgs {
     pub json: bool,
 }
 
-#[derive(Debug, Default, serde::Deserialize)]
-struct DataConfig {
-    #[serde(default)]
-    data_dir: Option<PathBuf>,
-}
-
-/// The `data_dir` key of a YAML config (other keys are ignored here).
+/// The `data.dir` of an experiment config (relative to the working directory, as in `train`).
 pub fn config_data_dir(path: &Path) -> Result<Option<PathBuf>> {
-    let text = std::fs::read_to_string(path).with_context(|| format!("reading config {}", path.display()))?;
-    let cfg: DataConfig =
-        serde_saphyr::from_str(&text).map_err(|e| anyhow::anyhow!("config {}: {e}", path.display()))?;
-    // A relative data_dir is relative to the config file's folder.
-    Ok(cfg.data_dir.map(|d| if d.is_relative() { path.parent().unwrap_or(Path::new(".")).join(d) } else { d }))
+    Ok(ExperimentConfig::load(path, &[])?.data.dir)
 }
 
 pub fn run(args: PrepareArgs) -> Result<()> {
