@@ -48,6 +48,9 @@ pub struct Batch {
     pub delta: Vec<Tensor>,
     /// T tensors of shape (B, D): z-scored last observation, 0 (the mean) before the first.
     pub x_last: Vec<Tensor>,
+    /// T tensors of shape (B, D): (1 - m) * x_last, the part imputation decays (data, so
+    /// computed here once instead of in every forward pass).
+    pub x_last_missing: Vec<Tensor>,
     /// T tensors of shape (B,): hours since the previous step (0 at step 0 and on padding).
     pub gap: Vec<Tensor>,
     /// T tensors of shape (B,): the step's time in hours (padding repeats the last time).
@@ -88,6 +91,7 @@ impl Batch {
             m: steps.tensors(&steps.m, d, device)?,
             delta: steps.tensors(&steps.delta, d, device)?,
             x_last: steps.tensors(&steps.x_last, d, device)?,
+            x_last_missing: steps.tensors(&steps.x_last_missing, d, device)?,
             gap: steps.vectors(&steps.gap, device)?,
             time: steps.vectors(&steps.time, device)?,
             valid: steps.tensors(&steps.valid, 1, device)?,
@@ -107,6 +111,11 @@ impl Batch {
         self.x.len()
     }
 
+    /// Whether step `t` is real for every sequence (no padding to mask).
+    pub fn all_valid(&self, t: usize) -> bool {
+        self.lengths.iter().all(|&l| l > t)
+    }
+
     /// Model input channels D.
     pub fn channels(&self) -> usize {
         self.x.first().map(|t| t.dim(1).unwrap_or(0)).unwrap_or(0)
@@ -120,6 +129,7 @@ impl Batch {
             m: conv(&self.m)?,
             delta: conv(&self.delta)?,
             x_last: conv(&self.x_last)?,
+            x_last_missing: conv(&self.x_last_missing)?,
             gap: conv(&self.gap)?,
             time: conv(&self.time)?,
             valid: conv(&self.valid)?,
@@ -136,6 +146,7 @@ struct StepBuffers {
     m: Vec<Vec<f32>>,
     delta: Vec<Vec<f32>>,
     x_last: Vec<Vec<f32>>,
+    x_last_missing: Vec<Vec<f32>>,
     gap: Vec<Vec<f32>>,
     time: Vec<Vec<f32>>,
     valid: Vec<Vec<f32>>,
@@ -149,6 +160,7 @@ impl StepBuffers {
             m: zeros(d),
             delta: zeros(d),
             x_last: zeros(d),
+            x_last_missing: zeros(d),
             gap: zeros(1),
             time: zeros(1),
             valid: zeros(1),
@@ -176,6 +188,7 @@ impl StepBuffers {
                 self.x[t][dst] = if observed { (seq.x[src] - mean) / std } else { 0.0 };
                 let last = seq.x_last[src];
                 self.x_last[t][dst] = if last.is_nan() { 0.0 } else { (last - mean) / std };
+                self.x_last_missing[t][dst] = if observed { 0.0 } else { self.x_last[t][dst] };
                 self.delta[t][dst] = seq.delta[src];
             }
         }

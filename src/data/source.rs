@@ -36,14 +36,14 @@ impl DataPaths {
         let dir: Option<(PathBuf, String)> = if let Some(d) = flag_dir {
             Some((d.to_path_buf(), "the --data-dir flag".into()))
         } else if let Some(d) = config_dir {
-            Some((d.to_path_buf(), "the config's data_dir".into()))
+            Some((d.to_path_buf(), "the config's data.dir".into()))
         } else {
             env_dir.map(|d| (d, format!("the environment variable {ENV_DIR}")))
         };
         let hint = |looked: &str| {
             format!(
                 "{looked}\nFetch the data with `scripts/fetch_physionet.sh DIR`, then pass --data-dir DIR, \
-                 set data_dir in the config, or export {ENV_DIR}=DIR (DIR must hold set-{set}.tar.gz or set-{set}/, \
+                 set data.dir in the config, or export {ENV_DIR}=DIR (DIR must hold set-{set}.tar.gz or set-{set}/, \
                  and Outcomes-{set}.txt)"
             )
         };
@@ -76,7 +76,7 @@ impl DataPaths {
                 }
             }
             (None, None) => bail!(hint(&format!(
-                "no data location given: looked for the --records/--data-dir flags, a data_dir config value and the environment variable {ENV_DIR}"
+                "no data location given: looked for the --records/--data-dir flags, the config's data.dir and the environment variable {ENV_DIR}"
             ))),
         };
         let outcomes = match (flag_outcomes, &dir) {
@@ -94,7 +94,7 @@ impl DataPaths {
                 o
             }
             (None, None) => bail!(hint(&format!(
-                "no outcomes location given: looked for the --outcomes/--data-dir flags, a data_dir config value and the environment variable {ENV_DIR}"
+                "no outcomes location given: looked for the --outcomes/--data-dir flags, the config's data.dir and the environment variable {ENV_DIR}"
             ))),
         };
         Ok(Self { records, outcomes })

@@ -6,6 +6,7 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, Init, Linear, Module, VarBuilder};
 
+
 /// Input decay with one weight and one bias per channel.
 ///
 /// Parameters: `weight` (D), `bias` (D).
@@ -61,9 +62,8 @@ pub fn decay_from_rate(rate: &Tensor) -> Result<Tensor> {
 }
 
 /// GRU-D's input imputation in z-scored space, where the empirical mean is 0:
-/// x_hat = m x + (1 - m) gamma_x x_last. All tensors (B, D).
-pub fn impute_with_decay(x: &Tensor, m: &Tensor, x_last: &Tensor, gamma_x: &Tensor) -> Result<Tensor> {
-    let observed = (m * x)?;
-    let missing = m.affine(-1.0, 1.0)?;
-    observed + (missing * gamma_x)? * x_last
+/// x_hat = m x + (1 - m) (gamma_x x_last + (1 - gamma_x) 0) = x + gamma_x ((1 - m) x_last),
+/// since x is 0 where unobserved. `x`, `x_last_missing` = (1 - m) x_last and `gamma_x`: (B, D).
+pub fn impute_with_decay(x: &Tensor, x_last_missing: &Tensor, gamma_x: &Tensor) -> Result<Tensor> {
+    x + (gamma_x * x_last_missing)?
 }

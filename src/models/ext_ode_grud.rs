@@ -18,7 +18,7 @@ use candle_nn::{linear, Init, Linear, Module, VarBuilder};
 use super::decay::decay_from_rate;
 use super::filter_linear::FilterLinear;
 use super::grud::decayed_step_inputs;
-use super::gru_cell::{keep_on_padding, GruCell};
+use super::gru_cell::{advance, GruCell};
 use super::head::Head;
 use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
@@ -108,7 +108,7 @@ impl ExtOdeGruD {
             let (h_hat, inp) = decayed_step_inputs(&self.cell, batch, t, &h, &gamma_x, &gamma_h)?;
             let durations = step_durations(batch, t, self.interval, self.time_scale)?;
             let h_new = solve_hidden(&self.cell, &self.solver, &inp, &h_hat, &durations, &mut stats)?;
-            h = keep_on_padding(&h, &h_new, &batch.valid[t])?;
+            h = advance(batch, t, &h, h_new)?;
         }
         Ok((h, stats))
     }

@@ -4,7 +4,7 @@
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::gru_cell::{keep_on_padding, GruCell};
+use super::gru_cell::{advance, GruCell};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
@@ -44,15 +44,15 @@ impl<I: Imputation> Classifier for ImputedGru<I> {
         for t in 0..batch.steps() {
             let u = self.imputation.input(batch, t)?;
             let h_new = self.cell.step(&u, &h)?;
-            h = keep_on_padding(&h, &h_new, &batch.valid[t])?;
+            h = advance(batch, t, &h, h_new)?;
         }
         Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
     }
 }
 
 /// Forward filling in z-scored space: m x + (1 - m) x_last, where x_last is 0
-/// (the training mean) before a channel's first observation. (B, D)
+/// (the training mean) before a channel's first observation; x is 0 where
+/// unobserved, so this is x + (1 - m) x_last. (B, D)
 pub fn forward_fill(batch: &Batch, t: usize) -> Result<Tensor> {
-    let m = &batch.m[t];
-    (m * &batch.x[t])? + (m.affine(-1.0, 1.0)? * &batch.x_last[t])?
+    &batch.x[t] + &batch.x_last_missing[t]
 }

@@ -9,6 +9,8 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
 
+use crate::data::batch::Batch;
+
 /// GRU cell with input width `input` and hidden width `hidden`.
 ///
 /// Parameters: `input.weight` (3H, input), `input.bias` (3H), rows ordered
@@ -69,14 +71,23 @@ impl GruCell {
         z * (h_tilde - h)?
     }
 
-    /// The discrete update h' = h + z * (h_tilde - h) = (1 - z) h + z h_tilde.
+    /// The discrete update (1 - z) h + z h_tilde from a precomputed input part.
+    pub fn update(&self, inp: &InputPart, h: &Tensor) -> Result<Tensor> {
+        let (z, h_tilde) = self.gates(inp, h)?;
+        h + (z * (h_tilde - h)?)?
+    }
+
+    /// The discrete update for input `u` (B, input).
     pub fn step(&self, u: &Tensor, h: &Tensor) -> Result<Tensor> {
-        let inp = self.input_part(u)?;
-        h + self.velocity(&inp, h)?
+        self.update(&self.input_part(u)?, h)
     }
 }
 
-/// Keeps `h_prev` where the step is padding: `valid` (B, 1) is 1 on real steps.
-pub fn keep_on_padding(h_prev: &Tensor, h_new: &Tensor, valid: &Tensor) -> Result<Tensor> {
-    h_prev + (h_new - h_prev)?.broadcast_mul(valid)?
+/// The state after step `t`: `h_new` where the step is real, `h_prev` on padding.
+/// Steps where no sequence has ended yet skip the masking (most steps on the hourly grid).
+pub fn advance(batch: &Batch, t: usize, h_prev: &Tensor, h_new: Tensor) -> Result<Tensor> {
+    if batch.all_valid(t) {
+        return Ok(h_new);
+    }
+    h_prev + (h_new - h_prev)?.broadcast_mul(&batch.valid[t])?
 }

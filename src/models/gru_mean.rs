@@ -5,8 +5,8 @@ use candle_core::{Result, Tensor};
 use super::gru::Imputation;
 use crate::data::batch::Batch;
 
-/// In z-scored space the training mean is 0, so m x (x is 0 where unobserved)
-/// is exactly m x + (1 - m) x_mean.
+/// In z-scored space the training mean is 0 and x is 0 where unobserved, so x
+/// itself is m x + (1 - m) x_mean.
 #[derive(Debug, Clone, Copy)]
 pub struct MeanImputation;
 
@@ -16,6 +16,6 @@ impl Imputation for MeanImputation {
     }
 
     fn input(&self, batch: &Batch, t: usize) -> Result<Tensor> {
-        &batch.m[t] * &batch.x[t]
+        Ok(batch.x[t].clone())
     }
 }

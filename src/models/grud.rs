@@ -5,7 +5,7 @@ use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
 use super::decay::{impute_with_decay, HiddenDecay, InputDecay};
-use super::gru_cell::{keep_on_padding, GruCell, InputPart};
+use super::gru_cell::{advance, GruCell, InputPart};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
@@ -49,7 +49,7 @@ pub fn decayed_step_inputs(
     gamma_x: &Tensor,
     gamma_h: &Tensor,
 ) -> Result<(Tensor, InputPart)> {
-    let x_hat = impute_with_decay(&batch.x[t], &batch.m[t], &batch.x_last[t], gamma_x)?;
+    let x_hat = impute_with_decay(&batch.x[t], &batch.x_last_missing[t], gamma_x)?;
     let h_hat = (gamma_h * h)?;
     let u = Tensor::cat(&[&x_hat, &batch.m[t]], 1)?;
     Ok((h_hat, cell.input_part(&u)?))
@@ -77,8 +77,8 @@ impl GruD {
         let mut h = Tensor::zeros((batch.size(), self.hidden), batch.x[0].dtype(), batch.x[0].device())?;
         for t in 0..batch.steps() {
             let (h_hat, inp) = self.front.prepare_step(batch, t, &h)?;
-            let h_new = (&h_hat + self.front.cell.velocity(&inp, &h_hat)?)?;
-            h = keep_on_padding(&h, &h_new, &batch.valid[t])?;
+            let h_new = self.front.cell.update(&inp, &h_hat)?;
+            h = advance(batch, t, &h, h_new)?;
         }
         Ok(h)
     }

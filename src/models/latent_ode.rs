@@ -22,7 +22,7 @@ use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use super::ext_ode_grud::softplus;
-use super::gru_cell::{keep_on_padding, GruCell};
+use super::gru_cell::{advance, GruCell};
 use super::mlp::TanhMlp;
 use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
@@ -123,7 +123,7 @@ impl LatentOde {
                 for t in (0..batch.steps()).rev() {
                     let gap = batch.gap[t].affine(1.0 / self.time_scale, 0.0)?.unsqueeze(1)?;
                     let u = Tensor::cat(&[&(&batch.x[t] * &batch.m[t])?, &batch.m[t], &gap], 1)?;
-                    h = keep_on_padding(&h, &cell.step(&u, &h)?, &batch.valid[t])?;
+                    h = advance(batch, t, &h, cell.step(&u, &h)?)?;
                 }
                 Ok(h)
             }

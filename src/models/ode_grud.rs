@@ -12,7 +12,7 @@ use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use super::grud::GrudFront;
-use super::gru_cell::{keep_on_padding, GruCell, InputPart};
+use super::gru_cell::{advance, GruCell, InputPart};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
@@ -86,7 +86,7 @@ impl OdeGruD {
             let (h_hat, inp) = self.front.prepare_step(batch, t, &h)?;
             let durations = step_durations(batch, t, self.interval, self.time_scale)?;
             let h_new = solve_hidden(&self.front.cell, &self.solver, &inp, &h_hat, &durations, &mut stats)?;
-            h = keep_on_padding(&h, &h_new, &batch.valid[t])?;
+            h = advance(batch, t, &h, h_new)?;
         }
         Ok((h, stats))
     }

@@ -5,7 +5,7 @@
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::gru_cell::{keep_on_padding, GruCell};
+use super::gru_cell::{advance, GruCell};
 use super::head::Head;
 use super::mlp::TanhMlp;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
@@ -65,7 +65,7 @@ impl OdeRnnEncoder {
                 None => h.clone(),
             };
             let h_new = self.cell.step(&inputs[t], &h_ode)?;
-            h = keep_on_padding(&h, &h_new, &batch.valid[t])?;
+            h = advance(batch, t, &h, h_new)?;
         }
         Ok(h)
     }
