@@ -2,7 +2,9 @@
 //! hidden decay rates are themselves ODE solutions of a FilterLinear network over
 //! each variable's elapsed time,
 //!
-//!     da/ds = softplus(FL([a; s])),  a(0) = a0,  s in [0, delta_d],
+//! ```text
+//! da/ds = softplus(FL([a; s])),  a(0) = a0,  s in [0, delta_d],
+//! ```
 //!
 //! gamma_x = exp(-relu(a_x(delta))), gamma_h = exp(-relu(W_h a_h(delta) + b_h)).
 //! The right-hand side is non-negative, so a grows with elapsed time and gamma never

@@ -1,7 +1,9 @@
 //! ODE-GRU-D (paper section 5.1, MODELS.md 2.3): GRU-D whose discrete update is
 //! replaced by an ODE solve of the GRU-D cell from h_hat,
 //!
-//!     dh/dt = z(h) * (h_tilde(h) - h),
+//! ```text
+//! dh/dt = z(h) * (h_tilde(h) - h),
+//! ```
 //!
 //! with x_hat and m held constant over the solve. The paper's Algorithm 2 writes
 //! `(h - h_tilde) * z`, which makes h_tilde repelling; we use the sign for which one
