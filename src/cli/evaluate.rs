@@ -17,15 +17,10 @@ pub struct EvaluateArgs {
     /// Run folder written by `odegrud train`.
     #[arg(long)]
     pub run: PathBuf,
-    /// Score every record of this set (a .tar.gz or folder; needs --outcomes) instead of the test fold.
-    #[arg(long)]
-    pub records: Option<PathBuf>,
-    /// Outcomes-*.txt for --records.
-    #[arg(long)]
-    pub outcomes: Option<PathBuf>,
-    /// Data folder for the test fold (else the run's data.dir, else PHYSIONET_DIR).
-    #[arg(long)]
-    pub data_dir: Option<PathBuf>,
+    /// --records and --outcomes score every record of that set instead of the test fold;
+    /// --data-dir locates the run's own data (else its data.dir, else PHYSIONET_DIR).
+    #[command(flatten)]
+    pub data: DataArgs,
     /// Bootstrap resamples for the 95% intervals.
     #[arg(long, default_value_t = 1000)]
     pub bootstrap: usize,
@@ -58,7 +53,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
 fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
     let model = TrainedModel::from_run(&args.run, &Device::Cpu)?;
     let cfg = &model.card.config;
-    match (&args.records, &args.outcomes) {
+    match (&args.data.records, &args.data.outcomes) {
         (Some(records), Some(outcomes)) => {
             let settings = PrepSettings { resolution_minutes: cfg.data.resolution_minutes, lenient: cfg.data.lenient, ..PrepSettings::default() };
             let data = PreparedData::prepare(records, outcomes, &settings)?;
@@ -66,8 +61,7 @@ fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
             evaluate(&model, &data, &all, format!("all {} records of {}", all.len(), records.display()), args.bootstrap)
         }
         (None, None) => {
-            let flags = DataArgs { data_dir: args.data_dir.clone(), ..DataArgs::default() };
-            let data = load_data(cfg, &flags)?;
+            let data = load_data(cfg, &args.data)?;
             let fold = cfg.training.fold;
             let test = data.folds[fold].test.clone();
             evaluate(&model, &data, &test, format!("test fold {fold} of set {}", cfg.data.set), args.bootstrap)

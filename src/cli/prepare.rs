@@ -1,22 +1,16 @@
 //! `odegrud prepare`: read PhysioNet records and outcomes, tensorise them, write the HDF5
 //! cache and print the report.
 
-use crate::data::{DataPaths, PrepSettings, PreparedData};
+use super::data_args::DataArgs;
+use crate::data::{PrepSettings, PreparedData};
 use crate::train::config::ExperimentConfig;
 use anyhow::{Context, Result};
 use std::path::{Path, PathBuf};
 
 #[derive(Debug, clap::Args)]
 pub struct PrepareArgs {
-    /// Records: a .tar.gz (e.g. set-a.tar.gz) or a folder of <RecordID>.txt files.
-    #[arg(long)]
-    pub records: Option<PathBuf>,
-    /// Outcomes file (e.g. Outcomes-a.txt).
-    #[arg(long)]
-    pub outcomes: Option<PathBuf>,
-    /// A folder holding set-<SET>.tar.gz (or set-<SET>/) and Outcomes-<SET>.txt.
-    #[arg(long)]
-    pub data_dir: Option<PathBuf>,
+    #[command(flatten)]
+    pub data: DataArgs,
     /// An experiment config whose `data.dir` names the data folder (below the flags, above PHYSIONET_DIR).
     #[arg(long)]
     pub config: Option<PathBuf>,
@@ -53,13 +47,7 @@ pub fn run(args: PrepareArgs) -> Result<()> {
         Some(c) => config_data_dir(c)?,
         None => None,
     };
-    let paths = DataPaths::resolve(
-        args.data_dir.as_deref(),
-        args.records.as_deref(),
-        args.outcomes.as_deref(),
-        config_dir.as_deref(),
-        &args.set,
-    )?;
+    let paths = args.data.resolve(config_dir.as_deref(), &args.set)?;
     let settings = PrepSettings {
         resolution_minutes: args.resolution_minutes,
         seed: args.seed,

@@ -20,7 +20,7 @@ use candle_nn::{linear, Init, Linear, Module, VarBuilder};
 use super::decay::decay_from_rate;
 use super::filter_linear::FilterLinear;
 use super::grud::decayed_step_inputs;
-use super::gru_cell::{advance, GruCell};
+use super::gru_cell::{scan_steps, GruCell};
 use super::head::Head;
 use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
@@ -104,14 +104,12 @@ impl ExtOdeGruD {
 
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, SolveStats)> {
         let mut stats = SolveStats::default();
-        let mut h = Tensor::zeros((batch.size(), self.hidden), batch.x[0].dtype(), batch.x[0].device())?;
-        for t in 0..batch.steps() {
+        let h = scan_steps(batch, self.hidden, false, |t, h| {
             let (gamma_x, gamma_h) = self.decay.gammas(&batch.delta[t], &self.solver, &mut stats)?;
-            let (h_hat, inp) = decayed_step_inputs(&self.cell, batch, t, &h, &gamma_x, &gamma_h)?;
+            let (h_hat, inp) = decayed_step_inputs(&self.cell, batch, t, h, &gamma_x, &gamma_h)?;
             let durations = step_durations(batch, t, self.interval, self.time_scale)?;
-            let h_new = solve_hidden(&self.cell, &self.solver, &inp, &h_hat, &durations, &mut stats)?;
-            h = advance(batch, t, &h, h_new)?;
-        }
+            solve_hidden(&self.cell, &self.solver, &inp, &h_hat, &durations, &mut stats)
+        })?;
         Ok((h, stats))
     }
 }

@@ -4,7 +4,7 @@
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::gru_cell::{advance, GruCell};
+use super::gru_cell::{scan_steps, GruCell};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
@@ -40,12 +40,7 @@ impl<I: Imputation> ImputedGru<I> {
 
 impl<I: Imputation> Classifier for ImputedGru<I> {
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
-        let mut h = Tensor::zeros((batch.size(), self.hidden), batch.x[0].dtype(), batch.x[0].device())?;
-        for t in 0..batch.steps() {
-            let u = self.imputation.input(batch, t)?;
-            let h_new = self.cell.step(&u, &h)?;
-            h = advance(batch, t, &h, h_new)?;
-        }
+        let h = scan_steps(batch, self.hidden, false, |t, h| self.cell.step(&self.imputation.input(batch, t)?, h))?;
         Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
     }
 }

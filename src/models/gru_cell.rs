@@ -83,6 +83,26 @@ impl GruCell {
     }
 }
 
+/// Runs a recurrence over the batch's steps from h = 0 (B, `hidden`), forwards or
+/// backwards in time: `step(t, h)` gives the next state, which is kept only where
+/// step `t` is real. Forwards it returns the state at each sequence's last step;
+/// backwards (which starts on each sequence's own last step) at its first.
+pub fn scan_steps(
+    batch: &Batch,
+    hidden: usize,
+    backwards: bool,
+    mut step: impl FnMut(usize, &Tensor) -> Result<Tensor>,
+) -> Result<Tensor> {
+    let mut h = Tensor::zeros((batch.size(), hidden), batch.x[0].dtype(), batch.x[0].device())?;
+    let steps = batch.steps();
+    for i in 0..steps {
+        let t = if backwards { steps - 1 - i } else { i };
+        let h_new = step(t, &h)?;
+        h = advance(batch, t, &h, h_new)?;
+    }
+    Ok(h)
+}
+
 /// The state after step `t`: `h_new` where the step is real, `h_prev` on padding.
 /// Steps where no sequence has ended yet skip the masking (most steps on the hourly grid).
 pub fn advance(batch: &Batch, t: usize, h_prev: &Tensor, h_new: Tensor) -> Result<Tensor> {

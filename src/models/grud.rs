@@ -5,7 +5,7 @@ use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
 use super::decay::{impute_with_decay, HiddenDecay, InputDecay};
-use super::gru_cell::{advance, GruCell, InputPart};
+use super::gru_cell::{scan_steps, GruCell, InputPart};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
@@ -74,13 +74,10 @@ impl GruD {
 
     /// The hidden state at each patient's last step, (B, H).
     pub fn encode(&self, batch: &Batch) -> Result<Tensor> {
-        let mut h = Tensor::zeros((batch.size(), self.hidden), batch.x[0].dtype(), batch.x[0].device())?;
-        for t in 0..batch.steps() {
-            let (h_hat, inp) = self.front.prepare_step(batch, t, &h)?;
-            let h_new = self.front.cell.update(&inp, &h_hat)?;
-            h = advance(batch, t, &h, h_new)?;
-        }
-        Ok(h)
+        scan_steps(batch, self.hidden, false, |t, h| {
+            let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
+            self.front.cell.update(&inp, &h_hat)
+        })
     }
 }
 

@@ -22,7 +22,7 @@ use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use super::ext_ode_grud::softplus;
-use super::gru_cell::{advance, GruCell};
+use super::gru_cell::{scan_steps, GruCell};
 use super::mlp::TanhMlp;
 use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
@@ -119,13 +119,12 @@ impl LatentOde {
         match &self.encoder {
             Encoder::Ode(enc) => enc.run(batch, &masked_inputs(batch)?, true, stats),
             Encoder::Rnn { cell, hidden } => {
-                let mut h = Tensor::zeros((batch.size(), *hidden), batch.x[0].dtype(), batch.x[0].device())?;
-                for t in (0..batch.steps()).rev() {
+                scan_steps(batch, *hidden, true, |t, h| {
                     let gap = batch.gap[t].affine(1.0 / self.time_scale, 0.0)?.unsqueeze(1)?;
-                    let u = Tensor::cat(&[&(&batch.x[t] * &batch.m[t])?, &batch.m[t], &gap], 1)?;
-                    h = advance(batch, t, &h, cell.step(&u, &h)?)?;
-                }
-                Ok(h)
+                    // [x * m; m; gap], where x is already 0 where unobserved.
+                    let u = Tensor::cat(&[&batch.x[t], &batch.m[t], &gap], 1)?;
+                    cell.step(&u, h)
+                })
             }
         }
     }

@@ -14,7 +14,7 @@ use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use super::grud::GrudFront;
-use super::gru_cell::{advance, GruCell, InputPart};
+use super::gru_cell::{scan_steps, GruCell, InputPart};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
@@ -83,13 +83,11 @@ impl OdeGruD {
     /// The hidden state at each patient's last step (B, H) and the solver statistics.
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, SolveStats)> {
         let mut stats = SolveStats::default();
-        let mut h = Tensor::zeros((batch.size(), self.hidden), batch.x[0].dtype(), batch.x[0].device())?;
-        for t in 0..batch.steps() {
-            let (h_hat, inp) = self.front.prepare_step(batch, t, &h)?;
+        let h = scan_steps(batch, self.hidden, false, |t, h| {
+            let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
             let durations = step_durations(batch, t, self.interval, self.time_scale)?;
-            let h_new = solve_hidden(&self.front.cell, &self.solver, &inp, &h_hat, &durations, &mut stats)?;
-            h = advance(batch, t, &h, h_new)?;
-        }
+            solve_hidden(&self.front.cell, &self.solver, &inp, &h_hat, &durations, &mut stats)
+        })?;
         Ok((h, stats))
     }
 }

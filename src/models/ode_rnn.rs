@@ -5,7 +5,7 @@
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::gru_cell::{advance, GruCell};
+use super::gru_cell::{scan_steps, GruCell};
 use super::head::Head;
 use super::mlp::TanhMlp;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
@@ -49,9 +49,7 @@ impl OdeRnnEncoder {
     /// backwards in time over gap[t + 1] before step t.
     pub fn run(&self, batch: &Batch, inputs: &[Tensor], backwards: bool, stats: &mut SolveStats) -> Result<Tensor> {
         let steps = batch.steps();
-        let mut h = Tensor::zeros((batch.size(), self.hidden), inputs[0].dtype(), inputs[0].device())?;
-        let order: Vec<usize> = if backwards { (0..steps).rev().collect() } else { (0..steps).collect() };
-        for t in order {
+        scan_steps(batch, self.hidden, backwards, |t, h| {
             // Backwards, time runs from s_{t+1} down to s_t: a negative duration.
             let gap = if !backwards {
                 Some(batch.gap[t].clone())
@@ -61,19 +59,18 @@ impl OdeRnnEncoder {
                 None
             };
             let h_ode = match gap {
-                Some(g) => self.evolve(&h, &g, stats)?,
+                Some(g) => self.evolve(h, &g, stats)?,
                 None => h.clone(),
             };
-            let h_new = self.cell.step(&inputs[t], &h_ode)?;
-            h = advance(batch, t, &h, h_new)?;
-        }
-        Ok(h)
+            self.cell.step(&inputs[t], &h_ode)
+        })
     }
 }
 
-/// [x * m; m] for every step: the observation input of ODE-RNN (x is already 0 where unobserved).
+/// [x * m; m] for every step: the observation input of ODE-RNN. The batch's x is
+/// already 0 where unobserved, so x * m is x.
 pub fn masked_inputs(batch: &Batch) -> Result<Vec<Tensor>> {
-    (0..batch.steps()).map(|t| Tensor::cat(&[&(&batch.x[t] * &batch.m[t])?, &batch.m[t]], 1)).collect()
+    (0..batch.steps()).map(|t| Tensor::cat(&[&batch.x[t], &batch.m[t]], 1)).collect()
 }
 
 /// ODE-RNN classifier. Parameters: `encoder.*`, `head.*`.

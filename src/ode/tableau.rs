@@ -115,14 +115,8 @@ pub fn dopri5() -> ButcherTableau {
                 49.0 / 176.0,
                 -5103.0 / 18656.0,
             ],
-            vec![
-                35.0 / 384.0,
-                0.0,
-                500.0 / 1113.0,
-                125.0 / 192.0,
-                -2187.0 / 6784.0,
-                11.0 / 84.0,
-            ],
+            // FSAL: the last stage is evaluated at the fifth-order solution.
+            b[..6].to_vec(),
         ],
         b,
         b_err: Some(b_err),
