@@ -15,7 +15,8 @@ pub struct SummarizeArgs {
     /// Entries: run-name stems; runs are <runs>/<problem>-<entry>-fold<k>/summary.json.
     #[arg(long, value_delimiter = ',', required = true)]
     pub entries: Vec<String>,
-    /// Folds to collect.
+    /// Folds to collect (an entry is summarised over those of them that finished; the
+    /// table's `folds` column says how many).
     #[arg(long, value_delimiter = ',', default_value = "0,1,2,3,4")]
     pub folds: Vec<usize>,
     /// Folder holding the run folders.
@@ -32,11 +33,18 @@ pub struct SummarizeArgs {
 pub fn run(args: SummarizeArgs) -> Result<()> {
     let mut rows = Vec::new();
     for entry in &args.entries {
-        let summaries = args
-            .folds
-            .iter()
-            .map(|k| read_summary(&args.runs.join(format!("{}-{entry}-fold{k}", args.problem)).join("summary.json")))
-            .collect::<Result<Vec<_>>>()?;
+        let mut summaries = Vec::new();
+        for k in &args.folds {
+            let path = args.runs.join(format!("{}-{entry}-fold{k}", args.problem)).join("summary.json");
+            if path.exists() {
+                summaries.push(read_summary(&path)?);
+            } else {
+                eprintln!("warning: {} is missing; {entry} is summarised over the folds that finished", path.display());
+            }
+        }
+        if summaries.is_empty() {
+            anyhow::bail!("no finished run of `{entry}` for {} in {}", args.problem, args.runs.display());
+        }
         rows.push(ModelRow::from_summaries(entry, &args.problem, &summaries));
     }
     if let Some(parent) = args.out.parent() {

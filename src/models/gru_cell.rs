@@ -9,6 +9,7 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
 
+use super::activation::tanh;
 use crate::data::batch::Batch;
 
 /// GRU cell with input width `input` and hidden width `hidden`.
@@ -60,7 +61,7 @@ impl GruCell {
         let rz = candle_nn::ops::sigmoid(&(&inp.rz + self.hidden_rz.forward(h)?)?)?;
         let r = rz.narrow(1, 0, self.hidden)?;
         let z = rz.narrow(1, self.hidden, self.hidden)?;
-        let h_tilde = (&inp.n + self.hidden_n.forward(&(r * h)?)?)?.tanh()?;
+        let h_tilde = tanh(&(&inp.n + self.hidden_n.forward(&(r * h)?)?)?)?;
         Ok((z, h_tilde))
     }
 

@@ -4,6 +4,8 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 
+use super::activation::tanh;
+
 /// in -> units -> out with tanh between. Parameters: `l0.*`, `l1.*`.
 #[derive(Debug, Clone)]
 pub struct TanhMlp {
@@ -18,6 +20,6 @@ impl TanhMlp {
 
     /// (B, in) -> (B, out).
     pub fn forward(&self, x: &Tensor) -> Result<Tensor> {
-        self.l1.forward(&self.l0.forward(x)?.tanh()?)
+        self.l1.forward(&tanh(&self.l0.forward(x)?)?)
     }
 }

@@ -1,6 +1,7 @@
 //! Classifiers: GRU-D, the GRU imputation baselines, and (in their own files) the
 //! neural-ODE models. Every model maps a [`Batch`] to K logits.
 
+pub mod activation;
 pub mod decay;
 pub mod dropout;
 pub mod ext_ode_grud;
