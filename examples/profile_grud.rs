@@ -1,3 +1,8 @@
+//! Where a GRU-D (or, with the argument `ode`, an ODE-GRU-D) training batch spends its
+//! time: batch building, forward, backward, optimiser step (release build, 1 thread).
+//! `cargo run --release --example profile_grud [ode]`; reads PHYSIONET_DIR (default
+//! ../shared/data/physionet2012) and the cache in checkpoints/cache/.
+
 use std::time::Instant;
 use candle_core::Device;
 use odegrud::data::batch::{Batch, ChannelView};
@@ -9,7 +14,8 @@ use odegrud::train::config::OptimizerConfig;
 use odegrud::util::rng::Rng;
 fn main() {
     std::env::set_var("RAYON_NUM_THREADS", "1");
-    let dir = std::path::Path::new("/work/shared/data/physionet2012");
+    let dir = std::path::PathBuf::from(std::env::var("PHYSIONET_DIR").unwrap_or_else(|_| "../shared/data/physionet2012".into()));
+    std::fs::create_dir_all("checkpoints/cache").unwrap();
     let data = PreparedData::load_or_prepare(&dir.join("set-a.tar.gz"), &dir.join("Outcomes-a.txt"), std::path::Path::new("checkpoints/cache/set-a-60min-split0.h5"), &PrepSettings::default()).unwrap();
     let view = ChannelView::new((0..41).collect(), &data.normalizers[0]);
     let kind = match std::env::args().nth(1).as_deref() { Some("ode") => ModelKind::OdeGrud, _ => ModelKind::Grud };

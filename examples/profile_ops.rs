@@ -1,3 +1,6 @@
+//! Cost of single candle CPU operations at GRU sizes (batch 64, hidden 64), f32, 1 thread:
+//! `cargo run --release --example profile_ops`.
+
 use std::time::Instant;
 use candle_core::{Device, Tensor, DType};
 fn t<F: Fn() -> Tensor>(name: &str, f: F) {
