@@ -59,6 +59,11 @@ impl TrainedModel {
 
     /// Builds the card's model and sets its weights.
     pub fn from_parts(card: ModelCard, weights: &std::collections::HashMap<String, candle_core::Tensor>, device: &Device) -> Result<Self> {
+        // A hand-edited card must not reach the model (or the tensoriser) with bad values.
+        card.config.validate().map_err(|e| anyhow::anyhow!("the model's config is invalid: {e}"))?;
+        if card.mean.len() != card.channels.len() || card.std.len() != card.channels.len() || card.dims.channels != card.channels.len() {
+            anyhow::bail!("the model card's channels, normalisation and sizes disagree: the file is corrupt");
+        }
         let instance = Instance::new(&card.config.model, &card.dims, 0, device)?;
         instance.load_weights(weights)?;
         Ok(Self { card, instance })
