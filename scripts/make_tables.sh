@@ -10,6 +10,6 @@ models=grud,gru_mean,gru_forward,gru_simple,ode_grud,ext_ode_grud,ode_rnn,latent
 "$bin" summarize --problem mortality --entries "$models" --out results/mortality \
   --command "scripts/reproduce.sh mortality ${models//,/ } (ODE-family entries with -- --set training.epochs=25)"
 "$bin" summarize --problem multitask --entries "$models" --out results/multitask \
-  --command "scripts/reproduce.sh multitask grud gru_mean gru_forward gru_simple; FOLDS='0 1 2' scripts/reproduce.sh multitask ode_grud ext_ode_grud ode_rnn latent_ode_rnn latent_ode_ode latent_ode_poisson -- --set training.epochs=25"
+  --command "scripts/reproduce.sh multitask grud gru_mean gru_forward gru_simple; scripts/reproduce.sh multitask ode_grud ext_ode_grud ode_rnn latent_ode_rnn latent_ode_ode latent_ode_poisson -- --set training.epochs=25"
 "$bin" summarize --problem mortality --entries ode_grud,ode_grud_unit,ode_grud_dopri5 --folds 0,1,2 --out results/mortality_ablations \
   --command "FOLDS='0 1 2' scripts/reproduce.sh mortality ode_grud_unit ode_grud_dopri5 -- --set training.epochs=25"
