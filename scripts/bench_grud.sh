@@ -11,9 +11,7 @@ cd "$(dirname "$0")/.."
 epochs=${1:-2}
 threads=${2:-1}
 VENV=${VENV:-.venv-bench}
-if [ -z "${PHYSIONET_DIR:-}" ] && [ -d ../shared/data/physionet2012 ]; then
-  export PHYSIONET_DIR=$(cd ../shared/data/physionet2012 && pwd)
-fi
+source scripts/common.sh
 cargo build --release --quiet
 bin=target/release/odegrud
 cache=checkpoints/cache/set-a-60min-split0.h5

@@ -8,9 +8,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 batches=${1:-10}
-if [ -z "${PHYSIONET_DIR:-}" ] && [ -d ../shared/data/physionet2012 ]; then
-  export PHYSIONET_DIR=$(cd ../shared/data/physionet2012 && pwd)
-fi
+source scripts/common.sh
 cargo build --release --quiet
 out=results/ode_training_check.md
 mkdir -p results

@@ -28,9 +28,7 @@ extra=("$@")
 FOLDS=${FOLDS:-"0 1 2 3 4"}
 JOBS=${JOBS:-2}
 ODEGRUD=${ODEGRUD:-target/release/odegrud}
-if [ -z "${PHYSIONET_DIR:-}" ] && [ -d ../shared/data/physionet2012 ]; then
-  export PHYSIONET_DIR=$(cd ../shared/data/physionet2012 && pwd)
-fi
+source scripts/common.sh
 if [ ! -x "$ODEGRUD" ]; then
   cargo build --release
 fi
