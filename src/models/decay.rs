@@ -6,7 +6,6 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, Init, Linear, Module, VarBuilder};
 
-
 /// Input decay with one weight and one bias per channel.
 ///
 /// Parameters: `weight` (D), `bias` (D).
@@ -53,6 +52,11 @@ impl HiddenDecay {
     /// `delta` (B, D) -> gamma_h (B, H) in (0, 1].
     pub fn gamma(&self, delta: &Tensor) -> Result<Tensor> {
         decay_from_rate(&self.linear.forward(delta)?)
+    }
+
+    /// Weight W_h (H, D) and bias b_h (H).
+    pub fn params(&self) -> (&Tensor, &Tensor) {
+        (self.linear.weight(), self.linear.bias().expect("HiddenDecay is built with a bias"))
     }
 }
 

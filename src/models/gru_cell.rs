@@ -47,6 +47,17 @@ impl GruCell {
         self.hidden
     }
 
+    /// The weights as the fused kernels take them: input weight (3H, input) and
+    /// bias (3H), recurrent weights for [r; z] (2H, H) and for the candidate (H, H).
+    pub fn params(&self) -> [&Tensor; 4] {
+        [
+            self.input.weight(),
+            self.input.bias().expect("GruCell's input projection has a bias"),
+            self.hidden_rz.weight(),
+            self.hidden_n.weight(),
+        ]
+    }
+
     /// `u`: (B, input) -> the input part of the gates.
     pub fn input_part(&self, u: &Tensor) -> Result<InputPart> {
         let pre = self.input.forward(u)?;

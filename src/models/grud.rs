@@ -6,6 +6,7 @@ use candle_nn::VarBuilder;
 
 use super::decay::{impute_with_decay, HiddenDecay, InputDecay};
 use super::gru_cell::{scan_steps, GruCell, InputPart};
+use super::grud_fused::{fused_grud, fused_supported};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
@@ -72,8 +73,28 @@ impl GruD {
         })
     }
 
-    /// The hidden state at each patient's last step, (B, H).
+    /// The hidden state at each patient's last step, (B, H): the fused kernel for
+    /// f32 on the CPU, else the taped recurrence.
     pub fn encode(&self, batch: &Batch) -> Result<Tensor> {
+        let x = &batch.x[0];
+        if fused_supported(x.dtype(), x.device()) {
+            self.encode_fused(batch)
+        } else {
+            self.encode_taped(batch)
+        }
+    }
+
+    /// The recurrence as one op with a hand-written backward pass ([`super::grud_fused`]).
+    pub fn encode_fused(&self, batch: &Batch) -> Result<Tensor> {
+        let (w_x, b_x) = self.front.decay_x.params();
+        let (w_h, b_h) = self.front.decay_h.params();
+        let [w_i, b_i, u_rz, u_n] = self.front.cell.params();
+        fused_grud(batch, self.hidden, &[w_x, b_x, w_h, b_h, w_i, b_i, u_rz, u_n])
+    }
+
+    /// The recurrence recorded op by op on candle's tape: the reference the fused
+    /// kernel is tested against, and the path for f64 and other devices.
+    pub fn encode_taped(&self, batch: &Batch) -> Result<Tensor> {
         scan_steps(batch, self.hidden, false, |t, h| {
             let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
             self.front.cell.update(&inp, &h_hat)

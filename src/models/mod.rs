@@ -12,6 +12,7 @@ pub mod gru_forward;
 pub mod gru_mean;
 pub mod gru_simple;
 pub mod grud;
+pub mod grud_fused;
 pub mod head;
 pub mod init;
 pub mod latent_ode;

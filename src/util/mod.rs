@@ -1,6 +1,8 @@
-//! Small shared helpers: seeded RNG, memory readings, large-stack threads, atomic writes.
+//! Small shared helpers: seeded RNG, memory readings, large-stack threads, atomic
+//! writes, a checked matrix product on slices.
 
 pub mod atomic;
+pub mod gemm;
 pub mod mem;
 pub mod rng;
 pub mod stack;

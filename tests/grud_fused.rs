@@ -1,0 +1,134 @@
+//! The fused GRU-D kernel against the taped recurrence it replaces: the same
+//! hidden states and the same gradient for every parameter, on a batch whose
+//! sequences end at different steps (so padding is exercised) and whose decay
+//! rates fall on both sides of zero (so both branches of relu are).
+
+mod common;
+
+use candle_core::{DType, Device, Tensor, Var};
+use candle_nn::VarMap;
+use common::*;
+use odegrud::data::batch::Batch;
+use odegrud::models::grud::GruD;
+use odegrud::models::init::SeededInit;
+use odegrud::models::{Dims, ModelConfig, ModelKind};
+use odegrud::util::rng::Rng;
+
+const CHANNELS: usize = 5;
+const HIDDEN: usize = 8;
+
+/// Six irregular sequences of lengths 1 to 11 over five channels, about half observed.
+fn ragged_batch() -> Batch {
+    let mut rng = Rng::new(5);
+    let seqs: Vec<_> = [4usize, 11, 1, 7, 11, 2]
+        .iter()
+        .enumerate()
+        .map(|(id, &len)| {
+            let mut time = 0.0f32;
+            let rows: Vec<(f32, Vec<Option<f32>>)> = (0..len)
+                .map(|_| {
+                    time += 0.5 + 3.0 * rng.uniform() as f32;
+                    let vals = (0..CHANNELS)
+                        .map(|_| (rng.uniform() < 0.5).then(|| rng.normal() as f32))
+                        .collect();
+                    (time, vals)
+                })
+                .collect();
+            sequence(id as u32, &rows)
+        })
+        .collect();
+    batch_of(&seqs, 1, DType::F32)
+}
+
+fn grud(varmap: &VarMap) -> GruD {
+    let vb = SeededInit::var_builder(varmap, 3, DType::F32, &Device::Cpu);
+    let cfg = ModelConfig::plain(ModelKind::Grud, HIDDEN);
+    GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 1 }, vb).unwrap()
+}
+
+/// Sets the input decays so that channel 0's rate stays negative at every step
+/// (decay 1, zero gradient) and the others' turn positive after a few hours.
+fn spread_decay_rates(varmap: &VarMap) {
+    let data = varmap.data().lock().unwrap();
+    let set = |name: &str, v: &[f32]| data[name].set(&Tensor::new(v, &Device::Cpu).unwrap()).unwrap();
+    set("front.decay_x.weight", &[0.01, 0.3, 0.2, 0.1, 0.5]);
+    set("front.decay_x.bias", &[-3.0, -0.2, 0.1, 0.4, -1.0]);
+}
+
+fn sorted_vars(varmap: &VarMap) -> Vec<(String, Var)> {
+    let data = varmap.data().lock().unwrap();
+    let mut vars: Vec<_> = data.iter().map(|(k, v)| (k.clone(), v.clone())).collect();
+    vars.sort_by(|a, b| a.0.cmp(&b.0));
+    vars
+}
+
+fn values(t: &Tensor) -> Vec<f32> {
+    t.flatten_all().unwrap().to_vec1::<f32>().unwrap()
+}
+
+/// max |a - b| / max(max |b|, floor).
+fn relative_gap(a: &[f32], b: &[f32], floor: f32) -> f32 {
+    assert_eq!(a.len(), b.len());
+    let scale = b.iter().fold(floor, |m, v| m.max(v.abs()));
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f32::max) / scale
+}
+
+#[test]
+fn fused_kernel_matches_the_taped_recurrence_in_value_and_every_gradient() {
+    let varmap = VarMap::new();
+    let model = grud(&varmap);
+    spread_decay_rates(&varmap);
+    let batch = ragged_batch();
+    // A loss that weighs every hidden unit of every patient differently.
+    let mut rng = Rng::new(9);
+    let weights: Vec<f32> = (0..batch.size() * HIDDEN).map(|_| rng.normal() as f32).collect();
+    let weights = Tensor::from_vec(weights, (batch.size(), HIDDEN), &Device::Cpu).unwrap();
+
+    let h_fused = model.encode_fused(&batch).unwrap();
+    let h_taped = model.encode_taped(&batch).unwrap();
+    assert_eq!(h_fused.dims(), &[batch.size(), HIDDEN]);
+    let gap = relative_gap(&values(&h_fused), &values(&h_taped), 1e-3);
+    assert!(gap < 1e-5, "hidden states differ by {gap} (relative)");
+
+    let g_fused = (&h_fused * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+    let g_taped = (&h_taped * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+    let vars = sorted_vars(&varmap);
+    assert_eq!(vars.len(), 10, "GRU-D's eight recurrent parameters and the head's two");
+    for (name, var) in vars.iter().filter(|(n, _)| n.starts_with("front.")) {
+        let fused = values(g_fused.get(var.as_tensor()).unwrap_or_else(|| panic!("fused: no gradient for {name}")));
+        let taped = values(g_taped.get(var.as_tensor()).unwrap_or_else(|| panic!("taped: no gradient for {name}")));
+        assert!(taped.iter().any(|v| v.abs() > 1e-6), "{name}: the reference gradient is zero, the check would be vacuous");
+        let gap = relative_gap(&fused, &taped, 1e-6);
+        assert!(gap < 1e-4, "{name}: gradients differ by {gap} (relative)\nfused {fused:?}\ntaped {taped:?}");
+    }
+}
+
+#[test]
+fn input_decay_gradient_is_zero_exactly_where_the_rate_stays_negative() {
+    // Channel 0's rate 0.01 delta - 3 stays below zero (deltas here are under 40 h), so its decay is the constant 1 and neither path may move it.
+    let varmap = VarMap::new();
+    let model = grud(&varmap);
+    spread_decay_rates(&varmap);
+    let batch = ragged_batch();
+    let h = model.encode_fused(&batch).unwrap();
+    let grads = h.sum_all().unwrap().backward().unwrap();
+    let data = varmap.data().lock().unwrap();
+    let g_bias = values(grads.get(data["front.decay_x.bias"].as_tensor()).unwrap());
+    assert_eq!(g_bias[0], 0.0, "channel 0 never decays, its bias gradient must be 0");
+    assert!(g_bias[3] != 0.0, "channel 3 decays, its bias gradient must not be 0");
+}
+
+#[test]
+fn f64_models_take_the_taped_path() {
+    // The fused kernel is f32 only; f64 (the gradient checks' dtype) must still work.
+    let varmap = VarMap::new();
+    let vb = SeededInit::var_builder(&varmap, 3, DType::F64, &Device::Cpu);
+    let cfg = ModelConfig::plain(ModelKind::Grud, HIDDEN);
+    let model = GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 1 }, vb).unwrap();
+    let batch = ragged_batch().to_dtype(DType::F64).unwrap();
+    let h = model.encode(&batch).unwrap();
+    assert_eq!(h.dtype(), DType::F64);
+    let taped = model.encode_taped(&batch).unwrap();
+    let diff = (h - taped).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f64>().unwrap();
+    assert_eq!(diff, 0.0);
+}
