@@ -12,11 +12,12 @@
 #   PHYSIONET_DIR       data folder (default ../shared/data/physionet2012 if present)
 #   ODEGRUD=target/release/odegrud           the binary (built if missing)
 #   RESUME=1            continue runs whose folders exist instead of skipping finished ones
+#   UPDATE=1            replace only these entries' rows in results/PROBLEM.{md,json}, keep the rest
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
 if [ $# -lt 2 ]; then
-  sed -n '2,16p' "$0" >&2
+  sed -n '2,17p' "$0" >&2
   exit 2
 fi
 problem=$1; shift
@@ -71,5 +72,10 @@ rm -f "$jobs_file"
 mkdir -p results
 IFS=, folds_csv=$(echo $FOLDS | tr ' ' ','); unset IFS
 entries_csv=$(IFS=,; echo "${entries[*]}")
+made_by="scripts/reproduce.sh $problem ${entries[*]}"
+[ ${#extra[@]} -gt 0 ] && made_by="$made_by -- ${extra[*]}"
+[ "$FOLDS" != "0 1 2 3 4" ] && made_by="FOLDS='$FOLDS' $made_by"
+update=()
+[ -n "${UPDATE:-}" ] && update=(--update)
 "$ODEGRUD" summarize --problem "$problem" --entries "$entries_csv" --folds "$folds_csv" \
-  --out "results/$problem" --command "scripts/reproduce.sh $problem ${entries[*]}"
+  --out "results/$problem" --command "$made_by" "${update[@]}"

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::{Context, Result};
 
-use crate::train::report::{markdown, read_summary, ModelRow};
+use crate::train::report::{markdown, merge_rows, read_rows, read_summary, ModelRow};
 use crate::util::atomic::write_atomic;
 
 #[derive(Debug, clap::Args)]
@@ -28,6 +28,10 @@ pub struct SummarizeArgs {
     /// The command that produced the runs, recorded in the table header.
     #[arg(long, default_value = "scripts/reproduce.sh")]
     pub command: String,
+    /// Replace only the given entries' rows of the existing <out>.json and keep the
+    /// others (whose runs need not be present); each row keeps the command that made it.
+    #[arg(long)]
+    pub update: bool,
 }
 
 pub fn run(args: SummarizeArgs) -> Result<()> {
@@ -45,12 +49,15 @@ pub fn run(args: SummarizeArgs) -> Result<()> {
         if summaries.is_empty() {
             anyhow::bail!("no finished run of `{entry}` for {} in {}", args.problem, args.runs.display());
         }
-        rows.push(ModelRow::from_summaries(entry, &args.problem, &summaries));
+        rows.push(ModelRow::from_summaries(entry, &args.problem, &summaries, &args.command));
+    }
+    if args.update {
+        rows = merge_rows(read_rows(&args.out.with_extension("json"), &args.problem)?, rows);
     }
     if let Some(parent) = args.out.parent() {
         std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
     }
-    let md = markdown(&args.problem, &rows, &args.command);
+    let md = markdown(&args.problem, &rows);
     write_atomic(&args.out.with_extension("md"), md.as_bytes())?;
     write_atomic(&args.out.with_extension("json"), serde_json::to_string_pretty(&rows)?.as_bytes())?;
     print!("{md}");

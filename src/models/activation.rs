@@ -13,7 +13,7 @@ const SMALL: f32 = 0.0625;
 
 /// tanh x = sign(x) (1 - e) / (1 + e) with e = exp(-2|x|); for |x| < 1/16 the series
 /// x - x^3/3 + 2x^5/15 - 17x^7/315, whose next term is below 1e-11 relative.
-pub(crate) fn tanh_f32(x: f32) -> f32 {
+fn tanh_f32(x: f32) -> f32 {
     let ax = x.abs();
     if ax < SMALL {
         let x2 = x * x;

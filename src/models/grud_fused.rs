@@ -13,7 +13,8 @@
 //! - the backward loop does the two transposed recurrent products; every weight
 //!   gradient is one large product over all steps after the loop.
 //!
-//! It is used for f32 on the CPU. `tests/grud_fused.rs` checks its value and every
+//! Its exp, sigmoid and tanh are [`super::fast_math`]'s vectorised ones. It is
+//! used for f32 on the CPU. `tests/grud_fused.rs` checks its value and every
 //! parameter gradient against the taped path. The equations are those of
 //! [`super::grud`]; with rows r = t B + b (step-major), for step t:
 //!
@@ -29,7 +30,7 @@ use std::sync::{Arc, Mutex};
 
 use candle_core::{CpuStorage, CustomOp1, DType, Layout, Result, Shape, Tensor};
 
-use super::activation::tanh_f32;
+use super::fast_math::{decay, map_in_place, sigmoid, tanh};
 use crate::data::batch::Batch;
 use crate::util::gemm::{matmul, MatRef};
 
@@ -161,19 +162,6 @@ struct Tape {
     n: Vec<f32>,
 }
 
-fn sigmoid(x: f32) -> f32 {
-    1.0 / (1.0 + (-x).exp())
-}
-
-/// exp(-relu(rate)), GRU-D's decay.
-fn decay(rate: f32) -> f32 {
-    if rate > 0.0 {
-        (-rate).exp()
-    } else {
-        1.0
-    }
-}
-
 /// d decay / d rate given the decay: -decay where the rate is non-negative (candle's
 /// relu passes the gradient at 0), else 0.
 fn decay_slope(rate: f32, decay: f32) -> f32 {
@@ -204,19 +192,24 @@ fn forward(steps: &FusedSteps, p: &GrudParams, threads: usize) -> (Vec<f32>, Tap
     let mut s = vec![0f32; rows * d];
     let mut g_x = vec![0f32; rows * d];
     let mut u = vec![0f32; rows * 2 * d];
+    let (w_x, b_x) = (&p.w_x[..d], &p.b_x[..d]);
     for r in 0..rows {
+        let span = r * d..(r + 1) * d;
+        let (delta, x, x_lm) = (&steps.delta[span.clone()], &steps.x[span.clone()], &steps.x_last_missing[span.clone()]);
+        let (s_r, g_r) = (&mut s[span.clone()], &mut g_x[span.clone()]);
+        let (x_hat, m) = u[r * 2 * d..(r + 1) * 2 * d].split_at_mut(d);
         for j in 0..d {
-            let i = r * d + j;
-            s[i] = p.w_x[j] * steps.delta[i] + p.b_x[j];
-            g_x[i] = decay(s[i]);
-            u[r * 2 * d + j] = steps.x[i] + g_x[i] * steps.x_last_missing[i];
-            u[r * 2 * d + d + j] = steps.m[i];
+            s_r[j] = w_x[j] * delta[j] + b_x[j];
+            g_r[j] = decay(s_r[j]);
+            x_hat[j] = x[j] + g_r[j] * x_lm[j];
         }
+        m.copy_from_slice(&steps.m[span]);
     }
     let mut q = vec![0f32; rows * h];
     fill_rows(&mut q, p.b_h);
     matmul(&mut q, h, true, MatRef::new(&steps.delta, rows, d), MatRef::transpose_of(p.w_h, d, h), threads);
-    let g_h: Vec<f32> = q.iter().map(|&v| decay(v)).collect();
+    let mut g_h = q.clone();
+    map_in_place(&mut g_h, decay);
     let mut pre = vec![0f32; rows * 3 * h];
     fill_rows(&mut pre, p.b_i);
     matmul(&mut pre, 3 * h, true, MatRef::new(&u, rows, 2 * d), MatRef::transpose_of(p.w_i, 2 * d, 3 * h), threads);
@@ -233,24 +226,26 @@ fn forward(steps: &FusedSteps, p: &GrudParams, threads: usize) -> (Vec<f32>, Tap
         let pre_t = &mut pre[t * b * 3 * h..(t + 1) * b * 3 * h];
         matmul(pre_t, 3 * h, true, MatRef::new(hh, b, h), MatRef::transpose_of(p.u_rz, h, 2 * h), 1);
         let rz_t = &mut rz[t * b * 2 * h..(t + 1) * b * 2 * h];
+        let rh_t = &mut rh[hb..gb];
         for row in 0..b {
-            for j in 0..2 * h {
-                rz_t[row * 2 * h + j] = sigmoid(pre_t[row * 3 * h + j]);
-            }
-            for j in 0..h {
-                rh[hb + row * h + j] = rz_t[row * 2 * h + j] * hh[row * h + j];
-            }
+            let rz_row = &mut rz_t[row * 2 * h..(row + 1) * 2 * h];
+            rz_row.copy_from_slice(&pre_t[row * 3 * h..row * 3 * h + 2 * h]);
+            map_in_place(rz_row, sigmoid);
+            let (r, hh_row) = (&rz_row[..h], &hh[row * h..(row + 1) * h]);
+            rh_t[row * h..(row + 1) * h].iter_mut().zip(r.iter().zip(hh_row)).for_each(|(o, (r, v))| *o = r * v);
         }
-        matmul(&mut pre_t[2 * h..], 3 * h, true, MatRef::new(&rh[hb..gb], b, h), MatRef::transpose_of(p.u_n, h, h), 1);
+        matmul(&mut pre_t[2 * h..], 3 * h, true, MatRef::new(rh_t, b, h), MatRef::transpose_of(p.u_n, h, h), 1);
+        let n_t = &mut n[hb..gb];
         for row in 0..b {
-            let real = steps.valid[t * b + row] > 0.5;
-            for j in 0..h {
-                let i = row * h + j;
-                let cand = tanh_f32(pre_t[row * 3 * h + 2 * h + j]);
-                n[hb + i] = cand;
-                if real {
-                    let z = rz_t[row * 2 * h + h + j];
-                    state[i] = hh[i] + z * (cand - hh[i]);
+            let cand = &mut n_t[row * h..(row + 1) * h];
+            cand.copy_from_slice(&pre_t[row * 3 * h + 2 * h..(row + 1) * 3 * h]);
+            map_in_place(cand, tanh);
+            // Padding rows keep their state.
+            if steps.valid[t * b + row] > 0.5 {
+                let z = &rz_t[row * 2 * h + h..(row + 1) * 2 * h];
+                let (hh_row, state_row) = (&hh[row * h..(row + 1) * h], &mut state[row * h..(row + 1) * h]);
+                for j in 0..h {
+                    state_row[j] = hh_row[j] + z[j] * (cand[j] - hh_row[j]);
                 }
             }
         }

@@ -4,6 +4,7 @@
 pub mod activation;
 pub mod decay;
 pub mod dropout;
+pub mod fast_math;
 pub mod ext_ode_grud;
 pub mod filter_linear;
 pub mod gru;

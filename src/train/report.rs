@@ -4,7 +4,7 @@
 use std::path::Path;
 
 use anyhow::{Context, Result};
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use super::trainer::RunSummary;
 
@@ -48,7 +48,7 @@ pub fn mean_std(xs: &[f64]) -> (f64, f64) {
 }
 
 /// One row of a results table.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModelRow {
     /// The entry name (config file stem).
     pub name: String,
@@ -66,12 +66,17 @@ pub struct ModelRow {
     pub mean_epoch_nfe: f64,
     pub peak_rss_mib: f64,
     pub epochs_run: Vec<usize>,
+    /// The command that trained and summarised these runs.
+    #[serde(default)]
+    pub made_by: String,
+    /// Not read back from a table: [`read_rows`] takes it from [`published`] again.
+    #[serde(skip_deserializing)]
     pub published: Vec<Published>,
 }
 
 impl ModelRow {
     /// Aggregates the summaries of one entry's fold runs.
-    pub fn from_summaries(name: &str, problem: &str, runs: &[RunSummary]) -> Self {
+    pub fn from_summaries(name: &str, problem: &str, runs: &[RunSummary], made_by: &str) -> Self {
         let auroc: Vec<f64> = runs.iter().map(|r| r.test.mean_auroc).collect();
         let auprc: Vec<f64> = runs.iter().map(|r| r.test.mean_auprc).collect();
         let (auroc_mean, auroc_std) = mean_std(&auroc);
@@ -103,6 +108,7 @@ impl ModelRow {
             mean_epoch_nfe: mean_std(&runs.iter().map(|r| r.mean_epoch_nfe).collect::<Vec<_>>()).0,
             peak_rss_mib: runs.iter().map(|r| r.peak_rss_mib).fold(0.0, f64::max),
             epochs_run: runs.iter().map(|r| r.epochs_run).collect(),
+            made_by: made_by.into(),
         }
     }
 }
@@ -111,6 +117,46 @@ impl ModelRow {
 pub fn read_summary(path: &Path) -> Result<RunSummary> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {} (did that run finish?)", path.display()))?;
     serde_json::from_str(&text).with_context(|| format!("{} is not a run summary", path.display()))
+}
+
+/// "Made by `command`", or one line per command (with its rows) when they differ.
+fn made_by_line(rows: &[ModelRow]) -> String {
+    let mut commands: Vec<(&str, Vec<&str>)> = Vec::new();
+    for r in rows {
+        match commands.iter_mut().find(|(c, _)| *c == r.made_by) {
+            Some((_, names)) => names.push(&r.name),
+            None => commands.push((&r.made_by, vec![&r.name])),
+        }
+    }
+    if commands.len() <= 1 {
+        return format!("Made by `{}`", commands.first().map_or("", |c| c.0));
+    }
+    let lines: Vec<String> = commands.iter().map(|(c, names)| format!("- {}: `{c}`", names.join(", "))).collect();
+    format!("Made by these commands, row by row:\n\n{}\n\nAll rows", lines.join("\n"))
+}
+
+/// The rows of a results table written earlier (`<out>.json`).
+pub fn read_rows(path: &Path, problem: &str) -> Result<Vec<ModelRow>> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("cannot read the results table {} (run without --update to build it from runs)", path.display()))?;
+    let mut rows: Vec<ModelRow> =
+        serde_json::from_str(&text).with_context(|| format!("{} is not a results table written by `odegrud summarize`", path.display()))?;
+    for row in &mut rows {
+        row.published = published(problem, &row.model);
+    }
+    Ok(rows)
+}
+
+/// `existing` with each row of `fresh` put in place of the row of the same name
+/// (in its position), or appended when it is new.
+pub fn merge_rows(mut existing: Vec<ModelRow>, fresh: Vec<ModelRow>) -> Vec<ModelRow> {
+    for row in fresh {
+        match existing.iter_mut().find(|r| r.name == row.name) {
+            Some(slot) => *slot = row,
+            None => existing.push(row),
+        }
+    }
+    existing
 }
 
 fn fmt_published(p: &[Published]) -> String {
@@ -126,10 +172,11 @@ fn fmt_published(p: &[Published]) -> String {
         .join("; ")
 }
 
-/// The Markdown table of `rows` for `problem`, with `command` (how it was made) in the header.
-pub fn markdown(problem: &str, rows: &[ModelRow], command: &str) -> String {
+/// The Markdown table of `rows` for `problem`, with the commands that made them in the header.
+pub fn markdown(problem: &str, rows: &[ModelRow]) -> String {
     let mut out = format!("# {problem}: test AUROC and AUPRC over cross-validation folds\n\n");
-    out.push_str(&format!("Made by `{command}` (PhysioNet 2012 set-a, stratified 5-fold split, seed 0; mean ± sample std over folds).\n\n"));
+    out.push_str(&made_by_line(rows));
+    out.push_str(" (PhysioNet 2012 set-a, stratified 5-fold split, seed 0; mean ± sample std over folds).\n\n");
     out.push_str("| model | folds | AUROC | AUPRC | published AUROC | s / epoch | RHS evals / epoch | peak RSS MiB | epochs run |\n");
     out.push_str("|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
@@ -158,4 +205,59 @@ pub fn markdown(problem: &str, rows: &[ModelRow], command: &str) -> String {
         }
     }
     out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn row(name: &str, model: &str, auroc: f64) -> ModelRow {
+        ModelRow {
+            name: name.into(),
+            model: model.into(),
+            folds: vec![0, 1],
+            auroc: vec![auroc, auroc],
+            auprc: vec![0.5, 0.5],
+            auroc_mean: auroc,
+            auroc_std: 0.0,
+            auprc_mean: 0.5,
+            auprc_std: 0.0,
+            tasks: vec![("mortality".into(), auroc, 0.0)],
+            mean_epoch_seconds: 1.0,
+            mean_epoch_nfe: 0.0,
+            peak_rss_mib: 200.0,
+            epochs_run: vec![3, 4],
+            made_by: format!("scripts/reproduce.sh mortality {name}"),
+            published: published("mortality", model),
+        }
+    }
+
+    #[test]
+    fn merging_replaces_rows_in_place_and_appends_new_ones() {
+        let merged = merge_rows(
+            vec![row("grud", "grud", 0.80), row("gru_mean", "gru_mean", 0.81)],
+            vec![row("grud", "grud", 0.83), row("ode_rnn", "ode_rnn", 0.82)],
+        );
+        let names: Vec<_> = merged.iter().map(|r| (r.name.as_str(), r.auroc_mean)).collect();
+        assert_eq!(names, vec![("grud", 0.83), ("gru_mean", 0.81), ("ode_rnn", 0.82)]);
+        let md = markdown("mortality", &merged);
+        assert!(md.contains("- gru_mean: `scripts/reproduce.sh mortality gru_mean`"), "{md}");
+        let single = markdown("mortality", &merged[..1]);
+        assert!(single.contains("Made by `scripts/reproduce.sh mortality grud` (PhysioNet"), "{single}");
+    }
+
+    #[test]
+    fn a_written_table_reads_back_with_its_published_numbers() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("mortality.json");
+        let rows = vec![row("grud", "grud", 0.83)];
+        std::fs::write(&path, serde_json::to_string(&rows).unwrap()).unwrap();
+        let back = read_rows(&path, "mortality").unwrap();
+        assert_eq!(back.len(), 1);
+        assert_eq!(back[0].auroc, rows[0].auroc);
+        assert_eq!(back[0].published.len(), 2, "published numbers come back from the lookup");
+        std::fs::write(&path, "{\"not\": \"a table\"}").unwrap();
+        let err = format!("{:#}", read_rows(&path, "mortality").unwrap_err());
+        assert!(err.contains("mortality.json") && err.contains("not a results table"), "{err}");
+    }
 }

@@ -1,0 +1,60 @@
+//! Branch-free f32 `exp`, sigmoid and tanh for the fused kernels, written so that
+//! the compiler vectorises loops over them (SSE2, which every x86-64 has).
+//!
+//! libm's `expf` is a call per element: in the fused GRU-D kernel its million
+//! calls per batch (decays, gates, candidates) took about a fifth of the time.
+//! Here exp(x) = 2^n e^r with n = round(x / ln 2) and |r| <= ln 2 / 2, e^r from its
+//! degree-7 Taylor polynomial (truncation below 1e-8 relative); the error against
+//! libm is a few ulps (`tests/fast_math.rs`). Inputs are clamped to the range where
+//! 2^n is a normal f32, so the results never overflow to inf or flush to zero
+//! there; NaN stays NaN, so a diverging loss is still caught.
+
+const LOG2_E: f32 = std::f32::consts::LOG2_E;
+/// ln 2 split in two so that n * LN2_HI is exact for |n| < 2^11 (Cody and Waite).
+const LN2_HI: f32 = 0.693_145_75;
+const LN2_LO: f32 = 1.428_606_8e-6;
+/// Adding and subtracting 1.5 * 2^23 rounds an f32 of magnitude below 2^22 to an integer.
+const ROUND_MAGIC: f32 = 12_582_912.0;
+/// exp's argument is clamped to [MIN_ARG, MAX_ARG]: 2^n stays a normal number.
+const MIN_ARG: f32 = -87.0;
+const MAX_ARG: f32 = 88.0;
+
+/// e^x in f32, within a few ulps of libm for x in [-87, 88]; e^-87 below, e^88 above.
+#[inline(always)]
+pub fn exp(x: f32) -> f32 {
+    let x = x.clamp(MIN_ARG, MAX_ARG);
+    let n = (x * LOG2_E + ROUND_MAGIC) - ROUND_MAGIC;
+    let r = (x - n * LN2_HI) - n * LN2_LO;
+    let p = 1.0
+        + r * (1.0
+            + r * (1.0 / 2.0
+                + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
+    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    p * scale
+}
+
+/// 1 / (1 + e^-x).
+#[inline(always)]
+pub fn sigmoid(x: f32) -> f32 {
+    1.0 / (1.0 + exp(-x))
+}
+
+/// tanh x = 2 sigmoid(2x) - 1; its absolute error is a few 1e-8 (relative error
+/// grows near 0, where the gates do not need it).
+#[inline(always)]
+pub fn tanh(x: f32) -> f32 {
+    2.0 * sigmoid(2.0 * x) - 1.0
+}
+
+/// exp(-relu(rate)): GRU-D's decay in (0, 1].
+#[inline(always)]
+pub fn decay(rate: f32) -> f32 {
+    // Written out rather than `max(0.0)`, which would turn NaN into 0.
+    exp(if rate < 0.0 { -0.0 } else { -rate })
+}
+
+/// Applies `f` to every element (a separate function so the loop is vectorised).
+#[inline(always)]
+pub fn map_in_place(values: &mut [f32], f: impl Fn(f32) -> f32) {
+    values.iter_mut().for_each(|v| *v = f(*v));
+}
