@@ -105,6 +105,12 @@ fn model_keys_are_checked_against_the_kind() {
     assert!(err.contains("model.dropout"), "{err}");
     let err = load(BASE, &["data.resolution_minutes=90"]).unwrap_err();
     assert!(err.contains("resolution_minutes"), "{err}");
+    // `fused` is GRU-D's alone.
+    assert_eq!(load(BASE, &["model.fused=false"]).unwrap().model.fused, Some(false));
+    let gru_mean = BASE.replace("kind: grud", "kind: gru_mean
+  fused: true");
+    let err = load(&gru_mean, &[]).unwrap_err();
+    assert!(err.contains("model.fused") && err.contains("gru_mean"), "{err}");
 }
 
 #[test]

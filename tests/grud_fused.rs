@@ -119,6 +119,20 @@ fn input_decay_gradient_is_zero_exactly_where_the_rate_stays_negative() {
 }
 
 #[test]
+fn fused_false_in_the_config_selects_the_taped_path() {
+    let varmap = VarMap::new();
+    let vb = SeededInit::var_builder(&varmap, 3, DType::F32, &Device::Cpu);
+    let cfg = ModelConfig { fused: Some(false), ..ModelConfig::plain(ModelKind::Grud, HIDDEN) };
+    let model = GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 1 }, vb).unwrap();
+    let batch = ragged_batch();
+    let taped = values(&model.encode_taped(&batch).unwrap());
+    assert_eq!(values(&model.encode(&batch).unwrap()), taped);
+    // The default is the fused kernel, whose rounding differs from the taped path's.
+    let fused = values(&model.encode_fused(&batch).unwrap());
+    assert_ne!(fused, taped, "the two paths round differently; equal values would mean one path ran twice");
+}
+
+#[test]
 fn f64_models_take_the_taped_path() {
     // The fused kernel is f32 only; f64 (the gradient checks' dtype) must still work.
     let varmap = VarMap::new();

@@ -62,6 +62,8 @@ pub struct GruD {
     front: GrudFront,
     head: Head,
     hidden: usize,
+    /// `model.fused`: use the fused kernel where it runs (f32 on the CPU).
+    fused: bool,
 }
 
 impl GruD {
@@ -70,14 +72,15 @@ impl GruD {
             front: GrudFront::new(dims, cfg.hidden, &vb.pp("front"))?,
             head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
             hidden: cfg.hidden,
+            fused: cfg.fused.unwrap_or(true),
         })
     }
 
     /// The hidden state at each patient's last step, (B, H): the fused kernel for
-    /// f32 on the CPU, else the taped recurrence.
+    /// f32 on the CPU unless `model.fused` is false, else the taped recurrence.
     pub fn encode(&self, batch: &Batch) -> Result<Tensor> {
         let x = &batch.x[0];
-        if fused_supported(x.dtype(), x.device()) {
+        if self.fused && fused_supported(x.dtype(), x.device()) {
             self.encode_fused(batch)
         } else {
             self.encode_taped(batch)

@@ -63,7 +63,8 @@ impl ModelKind {
     /// The optional `model:` keys this kind reads (others are refused).
     fn keys(&self) -> &'static [&'static str] {
         match self {
-            ModelKind::Grud | ModelKind::GruMean | ModelKind::GruForward | ModelKind::GruSimple => &[],
+            ModelKind::Grud => &["fused"],
+            ModelKind::GruMean | ModelKind::GruForward | ModelKind::GruSimple => &[],
             ModelKind::OdeGrud | ModelKind::ExtOdeGrud => &["solver", "interval", "time_scale"],
             ModelKind::OdeRnn => &["solver", "time_scale", "ode_units"],
             ModelKind::LatentOde => &[
@@ -128,6 +129,10 @@ pub struct ModelConfig {
     /// Latent ODE: epochs over which the KL weight rises linearly from 0 to 1 (default 10).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kl_warmup_epochs: Option<usize>,
+    /// GRU-D: run the recurrence as one fused op on f32 CPU tensors (default true);
+    /// false records it op by op on candle's tape, the reference it is tested against.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub fused: Option<bool>,
 }
 
 impl ModelConfig {
@@ -158,7 +163,7 @@ impl ModelConfig {
         Ok(())
     }
 
-    fn optional_keys(&self) -> [(&'static str, bool); 10] {
+    fn optional_keys(&self) -> [(&'static str, bool); 11] {
         [
             ("solver", self.solver.is_some()),
             ("interval", self.interval.is_some()),
@@ -170,6 +175,7 @@ impl ModelConfig {
             ("obs_std", self.obs_std.is_some()),
             ("ce_weight", self.ce_weight.is_some()),
             ("kl_warmup_epochs", self.kl_warmup_epochs.is_some()),
+            ("fused", self.fused.is_some()),
         ]
     }
 
@@ -207,6 +213,7 @@ impl ModelConfig {
             obs_std: None,
             ce_weight: None,
             kl_warmup_epochs: None,
+            fused: None,
         }
     }
 }

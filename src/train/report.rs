@@ -129,10 +129,10 @@ fn made_by_line(rows: &[ModelRow]) -> String {
         }
     }
     if commands.len() <= 1 {
-        return format!("Made by `{}`", commands.first().map_or("", |c| c.0));
+        return format!("Made by `{}`.", commands.first().map_or("", |c| c.0));
     }
     let lines: Vec<String> = commands.iter().map(|(c, names)| format!("- {}: `{c}`", names.join(", "))).collect();
-    format!("Made by these commands, row by row:\n\n{}\n\nAll rows", lines.join("\n"))
+    format!("Made by these commands, row by row:\n\n{}", lines.join("\n"))
 }
 
 /// The rows of a results table written earlier (`<out>.json`).
@@ -176,7 +176,7 @@ fn fmt_published(p: &[Published]) -> String {
 pub fn markdown(problem: &str, rows: &[ModelRow]) -> String {
     let mut out = format!("# {problem}: test AUROC and AUPRC over cross-validation folds\n\n");
     out.push_str(&made_by_line(rows));
-    out.push_str(" (PhysioNet 2012 set-a, stratified 5-fold split, seed 0; mean ± sample std over folds).\n\n");
+    out.push_str("\n\nPhysioNet 2012 set-a, stratified 5-fold split, seed 0; mean ± sample std over folds.\n\n");
     out.push_str("| model | folds | AUROC | AUPRC | published AUROC | s / epoch | RHS evals / epoch | peak RSS MiB | epochs run |\n");
     out.push_str("|---|---|---|---|---|---|---|---|---|\n");
     for r in rows {
@@ -243,7 +243,7 @@ mod tests {
         let md = markdown("mortality", &merged);
         assert!(md.contains("- gru_mean: `scripts/reproduce.sh mortality gru_mean`"), "{md}");
         let single = markdown("mortality", &merged[..1]);
-        assert!(single.contains("Made by `scripts/reproduce.sh mortality grud` (PhysioNet"), "{single}");
+        assert!(single.contains("Made by `scripts/reproduce.sh mortality grud`.\n"), "{single}");
     }
 
     #[test]
