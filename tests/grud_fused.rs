@@ -40,10 +40,18 @@ fn ragged_batch() -> Batch {
     batch_of(&seqs, 1, DType::F32)
 }
 
-fn grud(varmap: &VarMap) -> GruD {
-    let vb = SeededInit::var_builder(varmap, 3, DType::F32, &Device::Cpu);
-    let cfg = ModelConfig::plain(ModelKind::Grud, HIDDEN);
+/// A seeded GRU-D of `dtype`, with `model.fused` set to `fused`.
+fn grud_with(varmap: &VarMap, dtype: DType, fused: Option<bool>) -> GruD {
+    let vb = SeededInit::var_builder(varmap, 3, dtype, &Device::Cpu);
+    let cfg = ModelConfig { fused, ..ModelConfig::plain(ModelKind::Grud, HIDDEN) };
     GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 1 }, vb).unwrap()
+}
+
+/// The default f32 GRU-D with [`spread_decay_rates`] applied.
+fn grud_with_spread_decays(varmap: &VarMap) -> GruD {
+    let model = grud_with(varmap, DType::F32, None);
+    spread_decay_rates(varmap);
+    model
 }
 
 /// Sets the input decays so that channel 0's rate stays negative at every step
@@ -76,8 +84,7 @@ fn relative_gap(a: &[f32], b: &[f32], floor: f32) -> f32 {
 #[test]
 fn fused_kernel_matches_the_taped_recurrence_in_value_and_every_gradient() {
     let varmap = VarMap::new();
-    let model = grud(&varmap);
-    spread_decay_rates(&varmap);
+    let model = grud_with_spread_decays(&varmap);
     let batch = ragged_batch();
     // A loss that weighs every hidden unit of every patient differently.
     let mut rng = Rng::new(9);
@@ -105,10 +112,10 @@ fn fused_kernel_matches_the_taped_recurrence_in_value_and_every_gradient() {
 
 #[test]
 fn input_decay_gradient_is_zero_exactly_where_the_rate_stays_negative() {
-    // Channel 0's rate 0.01 delta - 3 stays below zero (deltas here are under 40 h), so its decay is the constant 1 and neither path may move it.
+    // Channel 0's rate 0.01 delta - 3 stays below zero (deltas here are under 40 h),
+    // so its decay is the constant 1 and its parameters get no gradient.
     let varmap = VarMap::new();
-    let model = grud(&varmap);
-    spread_decay_rates(&varmap);
+    let model = grud_with_spread_decays(&varmap);
     let batch = ragged_batch();
     let h = model.encode_fused(&batch).unwrap();
     let grads = h.sum_all().unwrap().backward().unwrap();
@@ -121,13 +128,11 @@ fn input_decay_gradient_is_zero_exactly_where_the_rate_stays_negative() {
 #[test]
 fn fused_false_in_the_config_selects_the_taped_path() {
     let varmap = VarMap::new();
-    let vb = SeededInit::var_builder(&varmap, 3, DType::F32, &Device::Cpu);
-    let cfg = ModelConfig { fused: Some(false), ..ModelConfig::plain(ModelKind::Grud, HIDDEN) };
-    let model = GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 1 }, vb).unwrap();
+    let model = grud_with(&varmap, DType::F32, Some(false));
     let batch = ragged_batch();
     let taped = values(&model.encode_taped(&batch).unwrap());
     assert_eq!(values(&model.encode(&batch).unwrap()), taped);
-    // The default is the fused kernel, whose rounding differs from the taped path's.
+    // The fused kernel rounds differently, so the equality above says which path ran.
     let fused = values(&model.encode_fused(&batch).unwrap());
     assert_ne!(fused, taped, "the two paths round differently; equal values would mean one path ran twice");
 }
@@ -136,9 +141,7 @@ fn fused_false_in_the_config_selects_the_taped_path() {
 fn f64_models_take_the_taped_path() {
     // The fused kernel is f32 only; f64 (the gradient checks' dtype) must still work.
     let varmap = VarMap::new();
-    let vb = SeededInit::var_builder(&varmap, 3, DType::F64, &Device::Cpu);
-    let cfg = ModelConfig::plain(ModelKind::Grud, HIDDEN);
-    let model = GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 1 }, vb).unwrap();
+    let model = grud_with(&varmap, DType::F64, None);
     let batch = ragged_batch().to_dtype(DType::F64).unwrap();
     let h = model.encode(&batch).unwrap();
     assert_eq!(h.dtype(), DType::F64);
