@@ -191,7 +191,7 @@ fn dopri5_global_error_tracks_rtol() {
     let y0 = tensor(&y0v, &[4]);
     let f = |_t: f64, y: &Tensor| y * y.affine(-1.0, 1.0)?;
     let t1 = 8.0;
-    let exact: Vec<f64> = y0v.iter().map(|y| 1.0 / (1.0 + (1.0 / y - 1.0) * (-t1 as f64).exp())).collect();
+    let exact: Vec<f64> = y0v.iter().map(|y| 1.0 / (1.0 + (1.0 / y - 1.0) * f64::exp(-t1))).collect();
     let mut errs = vec![];
     for rtol in [1e-3, 1e-4, 1e-5, 1e-6] {
         let sol = solve(&SolverConfig::dopri5(rtol, rtol * 1e-2), &f, &y0, 0.0, t1).unwrap();

@@ -16,7 +16,7 @@ pub fn labels_for(outcome: &Outcome, icu_type: f32) -> [f32; 4] {
     let icu = icu_type.round();
     [
         b(outcome.in_hospital_death),
-        b(los >= 0.0 && los < 3.0),
+        b((0.0..3.0).contains(&los)),
         b(icu_type.is_finite() && icu <= 2.0),
         b(icu == 2.0 || icu == 4.0),
     ]

@@ -53,7 +53,7 @@ impl FusedDims {
         self.steps * self.batch
     }
 
-    /// Lengths of the parameters in their packed order (see [`GrudParams`]).
+    /// Lengths of the parameters in their packed order (see `GrudParams`).
     pub fn param_lens(&self) -> [usize; 8] {
         let (d, h) = (self.channels, self.hidden);
         [d, d, h * d, h, 3 * h * 2 * d, 3 * h, 2 * h * h, h * h]
@@ -135,10 +135,6 @@ impl FusedSteps {
             delta: gather(&batch.delta)?,
             valid,
         })
-    }
-
-    pub fn dims(&self) -> FusedDims {
-        self.dims
     }
 }
 
@@ -302,7 +298,7 @@ fn backward(steps: &FusedSteps, p: &GrudParams, tape: &Tape, grad_last: &[f32], 
 }
 
 /// Every parameter's gradient from the per-row pre-activation gradients, as large
-/// products over all steps; packed in [`GrudParams`] order.
+/// products over all steps; packed in `GrudParams` order.
 fn weight_gradients(steps: &FusedSteps, p: &GrudParams, tape: &Tape, d_pre: &[f32], d_q: &[f32], threads: usize) -> Vec<f32> {
     let FusedDims { channels: d, hidden: h, .. } = steps.dims;
     let rows = steps.dims.rows();
@@ -391,7 +387,8 @@ fn packed_slice<'a>(storage: &'a CpuStorage, layout: &Layout, dims: &FusedDims) 
 }
 
 /// Runs the fused recurrence: `params` are GRU-D's eight parameter tensors in
-/// [`GrudParams`] order (any shapes with those lengths, f32, CPU). Returns h at
+/// this order: `w_x` (D), `b_x` (D), `w_h` (H, D), `b_h` (H), `w_i` (3H, 2D), `b_i` (3H),
+/// `u_rz` (2H, H), `u_n` (H, H) (any shapes with those lengths, f32, CPU). Returns h at
 /// each sequence's last step, (B, H), differentiable with respect to every parameter.
 pub fn fused_grud(batch: &Batch, hidden: usize, params: &[&Tensor; 8]) -> Result<Tensor> {
     let steps = FusedSteps::from_batch(batch, hidden)?;

@@ -121,7 +121,7 @@ pub fn solve_scaled(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, durations: 
     }
     let scaled = |tau: f64, y: &Tensor| -> candle_core::Result<Tensor> { f.eval(tau, y)?.broadcast_mul(&d) };
     let mut sol = solve(cfg, &scaled, y0, 0.0, 1.0)?;
-    if host.iter().any(|x| *x == 0.0) {
+    if host.contains(&0.0) {
         // `y + 0 * k` is y except for signed zeros and 0 * inf; select y0 explicitly
         // so padded steps are exact. The gradient flows to y0 on those rows.
         let zero = d.eq(0.0)?.broadcast_as(y0.shape())?;
