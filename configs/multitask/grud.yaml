@@ -13,6 +13,7 @@ model:
   kind: grud
   hidden: 64
   dropout: 0.3
+  # fused: true     # one op with a hand-written backward (f32 CPU); false: the taped reference
 optimizer:
   lr: 0.001
   weight_decay: 0.0
