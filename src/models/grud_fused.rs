@@ -36,7 +36,7 @@ use crate::util::gemm::{matmul, MatRef};
 
 /// Sizes of one fused GRU-D pass.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct FusedDims {
+struct FusedDims {
     /// Batch size B.
     pub batch: usize,
     /// Padded steps T.
@@ -48,19 +48,23 @@ pub struct FusedDims {
 }
 
 impl FusedDims {
+    fn of(batch: &Batch, hidden: usize) -> Self {
+        Self { batch: batch.size(), steps: batch.steps(), channels: batch.channels(), hidden }
+    }
+
     /// T x B, the number of (step, patient) rows.
     fn rows(&self) -> usize {
         self.steps * self.batch
     }
 
     /// Lengths of the parameters in their packed order (see `GrudParams`).
-    pub fn param_lens(&self) -> [usize; 8] {
+    fn param_lens(&self) -> [usize; 8] {
         let (d, h) = (self.channels, self.hidden);
         [d, d, h * d, h, 3 * h * 2 * d, 3 * h, 2 * h * h, h * h]
     }
 
     /// Length of the packed parameter vector.
-    pub fn param_count(&self) -> usize {
+    fn param_count(&self) -> usize {
         self.param_lens().iter().sum()
     }
 }
@@ -79,11 +83,21 @@ struct GrudParams<'a> {
     u_n: &'a [f32],
 }
 
-/// Splits a packed vector (parameters or their gradients) into its eight parts.
+/// Splits the packed parameter vector into its eight parts.
 fn split_packed<'a>(packed: &'a [f32], dims: &FusedDims) -> [&'a [f32]; 8] {
     let mut rest = packed;
     dims.param_lens().map(|len| {
         let (head, tail) = rest.split_at(len);
+        rest = tail;
+        head
+    })
+}
+
+/// Splits the packed gradient vector into its eight parts, as [`split_packed`].
+fn split_packed_mut<'a>(packed: &'a mut [f32], dims: &FusedDims) -> [&'a mut [f32]; 8] {
+    let mut rest = packed;
+    dims.param_lens().map(|len| {
+        let (head, tail) = std::mem::take(&mut rest).split_at_mut(len);
         rest = tail;
         head
     })
@@ -98,7 +112,7 @@ impl<'a> GrudParams<'a> {
 
 /// A batch's data in host memory, step-major: row t B + b holds patient b at step t.
 #[derive(Debug, Clone)]
-pub struct FusedSteps {
+struct FusedSteps {
     dims: FusedDims,
     /// (TB, D) z-scored values, 0 where unobserved.
     x: Vec<f32>,
@@ -114,8 +128,7 @@ pub struct FusedSteps {
 
 impl FusedSteps {
     /// Copies a (f32) batch's per-step tensors into one buffer per quantity.
-    pub fn from_batch(batch: &Batch, hidden: usize) -> Result<Self> {
-        let dims = FusedDims { batch: batch.size(), steps: batch.steps(), channels: batch.channels(), hidden };
+    fn from_batch(batch: &Batch, dims: FusedDims) -> Result<Self> {
         let gather = |steps: &[Tensor]| -> Result<Vec<f32>> {
             let mut out = Vec::with_capacity(dims.rows() * dims.channels);
             for s in steps {
@@ -303,16 +316,7 @@ fn weight_gradients(steps: &FusedSteps, p: &GrudParams, tape: &Tape, d_pre: &[f3
     let FusedDims { channels: d, hidden: h, .. } = steps.dims;
     let rows = steps.dims.rows();
     let mut packed = vec![0f32; steps.dims.param_count()];
-    let lens = steps.dims.param_lens();
-    let mut parts: Vec<&mut [f32]> = Vec::with_capacity(8);
-    let mut rest = packed.as_mut_slice();
-    for len in lens {
-        let (head, tail) = rest.split_at_mut(len);
-        parts.push(head);
-        rest = tail;
-    }
-    let [gw_x, gb_x, gw_h, gb_h, gw_i, gb_i, gu_rz, gu_n]: [&mut [f32]; 8] =
-        parts.try_into().unwrap_or_else(|_| unreachable!("eight parameter blocks"));
+    let [gw_x, gb_x, gw_h, gb_h, gw_i, gb_i, gu_rz, gu_n] = split_packed_mut(&mut packed, &steps.dims);
     // Recurrent weights: d U_rz = d_pre_rz^T h_hat, d U_n = d_pre_n^T (r h_hat).
     let d_pre_t = |offset: usize, cols: usize| MatRef::transpose_of(&d_pre[offset..], cols, rows).with_stride(3 * h);
     matmul(gu_rz, h, false, d_pre_t(0, 2 * h), MatRef::new(&tape.h_hat, rows, h), threads);
@@ -391,13 +395,13 @@ fn packed_slice<'a>(storage: &'a CpuStorage, layout: &Layout, dims: &FusedDims) 
 /// `u_rz` (2H, H), `u_n` (H, H) (any shapes with those lengths, f32, CPU). Returns h at
 /// each sequence's last step, (B, H), differentiable with respect to every parameter.
 pub fn fused_grud(batch: &Batch, hidden: usize, params: &[&Tensor; 8]) -> Result<Tensor> {
-    let steps = FusedSteps::from_batch(batch, hidden)?;
-    let lens = steps.dims.param_lens();
-    for (i, (p, len)) in params.iter().zip(lens).enumerate() {
+    let dims = FusedDims::of(batch, hidden);
+    for (i, (p, len)) in params.iter().zip(dims.param_lens()).enumerate() {
         if p.elem_count() != len || p.dtype() != DType::F32 {
             candle_core::bail!("fused-grud: parameter {i} has {} {:?} values, expected {len} f32", p.elem_count(), p.dtype());
         }
     }
+    let steps = FusedSteps::from_batch(batch, dims)?;
     let flat = params.iter().map(|p| p.flatten_all()).collect::<Result<Vec<_>>>()?;
     let packed = Tensor::cat(&flat, 0)?;
     packed.apply_op1(FusedGrudOp { steps: Arc::new(steps), tape: Mutex::new(None) })
