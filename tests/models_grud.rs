@@ -148,6 +148,10 @@ fn extended_ode_grud_with_zero_filter_weights_has_grud_decays() {
         let (gx, gh) = ext.decays(&batch, t).unwrap();
         let (gx, gh) = (gx.to_vec2::<f64>().unwrap(), gh.to_vec2::<f64>().unwrap());
         for (row, drow) in delta.iter().enumerate() {
+            // Padded steps keep the last real step's decays (the model never uses them).
+            if t >= batch.lengths[row] {
+                continue;
+            }
             for j in 0..d {
                 let want = (-(softplus(beta[j]) * drow[j] + b_x[j]).max(0.0)).exp();
                 assert!((gx[row][j] - want).abs() < 1e-5, "gamma_x[{row}][{j}] {} vs {want}", gx[row][j]);

@@ -223,7 +223,8 @@ fn van_der_pol_adaptive_vs_tight_reference() {
     let y0 = tensor(&[2.0, 0.0], &[1, 2]);
     let t1 = 5.0;
     let reference = to_vec(&solve(&SolverConfig::dopri5(1e-12, 1e-14), &f, &y0, 0.0, t1).unwrap().y);
-    let rk4 = to_vec(&solve(&SolverConfig::rk4(20000), &f, &y0, 0.0, t1).unwrap().y);
+    // 20000 fixed steps: above the default max_steps (10000), which bounds fixed-step solves too.
+    let rk4 = to_vec(&solve(&SolverConfig { max_steps: 20_000, ..SolverConfig::rk4(20000) }, &f, &y0, 0.0, t1).unwrap().y);
     assert!(max_err(&reference, &rk4) < 1e-11, "{reference:?} vs {rk4:?}");
     let mut errs = vec![];
     for rtol in [1e-3, 1e-4, 1e-5, 1e-6] {

@@ -15,21 +15,87 @@
 //! and the decays are GRU-D's with w = softplus(bias) (a tested identity).
 
 use candle_core::{Result, Tensor};
-use candle_nn::{linear, Init, Linear, Module, VarBuilder};
+use candle_nn::{Init, Linear, Module, VarBuilder};
 
 use super::decay::decay_from_rate;
+use super::decay_rate_fused::fused_decay_rate;
 use super::filter_linear::FilterLinear;
+use super::fused_host::fused_ops_supported;
 use super::grud::decayed_step_inputs;
-use super::gru_cell::{scan_steps, GruCell};
+use super::gru_cell::{advance, scan_steps_with, GruCell};
 use super::head::Head;
 use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
-use crate::ode::{solve, SolveStats, SolverConfig};
+use crate::ode::{solve_rows, SolveStats, SolverConfig};
+
+/// softplus^-1(w) = ln(e^w - 1): the FilterLinear bias whose softplus is the slope w.
+fn inverse_softplus(w: f64) -> f64 {
+    w.exp_m1().ln()
+}
+
+/// Where each variable's rate ODE starts and how far it runs at one step (data only).
+///
+/// GRU-D's delta_t (eq. 4) is the elapsed time since variable j was last observed;
+/// it resets after an observation and otherwise grows by the gap. The rate
+/// a(delta_t) is therefore the previous step's a(delta_{t-1}) carried on over the
+/// gap, or a fresh solve from a0 over [0, gap] after an observation: every solve
+/// runs over one gap (exactly the flow of MODELS.md 2.4, by its semigroup property),
+/// so the step policy bounds its steps by the gap, not by the up to 48 hours of
+/// delta. All tensors are (B, 2D): the input rates' D columns, then the hidden rates'.
+struct RateSchedule {
+    /// 1 where the rate restarts from a0 (observed at the previous step, or step 0).
+    restart: Tensor,
+    /// (2, B, 2D): the elapsed time s0 at the start of the solve and its duration, hours.
+    data: Tensor,
+    /// Each row's longest duration, hours.
+    longest: Vec<f64>,
+}
+
+impl RateSchedule {
+    fn at(batch: &Batch, t: usize) -> Result<Self> {
+        let (b, d) = batch.delta[t].dims2()?;
+        let delta = batch.delta[t].to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1::<f32>()?;
+        let (prev_m, prev_delta) = if t == 0 {
+            (vec![1f32; b * d], vec![0f32; b * d])
+        } else {
+            let host = |x: &Tensor| x.to_dtype(candle_core::DType::F32)?.flatten_all()?.to_vec1::<f32>();
+            (host(&batch.m[t - 1])?, host(&batch.delta[t - 1])?)
+        };
+        let (mut restart, mut s0, mut dur) = (vec![0u8; b * 2 * d], vec![0f32; b * 2 * d], vec![0f32; b * 2 * d]);
+        let mut longest = vec![0f64; b];
+        for row in 0..b {
+            for j in 0..d {
+                let i = row * d + j;
+                let start = if prev_m[i] > 0.5 { 0.0 } else { prev_delta[i] };
+                // Padding repeats or zeroes delta; never run backwards.
+                let run = (delta[i] - start).max(0.0);
+                longest[row] = longest[row].max(run as f64);
+                for col in [row * 2 * d + j, row * 2 * d + d + j] {
+                    restart[col] = u8::from(prev_m[i] > 0.5);
+                    s0[col] = start;
+                    dur[col] = run;
+                }
+            }
+        }
+        let (dtype, dev) = (batch.delta[t].dtype(), batch.delta[t].device());
+        let shaped = |v: Vec<f32>, shape: &[usize]| Tensor::from_vec(v, shape, dev)?.to_dtype(dtype);
+        s0.extend(dur);
+        Ok(Self { restart: Tensor::from_vec(restart, (b, 2 * d), dev)?, data: shaped(s0, &[2, b, 2 * d])?, longest })
+    }
+}
 
 /// The two decay-rate ODEs. Parameters: `rate_fl.*` (FilterLinear over 2D
 /// variables: the D input rates, then the D hidden rates), `rate_init` (2D) = a0,
 /// `hidden_map.{weight (H, D), bias (H)}` = W_h, b_h.
+///
+/// Initialisation (MODELS.md 2.4): FL's weights are 0, so at initialisation a is
+/// linear in the elapsed time and the decays are exactly GRU-D's with slopes
+/// w = softplus(bias), drawn on GRU-D's scale (w in [0.05, 1] / sqrt(D), GRU-D's
+/// |w_x| <= 1 / sqrt(D)); a0 in [0, 1 / sqrt(D)] and a non-negative W_h and b_h
+/// keep every rate positive. So no gamma starts at exactly 1 (a rate <= 0, where
+/// relu passes no gradient) or 0 (a rate of order 10^2, as random FL weights over
+/// raw hours gave), and every decay parameter has a gradient from the first batch.
 #[derive(Debug, Clone)]
 pub struct DecayOde {
     rate_fl: FilterLinear,
@@ -41,29 +107,68 @@ pub struct DecayOde {
 impl DecayOde {
     pub fn new(channels: usize, hidden: usize, vb: &VarBuilder) -> Result<Self> {
         let bound = 1.0 / (channels as f64).sqrt();
+        let slope = Init::Uniform { lo: inverse_softplus(0.05 * bound), up: inverse_softplus(bound) };
+        let fl = vb.pp("rate_fl");
+        let rate_fl = FilterLinear {
+            weight_a: fl.get_with_hints(2 * channels, "weight_a", Init::Const(0.0))?,
+            weight_s: fl.get_with_hints(2 * channels, "weight_s", Init::Const(0.0))?,
+            bias: fl.get_with_hints(2 * channels, "bias", slope)?,
+        };
+        let map = vb.pp("hidden_map");
+        let hidden_map = Linear::new(
+            map.get_with_hints((hidden, channels), "weight", Init::Uniform { lo: 0.0, up: 1.0 / channels as f64 })?,
+            Some(map.get_with_hints(hidden, "bias", Init::Uniform { lo: 0.0, up: bound })?),
+        );
         Ok(Self {
-            rate_fl: FilterLinear::new(2 * channels, vb.pp("rate_fl"))?,
-            rate_init: vb.get_with_hints(2 * channels, "rate_init", Init::Uniform { lo: -bound, up: bound })?,
-            hidden_map: linear(channels, hidden, vb.pp("hidden_map"))?,
+            rate_fl,
+            rate_init: vb.get_with_hints(2 * channels, "rate_init", Init::Uniform { lo: 0.0, up: bound })?,
+            hidden_map,
             channels,
         })
     }
 
-    /// `delta` (B, D) -> (gamma_x (B, D), gamma_h (B, H)).
-    pub fn gammas(&self, delta: &Tensor, solver: &SolverConfig, stats: &mut SolveStats) -> Result<(Tensor, Tensor)> {
-        let d2 = Tensor::cat(&[delta, delta], 1)?;
-        let a0 = self.rate_init.unsqueeze(0)?.broadcast_as(d2.shape())?.contiguous()?;
-        let rhs = |tau: f64, a: &Tensor| {
-            let s = d2.affine(tau, 0.0)?;
-            let rate = softplus(&self.rate_fl.forward(a, &s)?)?;
-            rate * &d2
+    /// The rates (B, 2D) at step `t`, from the previous step's `rates` (None at step 0).
+    fn advance_rates(&self, batch: &Batch, t: usize, rates: Option<&Tensor>, solver: &SolverConfig, run: &RunOptions, stats: &mut SolveStats) -> Result<Tensor> {
+        let plan = RateSchedule::at(batch, t)?;
+        let a0 = self.rate_init.unsqueeze(0)?.broadcast_as(plan.restart.shape())?;
+        let start = match rates {
+            None => a0.contiguous()?,
+            Some(prev) => plan.restart.where_cond(&a0, prev)?,
         };
-        let sol = solve(solver, &rhs, &a0, 0.0, 1.0).map_err(candle_core::Error::wrap)?;
+        let fused = run.fused && fused_ops_supported(start.dtype(), start.device());
+        let params = if fused {
+            Some(Tensor::stack(&[&self.rate_fl.weight_a, &self.rate_fl.weight_s, &self.rate_fl.bias], 0)?)
+        } else {
+            None
+        };
+        let (s0, dur) = (plan.data.get(0)?, plan.data.get(1)?);
+        let column = |v: &[f64]| Tensor::from_vec(v.to_vec(), (v.len(), 1), start.device())?.to_dtype(start.dtype());
+        let rhs = |tau: &[f64], factor: &[f64], a: &Tensor| match &params {
+            Some(p) => fused_decay_rate(a, p, &plan.data, tau, factor),
+            None => {
+                let s = (&s0 + dur.broadcast_mul(&column(tau)?)?)?;
+                (softplus(&self.rate_fl.forward(a, &s)?)? * &dur)?.broadcast_mul(&column(factor)?)
+            }
+        };
+        let lengths: Vec<f64> = plan.longest.iter().map(|l| l / run.time_scale).collect();
+        let sol = solve_rows(solver, &rhs, &start, &lengths).map_err(candle_core::Error::wrap)?;
         *stats += sol.stats;
-        let a_x = sol.y.narrow(1, 0, self.channels)?;
-        let a_h = sol.y.narrow(1, self.channels, self.channels)?;
+        Ok(sol.y)
+    }
+
+    /// (gamma_x (B, D), gamma_h (B, H)) from the rates (B, 2D).
+    fn gammas(&self, rates: &Tensor) -> Result<(Tensor, Tensor)> {
+        let a_x = rates.narrow(1, 0, self.channels)?;
+        let a_h = rates.narrow(1, self.channels, self.channels)?;
         Ok((decay_from_rate(&a_x)?, decay_from_rate(&self.hidden_map.forward(&a_h)?)?))
     }
+}
+
+/// What the decay solves need besides the solver: the time scale and the fused switch.
+#[derive(Debug, Clone, Copy)]
+struct RunOptions {
+    time_scale: f64,
+    fused: bool,
 }
 
 /// softplus(x) = log(1 + exp(x)), in the overflow-free form relu(x) + log(1 + exp(-|x|)).
@@ -81,7 +186,7 @@ pub struct ExtOdeGruD {
     hidden: usize,
     solver: SolverConfig,
     interval: IntervalMode,
-    time_scale: f64,
+    run: RunOptions,
 }
 
 impl ExtOdeGruD {
@@ -93,24 +198,49 @@ impl ExtOdeGruD {
             hidden: cfg.hidden,
             solver: cfg.solver_or_default(),
             interval: cfg.interval.unwrap_or(IntervalMode::Gap),
-            time_scale: cfg.time_scale.unwrap_or(1.0),
+            run: RunOptions { time_scale: cfg.time_scale.unwrap_or(1.0), fused: cfg.fused.unwrap_or(true) },
         })
+    }
+
+    /// The decays at every step, `(gamma_x (B, D), gamma_h (B, H))` for t = 0..T
+    /// (for tests and pictures); padded steps repeat the last real step's.
+    pub fn decay_path(&self, batch: &Batch) -> Result<Vec<(Tensor, Tensor)>> {
+        let mut stats = SolveStats::default();
+        let mut rates: Option<Tensor> = None;
+        let mut path = Vec::with_capacity(batch.steps());
+        for t in 0..batch.steps() {
+            let next = self.decay.advance_rates(batch, t, rates.as_ref(), &self.solver, &self.run, &mut stats)?;
+            let kept = match &rates {
+                Some(prev) => advance(batch, t, prev, next)?,
+                None => next,
+            };
+            path.push(self.decay.gammas(&kept)?);
+            rates = Some(kept);
+        }
+        Ok(path)
     }
 
     /// The decays the model uses at step `t` (for tests): (gamma_x, gamma_h).
     pub fn decays(&self, batch: &Batch, t: usize) -> Result<(Tensor, Tensor)> {
-        self.decay.gammas(&batch.delta[t], &self.solver, &mut SolveStats::default())
+        self.decay_path(batch)?
+            .into_iter()
+            .nth(t)
+            .ok_or_else(|| candle_core::Error::Msg(format!("step {t} is past the batch's {} steps", batch.steps())))
     }
 
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, SolveStats)> {
         let mut stats = SolveStats::default();
-        let h = scan_steps(batch, self.hidden, false, |t, h| {
-            let (gamma_x, gamma_h) = self.decay.gammas(&batch.delta[t], &self.solver, &mut stats)?;
+        let width = 2 * self.decay.channels;
+        let h = scan_steps_with(batch, &[self.hidden, width], |t, state| {
+            let (h, rates) = (&state[0], &state[1]);
+            let rates = self.decay.advance_rates(batch, t, (t > 0).then_some(rates), &self.solver, &self.run, &mut stats)?;
+            let (gamma_x, gamma_h) = self.decay.gammas(&rates)?;
             let (h_hat, inp) = decayed_step_inputs(&self.cell, batch, t, h, &gamma_x, &gamma_h)?;
-            let durations = step_durations(batch, t, self.interval, self.time_scale)?;
-            solve_hidden(&self.cell, &self.solver, &inp, &h_hat, &durations, &mut stats)
+            let durations = step_durations(batch, t, self.interval, self.run.time_scale)?;
+            let h = solve_hidden(&self.cell, &self.solver, self.run.fused, &inp, &h_hat, &durations, &mut stats)?;
+            Ok(vec![h, rates])
         })?;
-        Ok((h, stats))
+        Ok((h.into_iter().next().expect("scan returns the hidden state first"), stats))
     }
 }
 

@@ -23,13 +23,18 @@ const MAX_ARG: f32 = 88.0;
 #[inline(always)]
 pub fn exp(x: f32) -> f32 {
     let x = x.clamp(MIN_ARG, MAX_ARG);
-    let n = (x * LOG2_E + ROUND_MAGIC) - ROUND_MAGIC;
+    let shifted = x * LOG2_E + ROUND_MAGIC;
+    let n = shifted - ROUND_MAGIC;
     let r = (x - n * LN2_HI) - n * LN2_LO;
     let p = 1.0
         + r * (1.0
             + r * (1.0 / 2.0
                 + r * (1.0 / 6.0 + r * (1.0 / 24.0 + r * (1.0 / 120.0 + r * (1.0 / 720.0 + r * (1.0 / 5040.0)))))));
-    let scale = f32::from_bits(((n as i32 + 127) as u32) << 23);
+    // `shifted`'s low mantissa bits hold n: its bits are ROUND_MAGIC's plus n. Reading
+    // them (instead of the saturating cast `n as i32`, a scalar compare-and-move per
+    // element) keeps the loop vectorised; n is in [-126, 127], so 2^n is normal.
+    let n_bits = shifted.to_bits().wrapping_sub(ROUND_MAGIC.to_bits());
+    let scale = f32::from_bits(n_bits.wrapping_add(127) << 23);
     p * scale
 }
 

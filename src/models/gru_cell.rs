@@ -10,6 +10,8 @@ use candle_core::{Result, Tensor};
 use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
 
 use super::activation::tanh;
+use super::fused_host::{fused_ops_supported, RowScale};
+use super::gru_velocity_fused::fused_gru_velocity;
 use crate::data::batch::Batch;
 
 /// GRU cell with input width `input` and hidden width `hidden`.
@@ -29,6 +31,8 @@ pub struct GruCell {
 /// every right-hand-side evaluation of an ODE solve.
 #[derive(Debug, Clone)]
 pub struct InputPart {
+    /// (B, 3H), for the fused velocity.
+    pre: Tensor,
     rz: Tensor,
     n: Tensor,
 }
@@ -64,6 +68,7 @@ impl GruCell {
         Ok(InputPart {
             rz: pre.narrow(1, 0, 2 * self.hidden)?,
             n: pre.narrow(1, 2 * self.hidden, self.hidden)?,
+            pre,
         })
     }
 
@@ -95,6 +100,49 @@ impl GruCell {
     }
 }
 
+/// The cell's velocity z (h_tilde - h) as an ODE right-hand side and its GRU jump,
+/// either as one fused op per evaluation ([`super::gru_velocity_fused`]) or recorded
+/// op by op on the tape (the reference; f64 and other devices always use it).
+#[derive(Debug, Clone)]
+pub struct CellVelocity<'a> {
+    cell: &'a GruCell,
+    /// [U_rz; U_n] (3H, H), packed once per forward pass, when fused.
+    packed: Option<Tensor>,
+}
+
+impl<'a> CellVelocity<'a> {
+    /// Fused when `fused` is set and `like` (a tensor of the batch) is f32 on the CPU.
+    pub fn new(cell: &'a GruCell, fused: bool, like: &Tensor) -> Result<Self> {
+        let packed = if fused && fused_ops_supported(like.dtype(), like.device()) {
+            Some(Tensor::cat(&[cell.hidden_rz.weight(), cell.hidden_n.weight()], 0)?)
+        } else {
+            None
+        };
+        Ok(Self { cell, packed })
+    }
+
+    pub fn is_fused(&self) -> bool {
+        self.packed.is_some()
+    }
+
+    /// `scale_b * z * (h_tilde - h)` (B, H); the taped path ignores `scale` (the solver
+    /// scales it), so call it with [`RowScale::none`] there.
+    pub fn eval(&self, inp: &InputPart, h: &Tensor, scale: RowScale) -> Result<Tensor> {
+        match &self.packed {
+            Some(u) => fused_gru_velocity(h, &inp.pre, u, scale),
+            None => self.cell.velocity(inp, h),
+        }
+    }
+
+    /// The discrete GRU update h + z (h_tilde - h).
+    pub fn jump(&self, inp: &InputPart, h: &Tensor) -> Result<Tensor> {
+        match &self.packed {
+            Some(u) => h + fused_gru_velocity(h, &inp.pre, u, RowScale::none())?,
+            None => self.cell.update(inp, h),
+        }
+    }
+}
+
 /// Runs a recurrence over the batch's steps from h = 0 (B, `hidden`), forwards or
 /// backwards in time: `step(t, h)` gives the next state, which is kept only where
 /// step `t` is real. Forwards it returns the state at each sequence's last step;
@@ -113,6 +161,23 @@ pub fn scan_steps(
         h = advance(batch, t, &h, h_new)?;
     }
     Ok(h)
+}
+
+/// As [`scan_steps`] for a state of several parts, `(B, widths[i])` each, all
+/// starting at 0: `step(t, parts)` returns the next parts, each kept only where
+/// step `t` is real. Returns the parts after each sequence's last step.
+pub fn scan_steps_with(
+    batch: &Batch,
+    widths: &[usize],
+    mut step: impl FnMut(usize, &[Tensor]) -> Result<Vec<Tensor>>,
+) -> Result<Vec<Tensor>> {
+    let (dtype, dev) = (batch.x[0].dtype(), batch.x[0].device());
+    let mut state = widths.iter().map(|&w| Tensor::zeros((batch.size(), w), dtype, dev)).collect::<Result<Vec<_>>>()?;
+    for t in 0..batch.steps() {
+        let next = step(t, &state)?;
+        state = state.iter().zip(next).map(|(prev, new)| advance(batch, t, prev, new)).collect::<Result<Vec<_>>>()?;
+    }
+    Ok(state)
 }
 
 /// The state after step `t`: `h_new` where the step is real, `h_prev` on padding.

@@ -22,12 +22,13 @@ use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use super::ext_ode_grud::softplus;
-use super::gru_cell::{scan_steps, GruCell};
-use super::mlp::TanhMlp;
-use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
+use super::fused_host::RowScale;
+use super::gru_cell::{scan_steps, CellVelocity, GruCell};
+use super::mlp::{MlpRhs, TanhMlp};
+use super::ode_rnn::{evolve_with, masked_inputs, OdeRnnEncoder};
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
-use crate::ode::{solve_scaled, SolveStats, SolverConfig};
+use crate::ode::{solve_rows, solve_scaled, SolveStats, SolverConfig};
 
 /// The Latent ODE's encoder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -62,6 +63,8 @@ pub struct LatentOde {
     obs_std: f64,
     ce_weight: f64,
     kl_warmup_epochs: usize,
+    /// `model.fused`: fused right-hand sides and GRU jumps where they run (f32 CPU).
+    fused: bool,
 }
 
 /// Closed-form KL(N(mu, sigma^2) || N(0, 1)) per element: (sigma^2 + mu^2 - 1)/2 - log sigma.
@@ -90,10 +93,11 @@ impl LatentOde {
         let units = cfg.ode_units.unwrap_or(hidden);
         let solver = cfg.solver_or_default();
         let time_scale = cfg.time_scale.unwrap_or(48.0);
+        let fused = cfg.fused.unwrap_or(true);
         let encoder = match cfg.encoder.unwrap_or(EncoderKind::Rnn) {
             EncoderKind::Rnn => Encoder::Rnn { cell: GruCell::new(2 * d + 1, hidden, vb.pp("encoder").pp("cell"))?, hidden },
             EncoderKind::Ode => {
-                Encoder::Ode(OdeRnnEncoder::new(2 * d, hidden, units, solver.clone(), time_scale, &vb.pp("encoder"))?)
+                Encoder::Ode(OdeRnnEncoder::new(2 * d, hidden, units, solver.clone(), time_scale, fused, &vb.pp("encoder"))?)
             }
         };
         let intensity = if cfg.poisson.unwrap_or(false) { Some(linear(latent, d, vb.pp("intensity"))?) } else { None };
@@ -111,6 +115,7 @@ impl LatentOde {
             obs_std: cfg.obs_std.unwrap_or(0.5),
             ce_weight: cfg.ce_weight.unwrap_or(100.0),
             kl_warmup_epochs: cfg.kl_warmup_epochs.unwrap_or(10),
+            fused,
         })
     }
 
@@ -119,11 +124,12 @@ impl LatentOde {
         match &self.encoder {
             Encoder::Ode(enc) => enc.run(batch, &masked_inputs(batch)?, true, stats),
             Encoder::Rnn { cell, hidden } => {
+                let jump = CellVelocity::new(cell, self.fused, &batch.x[0])?;
                 scan_steps(batch, *hidden, true, |t, h| {
                     let gap = batch.gap[t].affine(1.0 / self.time_scale, 0.0)?.unsqueeze(1)?;
                     // [x * m; m; gap], where x is already 0 where unobserved.
                     let u = Tensor::cat(&[&batch.x[t], &batch.m[t], &gap], 1)?;
-                    cell.step(&u, h)
+                    jump.jump(&cell.input_part(&u)?, h)
                 })
             }
         }
@@ -146,14 +152,15 @@ impl LatentOde {
             None => z0.clone(),
         };
         let mut path = Vec::with_capacity(batch.steps());
+        let dynamics = MlpRhs::new(&self.dynamics, self.fused, z0)?;
         for t in 0..batch.steps() {
             // Step 0 starts at time 0: its duration is s_0 itself.
             let hours = if t == 0 { (&batch.time[0] * batch.valid[0].squeeze(1)?)? } else { batch.gap[t].clone() };
-            let rhs = |_tau: f64, y: &Tensor| self.augmented_rhs(y);
-            let sol = solve_scaled(&self.solver, &rhs, &state, &hours.affine(1.0 / self.time_scale, 0.0)?)
-                .map_err(candle_core::Error::wrap)?;
-            *stats += sol.stats;
-            state = sol.y;
+            let durations = hours.affine(1.0 / self.time_scale, 0.0)?;
+            state = match &self.intensity {
+                None => evolve_with(&dynamics, &self.solver, &state, &durations, stats)?,
+                Some(int) => self.evolve_poisson(&dynamics, int, &state, &durations, stats)?,
+            };
             path.push(state.narrow(1, 0, self.latent)?);
         }
         let integral = match &self.intensity {
@@ -164,15 +171,29 @@ impl LatentOde {
         Ok((Tensor::stack(&path, 1)?, integral))
     }
 
-    /// d[z; Lambda]/dt = [g(z); lambda(z)] (the second part only with Poisson).
-    fn augmented_rhs(&self, y: &Tensor) -> Result<Tensor> {
-        match &self.intensity {
-            None => self.dynamics.forward(y),
-            Some(int) => {
+    /// Evolves [z; Lambda] (B, latent + D) under d[z; Lambda]/dt = [g(z); lambda(z)]
+    /// over per-sample durations (B,) in model time units.
+    fn evolve_poisson(&self, dynamics: &MlpRhs, int: &Linear, y: &Tensor, durations: &Tensor, stats: &mut SolveStats) -> Result<Tensor> {
+        let intensity = |z: &Tensor| softplus(&int.forward(z)?);
+        let sol = if dynamics.is_fused() {
+            let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+            let f = |_tau: &[f64], factor: &[f64], y: &Tensor| {
                 let z = y.narrow(1, 0, self.latent)?;
-                Tensor::cat(&[&self.dynamics.forward(&z)?, &softplus(&int.forward(&z)?)?], 1)
-            }
-        }
+                let scale = RowScale::product(&host, factor);
+                let column = Tensor::from_vec(scale.values(z.dim(0)?), (z.dim(0)?, 1), z.device())?;
+                Tensor::cat(&[&dynamics.eval(&z, scale)?, &intensity(&z)?.broadcast_mul(&column)?], 1)
+            };
+            solve_rows(&self.solver, &f, y, &host)
+        } else {
+            let f = |_tau: f64, y: &Tensor| {
+                let z = y.narrow(1, 0, self.latent)?;
+                Tensor::cat(&[&dynamics.eval(&z, RowScale::none())?, &intensity(&z)?], 1)
+            };
+            solve_scaled(&self.solver, &f, y, durations)
+        };
+        let sol = sol.map_err(candle_core::Error::wrap)?;
+        *stats += sol.stats;
+        Ok(sol.y)
     }
 
     /// The negative ELBO divided by ce_weight (a scalar), given z0 ~ q.

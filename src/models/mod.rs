@@ -3,12 +3,15 @@
 
 pub mod activation;
 pub mod decay;
+pub mod decay_rate_fused;
 pub mod dropout;
 pub mod fast_math;
 pub mod ext_ode_grud;
 pub mod filter_linear;
+pub mod fused_host;
 pub mod gru;
 pub mod gru_cell;
+pub mod gru_velocity_fused;
 pub mod gru_forward;
 pub mod gru_mean;
 pub mod gru_simple;
@@ -18,6 +21,7 @@ pub mod head;
 pub mod init;
 pub mod latent_ode;
 pub mod mlp;
+pub mod mlp_fused;
 pub mod ode_grud;
 pub mod ode_rnn;
 
@@ -65,11 +69,11 @@ impl ModelKind {
         match self {
             ModelKind::Grud => &["fused"],
             ModelKind::GruMean | ModelKind::GruForward | ModelKind::GruSimple => &[],
-            ModelKind::OdeGrud | ModelKind::ExtOdeGrud => &["solver", "interval", "time_scale"],
-            ModelKind::OdeRnn => &["solver", "time_scale", "ode_units"],
+            ModelKind::OdeGrud | ModelKind::ExtOdeGrud => &["solver", "interval", "time_scale", "fused"],
+            ModelKind::OdeRnn => &["solver", "time_scale", "ode_units", "fused"],
             ModelKind::LatentOde => &[
                 "solver", "time_scale", "ode_units", "latent_dim", "encoder", "poisson", "obs_std", "ce_weight",
-                "kl_warmup_epochs",
+                "kl_warmup_epochs", "fused",
             ],
         }
     }
@@ -130,7 +134,9 @@ pub struct ModelConfig {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub kl_warmup_epochs: Option<usize>,
     /// GRU-D: run the recurrence as one fused op on f32 CPU tensors (default true);
-    /// false records it op by op on candle's tape, the reference it is tested against.
+    /// ODE models: evaluate each right-hand side (and GRU jump) as one fused op, the
+    /// solver's stages staying on the tape (default true). false records them op by
+    /// op on candle's tape, the reference the fused ops are tested against.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub fused: Option<bool>,
 }
@@ -192,9 +198,9 @@ impl ModelConfig {
         }
     }
 
-    /// The configured solver, or rk4 with one step per interval.
+    /// The configured solver, or rk4 with steps of at most one model time unit.
     pub fn solver_or_default(&self) -> SolverConfig {
-        self.solver.clone().unwrap_or_else(|| SolverConfig::rk4(1))
+        self.solver.clone().unwrap_or_else(|| SolverConfig::bounded(crate::ode::Method::Rk4, 1.0))
     }
 
     /// A plain config of `kind` with hidden size `hidden` and no dropout (tests, benchmarks).

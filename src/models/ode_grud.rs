@@ -13,12 +13,13 @@ use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
+use super::fused_host::RowScale;
 use super::grud::GrudFront;
-use super::gru_cell::{scan_steps, GruCell, InputPart};
+use super::gru_cell::{scan_steps, CellVelocity, GruCell, InputPart};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
-use crate::ode::{solve_scaled, SolveStats, SolverConfig};
+use crate::ode::{solve_rows, solve_scaled, SolveStats, SolverConfig};
 
 /// How long each step's hidden-state solve runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -42,17 +43,28 @@ pub fn step_durations(batch: &Batch, t: usize, mode: IntervalMode, time_scale: f
     }
 }
 
-/// The hidden-state ODE of 2.3: starts at h_hat and follows the GRU-D cell's velocity.
+/// The hidden-state ODE of 2.3: starts at h_hat and follows the GRU-D cell's velocity
+/// for each sample's duration (B,) in model time units. `fused` uses the fused
+/// right-hand side where it runs (f32 on the CPU), else the taped reference.
 pub fn solve_hidden(
     cell: &GruCell,
     solver: &SolverConfig,
+    fused: bool,
     inp: &InputPart,
     h_hat: &Tensor,
     durations: &Tensor,
     stats: &mut SolveStats,
 ) -> Result<Tensor> {
-    let rhs = |_tau: f64, h: &Tensor| cell.velocity(inp, h);
-    let sol = solve_scaled(solver, &rhs, h_hat, durations).map_err(candle_core::Error::wrap)?;
+    let velocity = CellVelocity::new(cell, fused, h_hat)?;
+    let sol = if velocity.is_fused() {
+        let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+        let rhs = |_tau: &[f64], factor: &[f64], h: &Tensor| velocity.eval(inp, h, RowScale::product(&host, factor));
+        solve_rows(solver, &rhs, h_hat, &host)
+    } else {
+        let rhs = |_tau: f64, h: &Tensor| velocity.eval(inp, h, RowScale::none());
+        solve_scaled(solver, &rhs, h_hat, durations)
+    };
+    let sol = sol.map_err(candle_core::Error::wrap)?;
     *stats += sol.stats;
     Ok(sol.y)
 }
@@ -66,6 +78,8 @@ pub struct OdeGruD {
     solver: SolverConfig,
     interval: IntervalMode,
     time_scale: f64,
+    /// `model.fused`: fused right-hand sides where they run (f32 on the CPU).
+    fused: bool,
 }
 
 impl OdeGruD {
@@ -77,6 +91,7 @@ impl OdeGruD {
             solver: cfg.solver_or_default(),
             interval: cfg.interval.unwrap_or(IntervalMode::Gap),
             time_scale: cfg.time_scale.unwrap_or(1.0),
+            fused: cfg.fused.unwrap_or(true),
         })
     }
 
@@ -86,7 +101,7 @@ impl OdeGruD {
         let h = scan_steps(batch, self.hidden, false, |t, h| {
             let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
             let durations = step_durations(batch, t, self.interval, self.time_scale)?;
-            solve_hidden(&self.front.cell, &self.solver, &inp, &h_hat, &durations, &mut stats)
+            solve_hidden(&self.front.cell, &self.solver, self.fused, &inp, &h_hat, &durations, &mut stats)
         })?;
         Ok((h, stats))
     }

@@ -5,12 +5,13 @@
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::gru_cell::{scan_steps, GruCell};
+use super::fused_host::RowScale;
+use super::gru_cell::{scan_steps, CellVelocity, GruCell};
 use super::head::Head;
-use super::mlp::TanhMlp;
+use super::mlp::{MlpRhs, TanhMlp};
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
-use crate::ode::{solve_scaled, SolveStats, SolverConfig};
+use crate::ode::{solve_rows, solve_scaled, SolveStats, SolverConfig};
 
 /// An ODE-RNN over a batch, forwards or backwards in time.
 /// Parameters: `ode_func.*` (H -> units -> H), `cell.*` (GRU on [x*m; m], input 2D).
@@ -21,26 +22,43 @@ pub struct OdeRnnEncoder {
     hidden: usize,
     solver: SolverConfig,
     time_scale: f64,
+    fused: bool,
+}
+
+/// Evolves `y` (B, W) under the right-hand side `f` over per-sample durations in
+/// model time units (B,): fused (the duration folded into the op) or taped.
+pub fn evolve_with(rhs: &MlpRhs, solver: &SolverConfig, y: &Tensor, durations: &Tensor, stats: &mut SolveStats) -> Result<Tensor> {
+    let sol = if rhs.is_fused() {
+        let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+        let f = |_tau: &[f64], factor: &[f64], y: &Tensor| rhs.eval(y, RowScale::product(&host, factor));
+        solve_rows(solver, &f, y, &host)
+    } else {
+        let f = |_tau: f64, y: &Tensor| rhs.eval(y, RowScale::none());
+        solve_scaled(solver, &f, y, durations)
+    };
+    let sol = sol.map_err(candle_core::Error::wrap)?;
+    *stats += sol.stats;
+    Ok(sol.y)
 }
 
 impl OdeRnnEncoder {
-    pub fn new(input: usize, hidden: usize, units: usize, solver: SolverConfig, time_scale: f64, vb: &VarBuilder) -> Result<Self> {
+    pub fn new(
+        input: usize,
+        hidden: usize,
+        units: usize,
+        solver: SolverConfig,
+        time_scale: f64,
+        fused: bool,
+        vb: &VarBuilder,
+    ) -> Result<Self> {
         Ok(Self {
             ode_func: TanhMlp::new(hidden, units, hidden, vb.pp("ode_func"))?,
             cell: GruCell::new(input, hidden, vb.pp("cell"))?,
             hidden,
             solver,
             time_scale,
+            fused,
         })
-    }
-
-    /// Evolves `h` (B, H) over per-sample durations in hours (B,).
-    fn evolve(&self, h: &Tensor, hours: &Tensor, stats: &mut SolveStats) -> Result<Tensor> {
-        let rhs = |_tau: f64, h: &Tensor| self.ode_func.forward(h);
-        let sol = solve_scaled(&self.solver, &rhs, h, &hours.affine(1.0 / self.time_scale, 0.0)?)
-            .map_err(candle_core::Error::wrap)?;
-        *stats += sol.stats;
-        Ok(sol.y)
     }
 
     /// The state after the last real step of each sample (B, H). `inputs[t]` is
@@ -49,6 +67,9 @@ impl OdeRnnEncoder {
     /// backwards in time over gap[t + 1] before step t.
     pub fn run(&self, batch: &Batch, inputs: &[Tensor], backwards: bool, stats: &mut SolveStats) -> Result<Tensor> {
         let steps = batch.steps();
+        let like = &batch.x[0];
+        let rhs = MlpRhs::new(&self.ode_func, self.fused, like)?;
+        let jump = CellVelocity::new(&self.cell, self.fused, like)?;
         scan_steps(batch, self.hidden, backwards, |t, h| {
             // Backwards, time runs from s_{t+1} down to s_t: a negative duration.
             let gap = if !backwards {
@@ -59,10 +80,10 @@ impl OdeRnnEncoder {
                 None
             };
             let h_ode = match gap {
-                Some(g) => self.evolve(h, &g, stats)?,
+                Some(g) => evolve_with(&rhs, &self.solver, h, &g.affine(1.0 / self.time_scale, 0.0)?, stats)?,
                 None => h.clone(),
             };
-            self.cell.step(&inputs[t], &h_ode)
+            jump.jump(&self.cell.input_part(&inputs[t])?, &h_ode)
         })
     }
 }
@@ -88,6 +109,7 @@ impl OdeRnn {
             cfg.ode_units.unwrap_or(cfg.hidden),
             cfg.solver_or_default(),
             cfg.time_scale.unwrap_or(48.0),
+            cfg.fused.unwrap_or(true),
             &vb.pp("encoder"),
         )?;
         Ok(Self { encoder, head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))? })

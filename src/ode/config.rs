@@ -57,6 +57,13 @@ fn default_steps() -> usize {
     1
 }
 
+/// One model time unit (an hour for ODE-GRU-D, whose time scale is 1 hour): within
+/// the stability interval of every fixed-step method for dh/dt = z (h_tilde - h),
+/// whose linear part has rate z < 1 (see [`SolverConfig::max_step`]).
+fn default_max_step() -> Option<f64> {
+    Some(1.0)
+}
+
 fn default_max_steps() -> usize {
     10_000
 }
@@ -67,16 +74,31 @@ fn default_min_step() -> f64 {
 
 /// How to solve one interval.
 ///
-/// Fixed-step methods use `steps` equal steps per solve interval and ignore the
-/// tolerances; dopri5 uses `rtol`/`atol` (both required), `max_steps` (accepted
-/// plus rejected trial steps per solve) and `min_step` (absolute, in the solve's
-/// time units; for [`super::solve_scaled`] that is tau in [0, 1]) and ignores `steps`.
+/// Fixed-step methods (euler, midpoint, rk4) take equal steps no longer than
+/// `max_step`: a solve of duration d takes `max(steps, ceil(|d| / max_step))` steps
+/// ([`Self::fixed_steps`]); for a batch of per-sample durations
+/// ([`super::solve_scaled`]) d is the longest, so no sample steps further than
+/// `max_step`. They ignore the tolerances. dopri5 uses `rtol`/`atol` (both
+/// required), `max_steps` (accepted plus rejected trial steps per solve) and
+/// `min_step` (absolute, in the solve's time units; for [`super::solve_scaled`]
+/// that is tau in [0, 1]) and ignores `steps` and `max_step`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct SolverConfig {
     pub method: Method,
+    /// Fixed-step methods: the least number of steps per solve (default 1).
     #[serde(default = "default_steps")]
     pub steps: usize,
+    /// Fixed-step methods: the longest step, in the model's time units (hours divided
+    /// by the model's `time_scale`; default 1). Why a bound: one explicit step of
+    /// length h on dy/dt = -lambda y multiplies y by R(-lambda h), and |R| < 1 only
+    /// inside the method's stability interval on the negative real axis: h lambda
+    /// < 2 for euler and midpoint, < 2.785 for rk4. A fixed count of steps per
+    /// solve breaks this on long gaps (rk4 over a 10-hour gap of ODE-GRU-D's cell
+    /// with z near 1: R(-10) = 291). `null` removes the bound (then `steps` is the
+    /// exact count), which is only safe for short solves.
+    #[serde(default = "default_max_step")]
+    pub max_step: Option<f64>,
     #[serde(default)]
     pub rtol: Option<f64>,
     #[serde(default)]
@@ -88,10 +110,11 @@ pub struct SolverConfig {
 }
 
 impl SolverConfig {
-    fn fixed(method: Method, steps: usize) -> Self {
+    fn fixed(method: Method, steps: usize, max_step: Option<f64>) -> Self {
         Self {
             method,
             steps,
+            max_step,
             rtol: None,
             atol: None,
             max_steps: default_max_steps(),
@@ -99,19 +122,35 @@ impl SolverConfig {
         }
     }
 
-    /// Forward Euler with `steps` steps per interval.
+    /// Forward Euler with exactly `steps` steps per solve, however long (no `max_step`).
     pub fn euler(steps: usize) -> Self {
-        Self::fixed(Method::Euler, steps)
+        Self::fixed(Method::Euler, steps, None)
     }
 
-    /// Explicit midpoint with `steps` steps per interval.
+    /// Explicit midpoint with exactly `steps` steps per solve, however long (no `max_step`).
     pub fn midpoint(steps: usize) -> Self {
-        Self::fixed(Method::Midpoint, steps)
+        Self::fixed(Method::Midpoint, steps, None)
     }
 
-    /// Classical RK4 with `steps` steps per interval.
+    /// Classical RK4 with exactly `steps` steps per solve, however long (no `max_step`).
     pub fn rk4(steps: usize) -> Self {
-        Self::fixed(Method::Rk4, steps)
+        Self::fixed(Method::Rk4, steps, None)
+    }
+
+    /// A fixed-step `method` with steps no longer than `max_step` (at least one step).
+    pub fn bounded(method: Method, max_step: f64) -> Self {
+        Self::fixed(method, 1, Some(max_step))
+    }
+
+    /// The number of steps a fixed-step method takes over a duration `duration`
+    /// (either sign): `max(steps, ceil(|duration| / max_step))`, at least 1.
+    pub fn fixed_steps(&self, duration: f64) -> usize {
+        let by_length = match self.max_step {
+            // The cast saturates for huge ratios; the solver then reports too many steps.
+            Some(h) => (duration.abs() / h).ceil() as usize,
+            None => 0,
+        };
+        self.steps.max(by_length).max(1)
     }
 
     /// Adaptive Dormand-Prince 5(4) with the given tolerances and default limits.
@@ -119,7 +158,7 @@ impl SolverConfig {
         Self {
             rtol: Some(rtol),
             atol: Some(atol),
-            ..Self::fixed(Method::Dopri5, 1)
+            ..Self::fixed(Method::Dopri5, 1, default_max_step())
         }
     }
 
@@ -128,7 +167,13 @@ impl SolverConfig {
         let m = self.method.name();
         if !self.method.is_adaptive() {
             if self.steps == 0 {
-                return Err(format!("{m} needs `steps` >= 1 (steps per solve interval, e.g. steps: 4)"));
+                return Err(format!("{m} needs `steps` >= 1 (the least number of steps per solve, e.g. steps: 1)"));
+            }
+            if let Some(h) = self.max_step.filter(|h| !(h.is_finite() && *h > 0.0)) {
+                return Err(format!(
+                    "{m}: `max_step` must be a positive number (the longest step in model time units, \
+                     e.g. max_step: 1.0; null for no bound), got {h}"
+                ));
             }
             return Ok(());
         }
@@ -172,6 +217,9 @@ mod tests {
     #[test]
     fn bad_configs_name_the_field() {
         assert!(SolverConfig::rk4(0).validate().unwrap_err().contains("steps"));
+        for bad in [0.0, -1.0, f64::NAN] {
+            assert!(SolverConfig::bounded(Method::Rk4, bad).validate().unwrap_err().contains("max_step"), "{bad}");
+        }
         let mut c = SolverConfig::dopri5(1e-3, 1e-4);
         c.rtol = None;
         assert!(c.validate().unwrap_err().contains("rtol"));
@@ -186,9 +234,22 @@ mod tests {
     }
 
     #[test]
+    fn fixed_steps_bound_the_step_length() {
+        let c = SolverConfig::bounded(Method::Rk4, 0.5);
+        assert_eq!(c.fixed_steps(0.0), 1);
+        assert_eq!(c.fixed_steps(0.5), 1);
+        assert_eq!(c.fixed_steps(0.51), 2);
+        assert_eq!(c.fixed_steps(-3.0), 6);
+        assert_eq!(c.fixed_steps(48.0), 96);
+        // `steps` is a floor; no bound keeps the exact count.
+        assert_eq!(SolverConfig { steps: 4, ..c.clone() }.fixed_steps(1.0), 4);
+        assert_eq!(SolverConfig::rk4(3).fixed_steps(1e6), 3);
+    }
+
+    #[test]
     fn json_roundtrip_and_defaults() {
         let c: SolverConfig = serde_json::from_str(r#"{"method": "rk4"}"#).unwrap();
-        assert_eq!(c, SolverConfig::rk4(1));
+        assert_eq!(c, SolverConfig::bounded(Method::Rk4, 1.0));
         let d = SolverConfig::dopri5(1e-3, 1e-4);
         let back: SolverConfig = serde_json::from_str(&serde_json::to_string(&d).unwrap()).unwrap();
         assert_eq!(back, d);

@@ -13,6 +13,7 @@ pub mod config;
 pub mod controller;
 pub mod error;
 pub mod finite;
+pub mod rows;
 pub mod fixed;
 pub mod solve;
 pub mod step;
@@ -20,4 +21,5 @@ pub mod tableau;
 
 pub use config::{Method, SolverConfig};
 pub use error::{NonFiniteKind, SolveError};
+pub use rows::{solve_rows, RowwiseRhs};
 pub use solve::{solve, solve_scaled, OdeRhs, Solution, SolveStats};

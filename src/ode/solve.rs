@@ -11,6 +11,7 @@ use super::config::{Method, SolverConfig};
 use super::controller::StepController;
 use super::error::SolveError;
 use super::fixed::integrate_fixed;
+use super::rows::solve_rows;
 
 /// A right-hand side `dy/dt = f(t, y)`. `y` has any shape `S` (usually `(B, H)`);
 /// the result must have shape `S` and the same dtype and device.
@@ -55,14 +56,20 @@ pub struct Solution {
 ///
 /// `y0` may have any shape and be f32 or f64; the result has the same. The tape
 /// differentiates through every accepted step (but not through step-size
-/// selection). `t1 == t0` returns `y0` unchanged with zero statistics.
+/// selection). Fixed-step methods take [`SolverConfig::fixed_steps`] of `t1 - t0`
+/// steps. `t1 == t0` returns `y0` unchanged with zero statistics.
 pub fn solve(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, t0: f64, t1: f64) -> Result<Solution, SolveError> {
+    integrate(cfg, f, y0, t0, t1, t1 - t0)
+}
+
+/// [`solve`] with the duration that sets the fixed-step count given separately.
+fn integrate(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, t0: f64, t1: f64, duration: f64) -> Result<Solution, SolveError> {
     let solver = cfg.method.name();
     cfg.validate().map_err(|reason| SolveError::InvalidConfig { solver, reason })?;
-    if !(t0.is_finite() && t1.is_finite()) || t1 < t0 {
+    if !(t0.is_finite() && t1.is_finite() && duration.is_finite()) || t1 < t0 {
         return Err(SolveError::InvalidInput {
             solver,
-            reason: format!("the interval [{t0}, {t1}] must be finite with t1 >= t0"),
+            reason: format!("the interval [{t0}, {t1}] (duration {duration}) must be finite with t1 >= t0"),
         });
     }
     if t1 == t0 {
@@ -70,7 +77,13 @@ pub fn solve(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, t0: f64, t1: f64) 
     }
     let tab = cfg.method.tableau();
     match cfg.method {
-        Method::Euler | Method::Midpoint | Method::Rk4 => integrate_fixed(&tab, cfg.steps, f, y0, t0, t1),
+        Method::Euler | Method::Midpoint | Method::Rk4 => {
+            let steps = cfg.fixed_steps(duration);
+            if steps > cfg.max_steps {
+                return Err(SolveError::TooManySteps { solver, t: t0, t0, t1, max_steps: cfg.max_steps });
+            }
+            integrate_fixed(&tab, steps, f, y0, t0, t1)
+        }
         Method::Dopri5 => {
             // validate() guarantees both tolerances are present.
             let (rtol, atol) = (cfg.rtol.unwrap_or(1e-3), cfg.atol.unwrap_or(1e-4));
@@ -82,9 +95,19 @@ pub fn solve(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, t0: f64, t1: f64) 
     }
 }
 
-/// Reshapes `durations` `(B,)` to `(B, 1, ..., 1)` with the rank of `y0`, detached
-/// and in `y0`'s dtype, checking that every duration is finite.
-fn durations_column(solver: &'static str, y0: &Tensor, durations: &Tensor) -> Result<(Tensor, Vec<f64>), SolveError> {
+/// Solves a batch whose samples each integrate over their own duration (MODELS.md 2.7).
+///
+/// * `y0`: `(B, ...)`, f32 or f64.
+/// * `durations`: `(B,)`, any float dtype, on `y0`'s device; not differentiated.
+///
+/// Sample `b` solves `dy/dt = f(y)` over `[0, d_b]` (a negative `d_b` runs backwards
+/// in time), as `dy/dtau = d_b f(y)` over tau in [0, 1]: see [`solve_rows`], which
+/// gives fixed-step methods `ceil(|d_b| / max_step)` steps per sample and dopri5 one
+/// shared step sequence. `f` must not depend on time (the models' case): it receives
+/// one row's tau, not each row's. A zero duration leaves that row exactly (bit for
+/// bit) equal to `y0`.
+pub fn solve_scaled(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, durations: &Tensor) -> Result<Solution, SolveError> {
+    let solver = cfg.method.name();
     let b = y0.dim(0)?;
     if durations.dims() != [b] {
         return Err(SolveError::InvalidInput {
@@ -92,41 +115,13 @@ fn durations_column(solver: &'static str, y0: &Tensor, durations: &Tensor) -> Re
             reason: format!("durations must have shape ({b},) to match y0 {:?}, got {:?}", y0.dims(), durations.dims()),
         });
     }
-    let d = durations.detach().to_dtype(y0.dtype())?;
-    let host = d.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
-    if let Some(bad) = host.iter().find(|x| !x.is_finite()) {
-        return Err(SolveError::InvalidInput { solver, reason: format!("durations contain {bad}") });
-    }
+    let host = durations.detach().to_dtype(y0.dtype())?.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
     let mut shape = vec![1usize; y0.rank()];
     shape[0] = b;
-    Ok((d.reshape(shape)?, host))
+    let scaled = |tau: &[f64], factor: &[f64], y: &Tensor| -> candle_core::Result<Tensor> {
+        let column: Vec<f64> = host.iter().zip(factor).map(|(d, f)| d * f).collect();
+        let column = Tensor::from_vec(column, shape.as_slice(), y.device())?.to_dtype(y.dtype())?;
+        f.eval(tau[0], y)?.broadcast_mul(&column)
+    };
+    solve_rows(cfg, &scaled, y0, &host)
 }
-
-/// Solves a batch whose samples each integrate over their own duration (MODELS.md 2.7).
-///
-/// * `y0`: `(B, ...)`, f32 or f64.
-/// * `durations`: `(B,)`, same dtype (converted if not) and device; not differentiated.
-///
-/// Sample `b` solves `dy/dtau = d_b * f(tau, y)` over tau in [0, 1]; `f` receives
-/// tau and the whole batch. This equals solving `dy/dt = f` over `[0, d_b]` when
-/// `f` does not depend on time (the models' case); for a time-dependent `f` the
-/// time argument is tau, not real time. A zero duration leaves that row exactly
-/// (bit for bit) equal to `y0`. For dopri5 the batch shares one step sequence,
-/// so the error control covers the worst sample; `min_step` is in tau units.
-pub fn solve_scaled(cfg: &SolverConfig, f: &dyn OdeRhs, y0: &Tensor, durations: &Tensor) -> Result<Solution, SolveError> {
-    let solver = cfg.method.name();
-    let (d, host) = durations_column(solver, y0, durations)?;
-    if host.iter().all(|x| *x == 0.0) {
-        return Ok(Solution { y: y0.clone(), stats: SolveStats::default() });
-    }
-    let scaled = |tau: f64, y: &Tensor| -> candle_core::Result<Tensor> { f.eval(tau, y)?.broadcast_mul(&d) };
-    let mut sol = solve(cfg, &scaled, y0, 0.0, 1.0)?;
-    if host.contains(&0.0) {
-        // `y + 0 * k` is y except for signed zeros and 0 * inf; select y0 explicitly
-        // so padded steps are exact. The gradient flows to y0 on those rows.
-        let zero = d.eq(0.0)?.broadcast_as(y0.shape())?;
-        sol.y = zero.where_cond(y0, &sol.y)?;
-    }
-    Ok(sol)
-}
-

@@ -11,6 +11,8 @@ use odegrud::models::{Classifier, ForwardCtx, Instance};
 use odegrud::train::loss::bce_with_logits;
 use odegrud::util::rng::Rng;
 
+pub mod seta;
+
 /// A sequence from rows of (time, values) where `None` is unobserved; delta and
 /// x_last follow GRU-D eq. 4 (delta_1 = 0; x_last NaN before the first observation).
 pub fn sequence(id: u32, rows: &[(f32, Vec<Option<f32>>)]) -> Sequence {

@@ -1,0 +1,199 @@
+//! The fused right-hand-side ops against the taped computations they replace:
+//! values and every gradient, op by op (against f64 candle ops) and through whole
+//! rk4 and dopri5 solves of every ODE model on a ragged real set-a batch (f32 fused
+//! against f32 taped, `model.fused: false`).
+//!
+//! Stated tolerances: ops, max relative error 1e-5 of values and 1e-4 of gradients
+//! (relative to each tensor's largest entry); models, 1e-4 of logits and 2e-3 of
+//! every parameter's gradient.
+
+mod common;
+
+use candle_core::{DType, Device, Tensor, Var};
+use odegrud::models::decay_rate_fused::fused_decay_rate;
+use odegrud::models::fused_host::RowScale;
+use odegrud::models::gru_velocity_fused::fused_gru_velocity;
+use odegrud::models::mlp_fused::{fused_tanh_mlp, pack_mlp, MlpDims};
+use odegrud::models::{Dims, EncoderKind, Instance, IntervalMode, ModelConfig, ModelKind};
+use odegrud::ode::{Method, SolverConfig};
+use odegrud::util::rng::Rng;
+
+fn random(rng: &mut Rng, shape: &[usize], scale: f64) -> Vec<f64> {
+    (0..shape.iter().product::<usize>()).map(|_| rng.normal() * scale).collect()
+}
+
+fn var(values: &[f64], shape: &[usize], dtype: DType) -> Var {
+    Var::from_tensor(&Tensor::from_vec(values.to_vec(), shape, &Device::Cpu).unwrap().to_dtype(dtype).unwrap()).unwrap()
+}
+
+fn host(t: &Tensor) -> Vec<f64> {
+    t.to_dtype(DType::F64).unwrap().flatten_all().unwrap().to_vec1().unwrap()
+}
+
+/// max |a - b| / max |b|.
+fn rel_err(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-30);
+    a.iter().zip(b).fold(0f64, |m, (x, y)| m.max((x - y).abs())) / scale
+}
+
+/// Compares the fused op's output and the gradients of sum(out * w) with respect to
+/// `vars` against the f64 reference's.
+fn compare(name: &str, fused: (&Tensor, &[Var]), reference: (&Tensor, &[Var]), weights: &[f64]) {
+    let (f_out, f_vars) = fused;
+    let (r_out, r_vars) = reference;
+    let err = rel_err(&host(f_out), &host(r_out));
+    assert!(err < 1e-5, "{name}: values differ by {err:e}");
+    let w = |like: &Tensor| Tensor::from_vec(weights.to_vec(), like.shape(), &Device::Cpu).unwrap().to_dtype(like.dtype()).unwrap();
+    let (fg, rg) = ((f_out * w(f_out)).unwrap().sum_all().unwrap().backward().unwrap(), (r_out * w(r_out)).unwrap().sum_all().unwrap().backward().unwrap());
+    for (i, (fv, rv)) in f_vars.iter().zip(r_vars).enumerate() {
+        let want = host(rg.get(rv).expect("reference gradient"));
+        assert!(want.iter().any(|v| *v != 0.0), "{name}: reference gradient {i} is zero");
+        let err = rel_err(&host(fg.get(fv).unwrap_or_else(|| panic!("{name}: no fused gradient for input {i}"))), &want);
+        assert!(err < 1e-4, "{name}: gradient of input {i} differs by {err:e}");
+    }
+}
+
+/// A ragged row scale: durations times step shares, with finished (0) rows.
+fn ragged_scale(b: usize) -> Vec<f64> {
+    (0..b).map(|i| if i % 3 == 2 { 0.0 } else { 0.25 + 0.5 * i as f64 }).collect()
+}
+
+#[test]
+fn gru_velocity_matches_the_taped_cell() {
+    let (b, h) = (7, 5);
+    let mut rng = Rng::new(1);
+    let (hv, pre, u) = (random(&mut rng, &[b, h], 0.6), random(&mut rng, &[b, 3 * h], 0.8), random(&mut rng, &[3 * h, h], 0.5));
+    let scale = ragged_scale(b);
+    let reference = |dtype: DType| {
+        let vars = [var(&hv, &[b, h], dtype), var(&pre, &[b, 3 * h], dtype), var(&u, &[3 * h, h], dtype)];
+        let (hs, p, uw) = (vars[0].as_tensor(), vars[1].as_tensor(), vars[2].as_tensor());
+        let rz = candle_nn::ops::sigmoid(&(p.narrow(1, 0, 2 * h).unwrap() + hs.matmul(&uw.narrow(0, 0, 2 * h).unwrap().t().unwrap()).unwrap()).unwrap()).unwrap();
+        let (r, z) = (rz.narrow(1, 0, h).unwrap(), rz.narrow(1, h, h).unwrap());
+        let n = (p.narrow(1, 2 * h, h).unwrap() + (r * hs).unwrap().matmul(&uw.narrow(0, 2 * h, h).unwrap().t().unwrap()).unwrap()).unwrap().tanh().unwrap();
+        let s = Tensor::from_vec(scale.clone(), (b, 1), &Device::Cpu).unwrap().to_dtype(dtype).unwrap();
+        let v = (z * (n - hs).unwrap()).unwrap().broadcast_mul(&s).unwrap();
+        (v, vars)
+    };
+    let (r_out, r_vars) = reference(DType::F64);
+    let f_vars = [var(&hv, &[b, h], DType::F32), var(&pre, &[b, 3 * h], DType::F32), var(&u, &[3 * h, h], DType::F32)];
+    let rows = RowScale::new(scale.iter().map(|&s| s as f32).collect());
+    let f_out = fused_gru_velocity(f_vars[0].as_tensor(), f_vars[1].as_tensor(), f_vars[2].as_tensor(), rows).unwrap();
+    let weights = random(&mut rng, &[b, h], 1.0);
+    compare("gru velocity", (&f_out, &f_vars), (&r_out, &r_vars), &weights);
+    for (row, s) in scale.iter().enumerate() {
+        if *s == 0.0 {
+            assert!(host(&f_out.get(row).unwrap()).iter().all(|v| *v == 0.0), "finished row {row} moved");
+        }
+    }
+}
+
+#[test]
+fn tanh_mlp_matches_two_linear_layers() {
+    let dims = MlpDims { input: 6, units: 9, output: 6 };
+    let b = 8;
+    let mut rng = Rng::new(2);
+    let x = random(&mut rng, &[b, dims.input], 0.7);
+    let ps = [
+        random(&mut rng, &[dims.units, dims.input], 0.4),
+        random(&mut rng, &[dims.units], 0.3),
+        random(&mut rng, &[dims.output, dims.units], 0.4),
+        random(&mut rng, &[dims.output], 0.3),
+    ];
+    let shapes: [&[usize]; 4] = [&[dims.units, dims.input], &[dims.units], &[dims.output, dims.units], &[dims.output]];
+    let scale = ragged_scale(b);
+    let make = |dtype| -> Vec<Var> {
+        std::iter::once(var(&x, &[b, dims.input], dtype)).chain(ps.iter().zip(shapes).map(|(p, s)| var(p, s, dtype))).collect()
+    };
+    let r_vars = make(DType::F64);
+    let t = |i: usize| r_vars[i].as_tensor();
+    let hidden = t(0).matmul(&t(1).t().unwrap()).unwrap().broadcast_add(t(2)).unwrap().tanh().unwrap();
+    let s = Tensor::from_vec(scale.clone(), (b, 1), &Device::Cpu).unwrap();
+    let r_out = hidden.matmul(&t(3).t().unwrap()).unwrap().broadcast_add(t(4)).unwrap().broadcast_mul(&s).unwrap();
+    let f_vars = make(DType::F32);
+    let packed = pack_mlp([f_vars[1].as_tensor(), f_vars[2].as_tensor(), f_vars[3].as_tensor(), f_vars[4].as_tensor()]).unwrap();
+    let rows = RowScale::new(scale.iter().map(|&s| s as f32).collect());
+    let f_out = fused_tanh_mlp(f_vars[0].as_tensor(), &packed, dims, rows).unwrap();
+    compare("tanh mlp", (&f_out, &f_vars), (&r_out, &r_vars), &random(&mut rng, &[b, dims.output], 1.0));
+}
+
+#[test]
+fn decay_rate_matches_softplus_of_filter_linear() {
+    let (b, w) = (5, 6);
+    let mut rng = Rng::new(3);
+    let a = random(&mut rng, &[b, w], 1.0);
+    let params = random(&mut rng, &[3, w], 0.5);
+    let s0: Vec<f64> = (0..b * w).map(|i| (i % 4) as f64 * 1.5).collect();
+    let dur: Vec<f64> = (0..b * w).map(|i| if i % 5 == 0 { 0.0 } else { 0.3 * (i % 7) as f64 }).collect();
+    let (tau, factor) = ([0.0, 0.5, 1.0, 0.25, 0.75], [1.0, 0.5, 0.0, 0.25, 1.0 / 3.0]);
+    let r_vars = [var(&a, &[b, w], DType::F64), var(&params, &[3, w], DType::F64)];
+    let col = |v: &[f64]| Tensor::from_vec(v.to_vec(), (b, 1), &Device::Cpu).unwrap();
+    let (s0t, durt) = (Tensor::from_vec(s0.clone(), (b, w), &Device::Cpu).unwrap(), Tensor::from_vec(dur.clone(), (b, w), &Device::Cpu).unwrap());
+    let s = (&s0t + durt.broadcast_mul(&col(&tau)).unwrap()).unwrap();
+    let p = r_vars[1].as_tensor();
+    let pre = ((r_vars[0].as_tensor().broadcast_mul(&p.get(0).unwrap()).unwrap() + s.broadcast_mul(&p.get(1).unwrap()).unwrap()).unwrap())
+        .broadcast_add(&p.get(2).unwrap())
+        .unwrap();
+    let softplus = (pre.exp().unwrap() + 1.0).unwrap().log().unwrap();
+    let r_out = (softplus * &durt).unwrap().broadcast_mul(&col(&factor)).unwrap();
+    let f_vars = [var(&a, &[b, w], DType::F32), var(&params, &[3, w], DType::F32)];
+    let data = Tensor::cat(&[&s0t.unsqueeze(0).unwrap(), &durt.unsqueeze(0).unwrap()], 0).unwrap().to_dtype(DType::F32).unwrap();
+    let f_out = fused_decay_rate(f_vars[0].as_tensor(), f_vars[1].as_tensor(), &data, &tau, &factor).unwrap();
+    compare("decay rate", (&f_out, &f_vars), (&r_out, &r_vars), &random(&mut rng, &[b, w], 1.0));
+}
+
+/// Every ODE model's config, with `solver`.
+fn ode_models(solver: &SolverConfig) -> Vec<ModelConfig> {
+    let with = |kind: ModelKind| {
+        let mut c = ModelConfig::plain(kind, 16);
+        c.solver = Some(solver.clone());
+        c.dropout = 0.2;
+        c
+    };
+    let mut gap = with(ModelKind::OdeGrud);
+    gap.interval = Some(IntervalMode::Gap);
+    let mut ext = with(ModelKind::ExtOdeGrud);
+    ext.interval = Some(IntervalMode::Gap);
+    let latent = |encoder: EncoderKind, poisson: bool| {
+        let mut c = with(ModelKind::LatentOde);
+        c.encoder = Some(encoder);
+        c.poisson = Some(poisson);
+        c.latent_dim = Some(6);
+        c.ode_units = Some(12);
+        c
+    };
+    let mut rnn = with(ModelKind::OdeRnn);
+    rnn.ode_units = Some(12);
+    vec![gap, ext, rnn, latent(EncoderKind::Rnn, false), latent(EncoderKind::Ode, false), latent(EncoderKind::Ode, true)]
+}
+
+#[test]
+fn every_ode_model_matches_its_taped_reference_through_whole_solves() {
+    let data = common::seta::prepared(60);
+    // The first 12 training records: ragged lengths, so padding is exercised.
+    let batch = common::seta::batch(&data, 12, DType::F32);
+    assert!(batch.lengths.iter().any(|&l| l < batch.steps()), "the batch should be ragged");
+    let dims = Dims { channels: batch.channels(), tasks: 1 };
+    for solver in [SolverConfig::bounded(Method::Rk4, 1.0), SolverConfig::dopri5(1e-4, 1e-5)] {
+        for cfg in ode_models(&solver) {
+            let name = format!("{} ({})", cfg.label(), solver.method);
+            let mut taped_cfg = cfg.clone();
+            taped_cfg.fused = Some(false);
+            let fused = Instance::new(&cfg, &dims, 5, &Device::Cpu).unwrap();
+            let taped = Instance::new(&taped_cfg, &dims, 5, &Device::Cpu).unwrap();
+            let (lf, lt) = (common::loss_of(fused.model.as_ref(), &batch), common::loss_of(taped.model.as_ref(), &batch));
+            let err = rel_err(&host(&lf), &host(&lt));
+            assert!(err < 1e-4, "{name}: loss {} fused vs {} taped", host(&lf)[0], host(&lt)[0]);
+            let (ef, et) = (common::eval_logits(fused.model.as_ref(), &batch), common::eval_logits(taped.model.as_ref(), &batch));
+            let err = rel_err(&ef.concat(), &et.concat());
+            assert!(err < 1e-4, "{name}: logits differ by {err:e}");
+            let (gf, gt) = (lf.backward().unwrap(), lt.backward().unwrap());
+            for ((n, vf), (_, vt)) in fused.named_vars().iter().zip(taped.named_vars().iter()) {
+                let want = host(gt.get(vt.as_tensor()).unwrap_or_else(|| panic!("{name}: no taped gradient for {n}")));
+                let got = host(gf.get(vf.as_tensor()).unwrap_or_else(|| panic!("{name}: no fused gradient for {n}")));
+                let err = rel_err(&got, &want);
+                assert!(err < 2e-3, "{name}: gradient of {n} differs by {err:e}");
+            }
+            eprintln!("{name}: fused = taped");
+        }
+    }
+}
