@@ -12,6 +12,7 @@ mod common;
 use candle_core::{DType, Device, Tensor};
 use odegrud::data::batch::Batch;
 use odegrud::models::grud::GrudFront;
+use odegrud::models::gru_cell::CellVelocity;
 use odegrud::models::init::SeededInit;
 use odegrud::models::ode_grud::solve_hidden;
 use odegrud::models::Dims;
@@ -72,7 +73,8 @@ fn solve_batch(batch: &Batch, dims: &Dims, solver: &SolverConfig, dtype: DType, 
     let gaps: Vec<f64> = (0..b).map(|i| 0.1 * (480f64).powf(i as f64 / (b - 1) as f64)).collect();
     let gaps = Tensor::new(gaps, &Device::Cpu).unwrap().to_dtype(dtype).unwrap();
     let mut stats = SolveStats::default();
-    let h = solve_hidden(&front.cell, solver, true, &inp, &h_hat, &gaps, &mut stats).unwrap();
+    let velocity = CellVelocity::new(&front.cell, true, &h_hat).unwrap();
+    let h = solve_hidden(&velocity, solver, &inp, &h_hat, &gaps, &mut stats).unwrap();
     h.to_dtype(DType::F64).unwrap().flatten_all().unwrap().to_vec1().unwrap()
 }
 
@@ -122,12 +124,13 @@ fn each_patient_takes_its_own_step_count() {
     let (h_hat, inp) = front.prepare_step(&batch, STEP, &h0).unwrap();
     let gaps = [0.5f64, 3.2, 0.0, 12.0, 1.0, 47.5, 2.0, 0.1];
     let mut stats = SolveStats::default();
-    let together = solve_hidden(&front.cell, &solver, false, &inp, &h_hat, &Tensor::new(&gaps, &Device::Cpu).unwrap(), &mut stats).unwrap();
+    let velocity = CellVelocity::new(&front.cell, false, &h_hat).unwrap();
+    let together = solve_hidden(&velocity, &solver, &inp, &h_hat, &Tensor::new(&gaps, &Device::Cpu).unwrap(), &mut stats).unwrap();
     assert_eq!(stats.accepted, 48, "the batch runs as many iterations as its longest gap needs");
     for (i, gap) in gaps.iter().enumerate() {
         let mut alone = vec![0.0; 8];
         alone[i] = *gap;
-        let one = solve_hidden(&front.cell, &solver, false, &inp, &h_hat, &Tensor::new(alone, &Device::Cpu).unwrap(), &mut SolveStats::default()).unwrap();
+        let one = solve_hidden(&velocity, &solver, &inp, &h_hat, &Tensor::new(alone, &Device::Cpu).unwrap(), &mut SolveStats::default()).unwrap();
         let (a, b) = (together.get(i).unwrap().to_vec1::<f64>().unwrap(), one.get(i).unwrap().to_vec1::<f64>().unwrap());
         for (x, y) in a.iter().zip(&b) {
             assert!((x - y).abs() < 1e-12, "patient {i} (gap {gap} h): {x} together vs {y} alone");

@@ -22,7 +22,7 @@ use super::decay_rate_fused::fused_decay_rate;
 use super::filter_linear::FilterLinear;
 use super::fused_host::fused_ops_supported;
 use super::grud::decayed_step_inputs;
-use super::gru_cell::{advance, scan_steps_with, GruCell};
+use super::gru_cell::{advance, scan_steps_with, CellVelocity, GruCell};
 use super::head::Head;
 use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
@@ -231,13 +231,14 @@ impl ExtOdeGruD {
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, SolveStats)> {
         let mut stats = SolveStats::default();
         let width = 2 * self.decay.channels;
+        let velocity = CellVelocity::new(&self.cell, self.run.fused, &batch.x[0])?;
         let h = scan_steps_with(batch, &[self.hidden, width], |t, state| {
             let (h, rates) = (&state[0], &state[1]);
             let rates = self.decay.advance_rates(batch, t, (t > 0).then_some(rates), &self.solver, &self.run, &mut stats)?;
             let (gamma_x, gamma_h) = self.decay.gammas(&rates)?;
             let (h_hat, inp) = decayed_step_inputs(&self.cell, batch, t, h, &gamma_x, &gamma_h)?;
             let durations = step_durations(batch, t, self.interval, self.run.time_scale)?;
-            let h = solve_hidden(&self.cell, &self.solver, self.run.fused, &inp, &h_hat, &durations, &mut stats)?;
+            let h = solve_hidden(&velocity, &self.solver, &inp, &h_hat, &durations, &mut stats)?;
             Ok(vec![h, rates])
         })?;
         Ok((h.into_iter().next().expect("scan returns the hidden state first"), stats))

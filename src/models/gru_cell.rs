@@ -72,6 +72,15 @@ impl GruCell {
         })
     }
 
+    /// The input part from precomputed pre-activations `pre` (B, 3H) (a fused front).
+    pub fn input_part_from(&self, pre: Tensor) -> Result<InputPart> {
+        Ok(InputPart {
+            rz: pre.narrow(1, 0, 2 * self.hidden)?,
+            n: pre.narrow(1, 2 * self.hidden, self.hidden)?,
+            pre: pre.contiguous()?,
+        })
+    }
+
     /// The update gate z and candidate h_tilde at hidden state `h` (B, H).
     pub fn gates(&self, inp: &InputPart, h: &Tensor) -> Result<(Tensor, Tensor)> {
         let rz = candle_nn::ops::sigmoid(&(&inp.rz + self.hidden_rz.forward(h)?)?)?;

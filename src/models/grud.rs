@@ -5,6 +5,7 @@ use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
 use super::decay::{impute_with_decay, HiddenDecay, InputDecay};
+use super::grud_front_fused::{fused_grud_front, pack_front, FrontDims, FrontStep};
 use super::gru_cell::{scan_steps, GruCell, InputPart};
 use super::grud_fused::{fused_grud, fused_supported};
 use super::head::Head;
@@ -36,6 +37,22 @@ impl GrudFront {
         let gamma_x = self.decay_x.gamma(&batch.delta[t])?;
         let gamma_h = self.decay_h.gamma(&batch.delta[t])?;
         decayed_step_inputs(&self.cell, batch, t, h, &gamma_x, &gamma_h)
+    }
+
+    /// The front's parameters packed for [`Self::prepare_step_fused`] (once per forward pass).
+    pub fn packed(&self) -> Result<Tensor> {
+        let (w_x, b_x) = self.decay_x.params();
+        let (w_h, b_h) = self.decay_h.params();
+        let [w_i, b_i, _, _] = self.cell.params();
+        pack_front([w_x, b_x, w_h, b_h, w_i, b_i])
+    }
+
+    /// [`Self::prepare_step`] as one fused op ([`super::grud_front_fused`]); f32 CPU.
+    pub fn prepare_step_fused(&self, batch: &Batch, t: usize, h: &Tensor, packed: &Tensor) -> Result<(Tensor, InputPart)> {
+        let hidden = self.cell.hidden_size();
+        let dims = FrontDims { batch: batch.size(), channels: batch.channels(), hidden };
+        let out = fused_grud_front(h, packed, std::sync::Arc::new(FrontStep::of(batch, t)?), dims)?;
+        Ok((out.narrow(1, 0, hidden)?, self.cell.input_part_from(out.narrow(1, hidden, 3 * hidden)?)?))
     }
 }
 

@@ -17,6 +17,7 @@ pub mod gru_mean;
 pub mod gru_simple;
 pub mod grud;
 pub mod grud_fused;
+pub mod grud_front_fused;
 pub mod head;
 pub mod init;
 pub mod latent_ode;

@@ -15,7 +15,7 @@ use serde::{Deserialize, Serialize};
 
 use super::fused_host::RowScale;
 use super::grud::GrudFront;
-use super::gru_cell::{scan_steps, CellVelocity, GruCell, InputPart};
+use super::gru_cell::{scan_steps, CellVelocity, InputPart};
 use super::head::Head;
 use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
@@ -43,19 +43,17 @@ pub fn step_durations(batch: &Batch, t: usize, mode: IntervalMode, time_scale: f
     }
 }
 
-/// The hidden-state ODE of 2.3: starts at h_hat and follows the GRU-D cell's velocity
-/// for each sample's duration (B,) in model time units. `fused` uses the fused
-/// right-hand side where it runs (f32 on the CPU), else the taped reference.
+/// The hidden-state ODE of 2.3: starts at h_hat and follows the GRU-D cell's
+/// `velocity` (fused or taped, [`CellVelocity`]) for each sample's duration (B,) in
+/// model time units.
 pub fn solve_hidden(
-    cell: &GruCell,
+    velocity: &CellVelocity,
     solver: &SolverConfig,
-    fused: bool,
     inp: &InputPart,
     h_hat: &Tensor,
     durations: &Tensor,
     stats: &mut SolveStats,
 ) -> Result<Tensor> {
-    let velocity = CellVelocity::new(cell, fused, h_hat)?;
     let sol = if velocity.is_fused() {
         let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
         let rhs = |_tau: &[f64], factor: &[f64], h: &Tensor| velocity.eval(inp, h, RowScale::product(&host, factor));
@@ -98,10 +96,15 @@ impl OdeGruD {
     /// The hidden state at each patient's last step (B, H) and the solver statistics.
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, SolveStats)> {
         let mut stats = SolveStats::default();
+        let velocity = CellVelocity::new(&self.front.cell, self.fused, &batch.x[0])?;
+        let packed_front = if velocity.is_fused() { Some(self.front.packed()?) } else { None };
         let h = scan_steps(batch, self.hidden, false, |t, h| {
-            let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
+            let (h_hat, inp) = match &packed_front {
+                Some(p) => self.front.prepare_step_fused(batch, t, h, p)?,
+                None => self.front.prepare_step(batch, t, h)?,
+            };
             let durations = step_durations(batch, t, self.interval, self.time_scale)?;
-            solve_hidden(&self.front.cell, &self.solver, self.fused, &inp, &h_hat, &durations, &mut stats)
+            solve_hidden(&velocity, &self.solver, &inp, &h_hat, &durations, &mut stats)
         })?;
         Ok((h, stats))
     }

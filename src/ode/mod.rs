@@ -9,6 +9,7 @@
 //! See `docs/ode.md` for usage and measured costs.
 
 pub mod adaptive;
+pub mod combine;
 pub mod config;
 pub mod controller;
 pub mod error;

@@ -7,6 +7,7 @@
 
 use candle_core::{Result, Tensor};
 
+use super::combine::linear_combination as add_combination;
 use super::solve::OdeRhs;
 use super::tableau::ButcherTableau;
 
@@ -23,26 +24,6 @@ pub struct RkStep {
     pub k_last: Option<Tensor>,
     /// Right-hand-side evaluations this step actually made.
     pub nfe: usize,
-}
-
-/// `base + sum_j coef_j * k_j`, skipping zero coefficients (they are common in
-/// tableaux and would add useless nodes to the tape).
-fn add_combination(base: &Tensor, terms: impl Iterator<Item = (f64, Tensor)>) -> Result<Tensor> {
-    let mut acc: Option<Tensor> = None;
-    for (coef, k) in terms {
-        if coef == 0.0 {
-            continue;
-        }
-        let term = k.affine(coef, 0.0)?;
-        acc = Some(match acc {
-            None => term,
-            Some(a) => (a + term)?,
-        });
-    }
-    match acc {
-        None => Ok(base.clone()),
-        Some(a) => base + a,
-    }
 }
 
 /// Takes one explicit RK step of size `h` from `(t, y)`.
