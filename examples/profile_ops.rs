@@ -24,7 +24,7 @@ fn main() {
     t("broadcast_mul row 64x64", || a.broadcast_mul(&v).unwrap());
     t("exp 64x64", || a.exp().unwrap());
     t("tanh 64x64", || a.tanh().unwrap());
-    t("fast tanh 64x64", || odegrud::models::activation::tanh(&a).unwrap());
+    t("fast tanh 64x64", || odegrud::models::layers::activation::tanh(&a).unwrap());
     t("sigmoid 64x128", || candle_nn::ops::sigmoid(&Tensor::cat(&[&a, &b], 1).unwrap()).unwrap());
     t("relu 64x64", || a.relu().unwrap());
     t("affine 64x64", || a.affine(2.0, 1.0).unwrap());

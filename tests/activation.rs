@@ -1,7 +1,7 @@
 //! The fast tanh agrees with libm's tanh in value (f32 and f64) and in gradient.
 
 use candle_core::{Device, Tensor, Var};
-use odegrud::models::activation::tanh;
+use odegrud::models::layers::activation::tanh;
 
 fn grid() -> Vec<f64> {
     let mut xs: Vec<f64> = (-4000..=4000).map(|i| i as f64 / 400.0).collect();

@@ -1,6 +1,6 @@
 //! The fused kernels' exp, sigmoid and tanh against libm (f64 as the reference).
 
-use odegrud::models::fast_math::{decay, exp, sigmoid, tanh};
+use odegrud::models::layers::fast_math::{decay, exp, sigmoid, tanh};
 
 /// -100 to 100 in steps of 1/64, plus the clamp edges and special values.
 fn grid() -> Vec<f32> {

@@ -9,8 +9,8 @@ use candle_core::{DType, Device, Tensor, Var};
 use candle_nn::VarMap;
 use common::*;
 use odegrud::data::batch::Batch;
-use odegrud::models::grud::GruD;
-use odegrud::models::init::SeededInit;
+use odegrud::models::grud::grud::GruD;
+use odegrud::models::layers::init::SeededInit;
 use odegrud::models::{Dims, ModelConfig, ModelKind};
 use odegrud::util::rng::Rng;
 

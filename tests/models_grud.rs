@@ -6,12 +6,12 @@ mod common;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
 use common::*;
-use odegrud::models::ext_ode_grud::ExtOdeGruD;
-use odegrud::models::gru::Imputation;
-use odegrud::models::gru_forward::ForwardImputation;
-use odegrud::models::gru_mean::MeanImputation;
-use odegrud::models::gru_simple::{SimpleImputation, DELTA_SCALE_HOURS};
-use odegrud::models::init::SeededInit;
+use odegrud::models::ode::ext_ode_grud::ExtOdeGruD;
+use odegrud::models::grud::gru::Imputation;
+use odegrud::models::grud::gru_forward::ForwardImputation;
+use odegrud::models::grud::gru_mean::MeanImputation;
+use odegrud::models::grud::gru_simple::{SimpleImputation, DELTA_SCALE_HOURS};
+use odegrud::models::layers::init::SeededInit;
 use odegrud::models::{Dims, Instance, IntervalMode, ModelConfig, ModelKind};
 use odegrud::ode::SolverConfig;
 

@@ -6,9 +6,9 @@ mod common;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
 use common::*;
-use odegrud::models::gru_cell::GruCell;
-use odegrud::models::init::SeededInit;
-use odegrud::models::latent_ode::{kl_standard_normal, masked_gaussian_loglik, LatentOde};
+use odegrud::models::layers::gru_cell::GruCell;
+use odegrud::models::layers::init::SeededInit;
+use odegrud::models::ode::latent_ode::{kl_standard_normal, masked_gaussian_loglik, LatentOde};
 use odegrud::models::{Dims, EncoderKind, Instance, ModelConfig, ModelKind};
 use odegrud::ode::{SolveStats, SolverConfig};
 

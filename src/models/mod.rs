@@ -1,25 +1,9 @@
-//! Classifiers: GRU-D, the GRU imputation baselines, and (in their own files) the
-//! neural-ODE models. Every model maps a [`Batch`] to K logits.
+//! Classifiers: the GRU-D family ([`grud`]) and the neural-ODE family ([`ode`]),
+//! built from the shared [`layers`]. Every model maps a [`Batch`] to K logits.
 
-pub mod activation;
-pub mod decay;
-pub mod dropout;
-pub mod fast_math;
-pub mod ext_ode_grud;
-pub mod filter_linear;
-pub mod gru;
-pub mod gru_cell;
-pub mod gru_forward;
-pub mod gru_mean;
-pub mod gru_simple;
 pub mod grud;
-pub mod grud_fused;
-pub mod head;
-pub mod init;
-pub mod latent_ode;
-pub mod mlp;
-pub mod ode_grud;
-pub mod ode_rnn;
+pub mod layers;
+pub mod ode;
 
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
@@ -29,8 +13,8 @@ use crate::data::batch::Batch;
 use crate::ode::{SolveStats, SolverConfig};
 use crate::util::rng::Rng;
 
-pub use latent_ode::EncoderKind;
-pub use ode_grud::IntervalMode;
+pub use ode::latent_ode::EncoderKind;
+pub use ode::ode_grud::IntervalMode;
 
 /// Which model a config builds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -260,14 +244,14 @@ pub trait Classifier {
 /// Builds the model a config names, creating its parameters through `vb`.
 pub fn build(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Box<dyn Classifier>> {
     Ok(match cfg.kind {
-        ModelKind::Grud => Box::new(grud::GruD::new(cfg, dims, vb)?),
-        ModelKind::GruMean => Box::new(gru::ImputedGru::new(gru_mean::MeanImputation, cfg, dims, vb)?),
-        ModelKind::GruForward => Box::new(gru::ImputedGru::new(gru_forward::ForwardImputation, cfg, dims, vb)?),
-        ModelKind::GruSimple => Box::new(gru::ImputedGru::new(gru_simple::SimpleImputation, cfg, dims, vb)?),
-        ModelKind::OdeGrud => Box::new(ode_grud::OdeGruD::new(cfg, dims, vb)?),
-        ModelKind::ExtOdeGrud => Box::new(ext_ode_grud::ExtOdeGruD::new(cfg, dims, vb)?),
-        ModelKind::OdeRnn => Box::new(ode_rnn::OdeRnn::new(cfg, dims, vb)?),
-        ModelKind::LatentOde => Box::new(latent_ode::LatentOde::new(cfg, dims, vb)?),
+        ModelKind::Grud => Box::new(grud::grud::GruD::new(cfg, dims, vb)?),
+        ModelKind::GruMean => Box::new(grud::gru::ImputedGru::new(grud::gru_mean::MeanImputation, cfg, dims, vb)?),
+        ModelKind::GruForward => Box::new(grud::gru::ImputedGru::new(grud::gru_forward::ForwardImputation, cfg, dims, vb)?),
+        ModelKind::GruSimple => Box::new(grud::gru::ImputedGru::new(grud::gru_simple::SimpleImputation, cfg, dims, vb)?),
+        ModelKind::OdeGrud => Box::new(ode::ode_grud::OdeGruD::new(cfg, dims, vb)?),
+        ModelKind::ExtOdeGrud => Box::new(ode::ext_ode_grud::ExtOdeGruD::new(cfg, dims, vb)?),
+        ModelKind::OdeRnn => Box::new(ode::ode_rnn::OdeRnn::new(cfg, dims, vb)?),
+        ModelKind::LatentOde => Box::new(ode::latent_ode::LatentOde::new(cfg, dims, vb)?),
     })
 }
 
@@ -286,7 +270,7 @@ impl Instance {
     /// As [`Self::new`] in another dtype (f64 for gradient checks).
     pub fn with_dtype(cfg: &ModelConfig, dims: &Dims, seed: u64, dtype: candle_core::DType, device: &candle_core::Device) -> Result<Self> {
         let varmap = candle_nn::VarMap::new();
-        let vb = init::SeededInit::var_builder(&varmap, seed, dtype, device);
+        let vb = layers::init::SeededInit::var_builder(&varmap, seed, dtype, device);
         let model = build(cfg, dims, vb)?;
         Ok(Self { varmap, model })
     }

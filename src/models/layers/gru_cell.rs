@@ -9,8 +9,8 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
 
-use super::activation::tanh;
 use crate::data::batch::Batch;
+use super::activation::tanh;
 
 /// GRU cell with input width `input` and hidden width `hidden`.
 ///

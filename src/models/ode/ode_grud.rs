@@ -13,11 +13,11 @@ use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
-use super::grud::GrudFront;
-use super::gru_cell::{scan_steps, GruCell, InputPart};
-use super::head::Head;
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::grud::grud::GrudFront;
+use crate::models::layers::gru_cell::{scan_steps, GruCell, InputPart};
+use crate::models::layers::head::Head;
 use crate::ode::{solve_scaled, SolveStats, SolverConfig};
 
 /// How long each step's hidden-state solve runs.

@@ -3,8 +3,8 @@
 
 use candle_core::{Result, Tensor};
 
-use super::gru::{forward_fill, Imputation};
 use crate::data::batch::Batch;
+use super::gru::{forward_fill, Imputation};
 
 #[derive(Debug, Clone, Copy)]
 pub struct ForwardImputation;

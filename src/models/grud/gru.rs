@@ -4,10 +4,10 @@
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::gru_cell::{scan_steps, GruCell};
-use super::head::Head;
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::layers::gru_cell::{scan_steps, GruCell};
+use crate::models::layers::head::Head;
 
 /// How a baseline turns a step's (x, m, delta, x_last) into the GRU's input.
 pub trait Imputation: std::fmt::Debug + Send + Sync {

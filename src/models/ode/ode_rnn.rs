@@ -5,11 +5,11 @@
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::gru_cell::{scan_steps, GruCell};
-use super::head::Head;
-use super::mlp::TanhMlp;
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::layers::gru_cell::{scan_steps, GruCell};
+use crate::models::layers::head::Head;
+use crate::models::layers::mlp::TanhMlp;
 use crate::ode::{solve_scaled, SolveStats, SolverConfig};
 
 /// An ODE-RNN over a batch, forwards or backwards in time.

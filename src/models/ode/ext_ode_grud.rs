@@ -17,15 +17,15 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, Init, Linear, Module, VarBuilder};
 
-use super::decay::decay_from_rate;
-use super::filter_linear::FilterLinear;
-use super::grud::decayed_step_inputs;
-use super::gru_cell::{scan_steps, GruCell};
-use super::head::Head;
-use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::grud::grud::decayed_step_inputs;
+use crate::models::layers::decay::decay_from_rate;
+use crate::models::layers::filter_linear::FilterLinear;
+use crate::models::layers::gru_cell::{scan_steps, GruCell};
+use crate::models::layers::head::Head;
 use crate::ode::{solve, SolveStats, SolverConfig};
+use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
 
 /// The two decay-rate ODEs. Parameters: `rate_fl.*` (FilterLinear over 2D
 /// variables: the D input rates, then the D hidden rates), `rate_init` (2D) = a0,

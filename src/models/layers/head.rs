@@ -3,8 +3,8 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 
+use crate::models::ForwardCtx;
 use super::dropout::dropout;
-use super::ForwardCtx;
 
 /// Parameters: `linear.weight` (K, H), `linear.bias` (K).
 #[derive(Debug, Clone)]

@@ -13,7 +13,7 @@
 //! - the backward loop does the two transposed recurrent products; every weight
 //!   gradient is one large product over all steps after the loop.
 //!
-//! Its exp, sigmoid and tanh are [`super::fast_math`]'s vectorised ones. It is
+//! Its exp, sigmoid and tanh are [`crate::models::layers::fast_math`]'s vectorised ones. It is
 //! used for f32 on the CPU. `tests/grud_fused.rs` checks its value and every
 //! parameter gradient against the taped path. The equations are those of
 //! [`super::grud`]; with rows r = t B + b (step-major), for step t:
@@ -30,8 +30,8 @@ use std::sync::{Arc, Mutex};
 
 use candle_core::{CpuStorage, CustomOp1, DType, Layout, Result, Shape, Tensor};
 
-use super::fast_math::{decay, map_in_place, sigmoid, tanh};
 use crate::data::batch::Batch;
+use crate::models::layers::fast_math::{decay, map_in_place, sigmoid, tanh};
 use crate::util::gemm::{matmul, MatRef};
 
 /// Sizes of one fused GRU-D pass.

@@ -2,8 +2,8 @@
 
 use candle_core::{Result, Tensor};
 
-use super::gru::{forward_fill, Imputation};
 use crate::data::batch::Batch;
+use super::gru::{forward_fill, Imputation};
 
 /// Hours over which delta is expressed: delta / 48 keeps the input O(1) over the
 /// 48-hour window, as the z-scored values are (raw hours would saturate the gates).

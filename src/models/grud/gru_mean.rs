@@ -2,8 +2,8 @@
 
 use candle_core::{Result, Tensor};
 
-use super::gru::Imputation;
 use crate::data::batch::Batch;
+use super::gru::Imputation;
 
 /// In z-scored space the training mean is 0 and x is 0 where unobserved, so x
 /// itself is m x + (1 - m) x_mean.

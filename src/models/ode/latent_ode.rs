@@ -21,13 +21,13 @@ use candle_core::{Result, Tensor, D};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
-use super::ext_ode_grud::softplus;
-use super::gru_cell::{scan_steps, GruCell};
-use super::mlp::TanhMlp;
-use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::layers::gru_cell::{scan_steps, GruCell};
+use crate::models::layers::mlp::TanhMlp;
 use crate::ode::{solve_scaled, SolveStats, SolverConfig};
+use super::ext_ode_grud::softplus;
+use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
 
 /// The Latent ODE's encoder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

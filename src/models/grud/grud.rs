@@ -4,12 +4,12 @@
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 
-use super::decay::{impute_with_decay, HiddenDecay, InputDecay};
-use super::gru_cell::{scan_steps, GruCell, InputPart};
-use super::grud_fused::{fused_grud, fused_supported};
-use super::head::Head;
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::layers::decay::{impute_with_decay, HiddenDecay, InputDecay};
+use crate::models::layers::gru_cell::{scan_steps, GruCell, InputPart};
+use crate::models::layers::head::Head;
+use super::grud_fused::{fused_grud, fused_supported};
 
 /// The decay-and-impute front of a GRU-D step, shared with ODE-GRU-D.
 ///

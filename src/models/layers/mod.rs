@@ -1,0 +1,13 @@
+//! The layers the models share (the candle-nn of this crate): the GRU cell, GRU-D's
+//! decays, FilterLinear, the tanh MLP, the classification head, seeded dropout and
+//! initialisation, and the fast tanh / exp the cells and fused kernels use.
+
+pub mod activation;
+pub mod decay;
+pub mod dropout;
+pub mod fast_math;
+pub mod filter_linear;
+pub mod gru_cell;
+pub mod head;
+pub mod init;
+pub mod mlp;
