@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use odegrud::models::ModelKind;
+use odegrud::models::{GrudConfig, ModelConfig, ModelKind};
 use odegrud::train::config::{ExperimentConfig, Problem};
 
 const BASE: &str = "\
@@ -43,8 +43,8 @@ fn every_shipped_config_loads_and_validates() {
 #[test]
 fn defaults_fill_missing_keys() {
     let cfg = load(BASE, &[]).unwrap();
-    assert_eq!(cfg.model.kind, ModelKind::Grud);
-    assert_eq!(cfg.model.hidden, 64);
+    assert_eq!(cfg.model.kind(), ModelKind::Grud);
+    assert_eq!(cfg.model.hidden(), 64);
     assert_eq!(cfg.training.batch_size, 64);
     assert_eq!(cfg.data.resolution_minutes, 60);
     assert_eq!(cfg.optimizer.weight_decay, 0.0);
@@ -72,7 +72,7 @@ fn set_overrides_values_and_rejects_unknown_keys() {
     let cfg = load(BASE, &["optimizer.lr=5e-4", "training.fold=3", "model.hidden=16"]).unwrap();
     assert_eq!(cfg.optimizer.lr, 5e-4);
     assert_eq!(cfg.training.fold, 3);
-    assert_eq!(cfg.model.hidden, 16);
+    assert_eq!(cfg.model.hidden(), 16);
     let err = load(BASE, &["optimizer.lrr=1"]).unwrap_err();
     assert!(err.contains("lrr") && err.contains("optimizer"), "{err}");
     let err = load(BASE, &["nosection.key=1"]).unwrap_err();
@@ -106,7 +106,7 @@ fn model_keys_are_checked_against_the_kind() {
     let err = load(BASE, &["data.resolution_minutes=90"]).unwrap_err();
     assert!(err.contains("resolution_minutes"), "{err}");
     // `fused` is GRU-D's alone.
-    assert_eq!(load(BASE, &["model.fused=false"]).unwrap().model.fused, Some(false));
+    assert_eq!(load(BASE, &["model.fused=false"]).unwrap().model, ModelConfig::Grud(GrudConfig { fused: false, ..Default::default() }));
     let gru_mean = BASE.replace("kind: grud", "kind: gru_mean
   fused: true");
     let err = load(&gru_mean, &[]).unwrap_err();

@@ -11,7 +11,7 @@ use common::*;
 use odegrud::data::batch::Batch;
 use odegrud::models::grud::grud::GruD;
 use odegrud::models::layers::init::SeededInit;
-use odegrud::models::{Dims, ModelConfig, ModelKind};
+use odegrud::models::{Dims, GrudConfig};
 use odegrud::util::rng::Rng;
 
 const CHANNELS: usize = 5;
@@ -43,7 +43,7 @@ fn ragged_batch() -> Batch {
 /// A seeded GRU-D of `dtype`, with `model.fused` set to `fused`.
 fn grud_with(varmap: &VarMap, dtype: DType, fused: Option<bool>) -> GruD {
     let vb = SeededInit::var_builder(varmap, 3, dtype, &Device::Cpu);
-    let cfg = ModelConfig { fused, ..ModelConfig::plain(ModelKind::Grud, HIDDEN) };
+    let cfg = GrudConfig { hidden: HIDDEN, dropout: 0.0, fused: fused.unwrap_or(GrudConfig::default().fused) };
     GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 1 }, vb).unwrap()
 }
 

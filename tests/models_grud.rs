@@ -12,7 +12,7 @@ use odegrud::models::grud::gru_forward::ForwardImputation;
 use odegrud::models::grud::gru_mean::MeanImputation;
 use odegrud::models::grud::gru_simple::{SimpleImputation, DELTA_SCALE_HOURS};
 use odegrud::models::layers::init::SeededInit;
-use odegrud::models::{Dims, Instance, IntervalMode, ModelConfig, ModelKind};
+use odegrud::models::{Dims, ExtOdeGrudConfig, Instance, IntervalMode, ModelConfig, ModelKind, OdeGrudConfig};
 use odegrud::ode::SolverConfig;
 
 fn sigmoid(x: f64) -> f64 {
@@ -88,7 +88,11 @@ fn each_baseline_imputes_by_its_rule() {
 }
 
 fn ode_cfg(kind: ModelKind, hidden: usize, solver: SolverConfig, interval: IntervalMode) -> ModelConfig {
-    ModelConfig { solver: Some(solver), interval: Some(interval), ..ModelConfig::plain(kind, hidden) }
+    match kind {
+        ModelKind::OdeGrud => ModelConfig::OdeGrud(OdeGrudConfig { hidden, dropout: 0.0, solver, interval, ..Default::default() }),
+        ModelKind::ExtOdeGrud => ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { hidden, dropout: 0.0, solver, interval, ..Default::default() }),
+        other => panic!("{other:?} has no solver"),
+    }
 }
 
 #[test]
@@ -127,7 +131,7 @@ fn extended_ode_grud_with_zero_filter_weights_has_grud_decays() {
     let seqs = tiny_sequences();
     let batch = batch_of(&seqs, 1, DType::F64);
     let dims = Dims { channels: d, tasks: 1 };
-    let cfg = ode_cfg(ModelKind::ExtOdeGrud, h, SolverConfig::rk4(1), IntervalMode::Unit);
+    let cfg = ExtOdeGrudConfig { hidden: h, dropout: 0.0, solver: SolverConfig::rk4(1), interval: IntervalMode::Unit, ..Default::default() };
     let varmap = VarMap::new();
     let ext = ExtOdeGruD::new(&cfg, &dims, SeededInit::var_builder(&varmap, 3, DType::F64, &Device::Cpu)).unwrap();
     let inst = Instance { varmap, model: Box::new(ext.clone()) };
@@ -184,7 +188,7 @@ fn check_gradients(cfg: ModelConfig) {
     let batch = batch_of(&seqs, 1, DType::F64);
     let inst = Instance::with_dtype(&cfg, &Dims { channels: 2, tasks: 1 }, 4, DType::F64, &Device::Cpu).unwrap();
     let worst = gradient_check(&inst, &batch, 1e-6, 3);
-    assert!(worst < 1e-4, "{:?}: worst relative gradient error {worst:e}", cfg.kind);
+    assert!(worst < 1e-4, "{:?}: worst relative gradient error {worst:e}", cfg.kind());
 }
 
 #[test]

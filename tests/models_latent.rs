@@ -9,7 +9,7 @@ use common::*;
 use odegrud::models::layers::gru_cell::GruCell;
 use odegrud::models::layers::init::SeededInit;
 use odegrud::models::ode::latent_ode::{kl_standard_normal, masked_gaussian_loglik, LatentOde};
-use odegrud::models::{Dims, EncoderKind, Instance, ModelConfig, ModelKind};
+use odegrud::models::{Dims, EncoderKind, Instance, LatentOdeConfig, ModelConfig, OdeRnnConfig};
 use odegrud::ode::{SolveStats, SolverConfig};
 
 #[test]
@@ -56,16 +56,21 @@ fn masked_likelihood_ignores_unobserved_entries() {
     assert_ne!(masked_gaussian_loglik(&x3, &mean, &m, 0.5).unwrap().to_vec1::<f64>().unwrap()[0], a);
 }
 
-fn latent_cfg(encoder: EncoderKind, poisson: bool) -> ModelConfig {
-    ModelConfig {
-        solver: Some(SolverConfig::rk4(2)),
-        latent_dim: Some(3),
+fn latent_cfg(encoder: EncoderKind, poisson: bool) -> LatentOdeConfig {
+    LatentOdeConfig {
+        hidden: 4,
+        solver: SolverConfig::rk4(2),
+        latent_dim: 3,
         ode_units: Some(4),
-        encoder: Some(encoder),
-        poisson: Some(poisson),
-        kl_warmup_epochs: Some(2),
-        ..ModelConfig::plain(ModelKind::LatentOde, 4)
+        encoder,
+        poisson,
+        kl_warmup_epochs: 2,
+        ..Default::default()
     }
+}
+
+fn ode_rnn_cfg(hidden: usize) -> ModelConfig {
+    ModelConfig::OdeRnn(OdeRnnConfig { hidden, dropout: 0.0, solver: SolverConfig::rk4(1), ode_units: Some(4), ..Default::default() })
 }
 
 fn set_in(varmap: &VarMap, name: &str, values: Vec<f64>) {
@@ -123,7 +128,7 @@ fn poisson_integral_matches_a_quadrature_of_a_known_intensity() {
 #[test]
 fn ode_rnn_with_zero_dynamics_equals_a_plain_gru() {
     let (d, hidden) = (2usize, 5usize);
-    let cfg = ModelConfig { solver: Some(SolverConfig::rk4(1)), ode_units: Some(4), ..ModelConfig::plain(ModelKind::OdeRnn, hidden) };
+    let cfg = ode_rnn_cfg(hidden);
     let dims = Dims { channels: d, tasks: 1 };
     let inst = Instance::with_dtype(&cfg, &dims, 6, DType::F64, &Device::Cpu).unwrap();
     set_param(&inst, "encoder.ode_func.l1.weight", vec![0.0; hidden * 4]);
@@ -167,29 +172,29 @@ fn check(cfg: ModelConfig) {
 
 #[test]
 fn ode_rnn_gradients_match_finite_differences() {
-    check(ModelConfig { solver: Some(SolverConfig::rk4(1)), ode_units: Some(4), ..ModelConfig::plain(ModelKind::OdeRnn, 3) });
+    check(ode_rnn_cfg(3));
 }
 
 #[test]
 fn latent_ode_rnn_encoder_gradients_match_finite_differences() {
-    check(latent_cfg(EncoderKind::Rnn, false));
+    check(ModelConfig::LatentOde(latent_cfg(EncoderKind::Rnn, false)));
 }
 
 #[test]
 fn latent_ode_ode_encoder_gradients_match_finite_differences() {
-    check(latent_cfg(EncoderKind::Ode, false));
+    check(ModelConfig::LatentOde(latent_cfg(EncoderKind::Ode, false)));
 }
 
 #[test]
 fn latent_ode_poisson_gradients_match_finite_differences() {
-    check(latent_cfg(EncoderKind::Ode, true));
+    check(ModelConfig::LatentOde(latent_cfg(EncoderKind::Ode, true)));
 }
 
 #[test]
 fn latent_ode_evaluation_is_deterministic_and_training_adds_the_elbo() {
     let seqs = tiny_sequences();
     let batch = batch_of(&seqs, 1, DType::F64);
-    let inst = Instance::with_dtype(&latent_cfg(EncoderKind::Rnn, true), &Dims { channels: 2, tasks: 1 }, 8, DType::F64, &Device::Cpu).unwrap();
+    let inst = Instance::with_dtype(&ModelConfig::LatentOde(latent_cfg(EncoderKind::Rnn, true)), &Dims { channels: 2, tasks: 1 }, 8, DType::F64, &Device::Cpu).unwrap();
     assert_eq!(eval_logits(inst.model.as_ref(), &batch), eval_logits(inst.model.as_ref(), &batch));
     let mut rng = odegrud::util::rng::Rng::new(1);
     let mut ctx = odegrud::models::ForwardCtx { train: true, rng: &mut rng, epoch: 0 };

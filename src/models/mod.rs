@@ -1,6 +1,9 @@
 //! Classifiers: the GRU-D family ([`grud`]) and the neural-ODE family ([`ode`]),
-//! built from the shared [`layers`]. Every model maps a [`Batch`] to K logits.
+//! built from the shared [`layers`] and configured by [`config`]. Here: the
+//! [`Classifier`] trait every model implements (a [`Batch`] to K logits), [`build`]
+//! and the [`Instance`] of a model with its variables.
 
+pub mod config;
 pub mod grud;
 pub mod layers;
 pub mod ode;
@@ -10,197 +13,13 @@ use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
-use crate::ode::{SolveStats, SolverConfig};
+use crate::ode::SolveStats;
 use crate::util::rng::Rng;
 
-pub use ode::latent_ode::EncoderKind;
-pub use ode::ode_grud::IntervalMode;
-
-/// Which model a config builds.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum ModelKind {
-    Grud,
-    GruMean,
-    GruForward,
-    GruSimple,
-    OdeGrud,
-    ExtOdeGrud,
-    OdeRnn,
-    LatentOde,
-}
-
-impl ModelKind {
-    pub fn name(&self) -> &'static str {
-        match self {
-            ModelKind::Grud => "grud",
-            ModelKind::GruMean => "gru_mean",
-            ModelKind::GruForward => "gru_forward",
-            ModelKind::GruSimple => "gru_simple",
-            ModelKind::OdeGrud => "ode_grud",
-            ModelKind::ExtOdeGrud => "ext_ode_grud",
-            ModelKind::OdeRnn => "ode_rnn",
-            ModelKind::LatentOde => "latent_ode",
-        }
-    }
-
-    /// The optional `model:` keys this kind reads (others are refused).
-    fn keys(&self) -> &'static [&'static str] {
-        match self {
-            ModelKind::Grud => &["fused"],
-            ModelKind::GruMean | ModelKind::GruForward | ModelKind::GruSimple => &[],
-            ModelKind::OdeGrud | ModelKind::ExtOdeGrud => &["solver", "interval", "time_scale"],
-            ModelKind::OdeRnn => &["solver", "time_scale", "ode_units"],
-            ModelKind::LatentOde => &[
-                "solver", "time_scale", "ode_units", "latent_dim", "encoder", "poisson", "obs_std", "ce_weight",
-                "kl_warmup_epochs",
-            ],
-        }
-    }
-
-    /// Whether the model integrates an ODE (and so reports solver statistics).
-    pub fn uses_solver(&self) -> bool {
-        self.keys().contains(&"solver")
-    }
-}
-
-fn default_hidden() -> usize {
-    64
-}
-
-fn default_dropout() -> f64 {
-    0.3
-}
-
-/// The `model:` section of an experiment config.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModelConfig {
-    pub kind: ModelKind,
-    /// Hidden size H.
-    #[serde(default = "default_hidden")]
-    pub hidden: usize,
-    /// Dropout before the output layer.
-    #[serde(default = "default_dropout")]
-    pub dropout: f64,
-    /// ODE models: the solver (default rk4, one step per interval).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub solver: Option<SolverConfig>,
-    /// ODE-GRU-D models: `gap` or `unit` hidden-state solve durations (default gap).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub interval: Option<IntervalMode>,
-    /// Hours per ODE time unit (default 1 for ODE-GRU-D, 48 for ODE-RNN / Latent ODE).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub time_scale: Option<f64>,
-    /// Hidden units of the ODE right-hand-side MLPs (default: hidden).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ode_units: Option<usize>,
-    /// Latent ODE: size of z (default 20).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub latent_dim: Option<usize>,
-    /// Latent ODE: `rnn` or `ode` encoder (default rnn).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub encoder: Option<EncoderKind>,
-    /// Latent ODE: add the Poisson process likelihood of the observation times.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub poisson: Option<bool>,
-    /// Latent ODE: fixed std of the Gaussian likelihood (default 0.5, in z-score units).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub obs_std: Option<f64>,
-    /// Latent ODE: weight of the classification loss against the ELBO (default 100).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub ce_weight: Option<f64>,
-    /// Latent ODE: epochs over which the KL weight rises linearly from 0 to 1 (default 10).
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub kl_warmup_epochs: Option<usize>,
-    /// GRU-D: run the recurrence as one fused op on f32 CPU tensors (default true);
-    /// false records it op by op on candle's tape, the reference it is tested against.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub fused: Option<bool>,
-}
-
-impl ModelConfig {
-    /// Checks the values; the error names the key and a valid range.
-    pub fn validate(&self) -> std::result::Result<(), String> {
-        if self.hidden == 0 {
-            return Err("model.hidden must be at least 1 (try 64)".into());
-        }
-        if !(0.0..1.0).contains(&self.dropout) {
-            return Err(format!("model.dropout = {} must be in [0, 1) (try 0.3)", self.dropout));
-        }
-        let allowed = self.kind.keys();
-        for (key, set) in self.optional_keys() {
-            if set && !allowed.contains(&key) {
-                return Err(format!("model.{key} is not used by kind {}; remove it", self.kind.name()));
-            }
-        }
-        if let Some(solver) = &self.solver {
-            solver.validate().map_err(|e| format!("model.solver: {e}"))?;
-        }
-        for (key, v) in [("time_scale", self.time_scale), ("obs_std", self.obs_std), ("ce_weight", self.ce_weight)] {
-            if let Some(v) = v {
-                if !(v > 0.0 && v.is_finite()) {
-                    return Err(format!("model.{key} = {v} must be positive"));
-                }
-            }
-        }
-        Ok(())
-    }
-
-    fn optional_keys(&self) -> [(&'static str, bool); 11] {
-        [
-            ("solver", self.solver.is_some()),
-            ("interval", self.interval.is_some()),
-            ("time_scale", self.time_scale.is_some()),
-            ("ode_units", self.ode_units.is_some()),
-            ("latent_dim", self.latent_dim.is_some()),
-            ("encoder", self.encoder.is_some()),
-            ("poisson", self.poisson.is_some()),
-            ("obs_std", self.obs_std.is_some()),
-            ("ce_weight", self.ce_weight.is_some()),
-            ("kl_warmup_epochs", self.kl_warmup_epochs.is_some()),
-            ("fused", self.fused.is_some()),
-        ]
-    }
-
-    /// A name for run folders and tables: the kind, and for the Latent ODE its variant
-    /// (`latent_ode_rnn`, `latent_ode_ode`, `latent_ode_poisson`).
-    pub fn label(&self) -> String {
-        match self.kind {
-            ModelKind::LatentOde if self.poisson == Some(true) => "latent_ode_poisson".into(),
-            ModelKind::LatentOde => match self.encoder.unwrap_or(EncoderKind::Rnn) {
-                EncoderKind::Rnn => "latent_ode_rnn".into(),
-                EncoderKind::Ode => "latent_ode_ode".into(),
-            },
-            kind => kind.name().into(),
-        }
-    }
-
-    /// The configured solver, or rk4 with one step per interval.
-    pub fn solver_or_default(&self) -> SolverConfig {
-        self.solver.clone().unwrap_or_else(|| SolverConfig::rk4(1))
-    }
-
-    /// A plain config of `kind` with hidden size `hidden` and no dropout (tests, benchmarks).
-    pub fn plain(kind: ModelKind, hidden: usize) -> Self {
-        Self {
-            kind,
-            hidden,
-            dropout: 0.0,
-            solver: None,
-            interval: None,
-            time_scale: None,
-            ode_units: None,
-            latent_dim: None,
-            encoder: None,
-            poisson: None,
-            obs_std: None,
-            ce_weight: None,
-            kl_warmup_epochs: None,
-            fused: None,
-        }
-    }
-}
+pub use config::{
+    EncoderKind, ExtOdeGrudConfig, GrudConfig, ImputedGruConfig, IntervalMode, LatentOdeConfig, ModelConfig, ModelKind,
+    OdeGrudConfig, OdeRnnConfig,
+};
 
 /// Sizes derived from the data and the problem.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -243,15 +62,16 @@ pub trait Classifier {
 
 /// Builds the model a config names, creating its parameters through `vb`.
 pub fn build(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Box<dyn Classifier>> {
-    Ok(match cfg.kind {
-        ModelKind::Grud => Box::new(grud::grud::GruD::new(cfg, dims, vb)?),
-        ModelKind::GruMean => Box::new(grud::gru::ImputedGru::new(grud::gru_mean::MeanImputation, cfg, dims, vb)?),
-        ModelKind::GruForward => Box::new(grud::gru::ImputedGru::new(grud::gru_forward::ForwardImputation, cfg, dims, vb)?),
-        ModelKind::GruSimple => Box::new(grud::gru::ImputedGru::new(grud::gru_simple::SimpleImputation, cfg, dims, vb)?),
-        ModelKind::OdeGrud => Box::new(ode::ode_grud::OdeGruD::new(cfg, dims, vb)?),
-        ModelKind::ExtOdeGrud => Box::new(ode::ext_ode_grud::ExtOdeGruD::new(cfg, dims, vb)?),
-        ModelKind::OdeRnn => Box::new(ode::ode_rnn::OdeRnn::new(cfg, dims, vb)?),
-        ModelKind::LatentOde => Box::new(ode::latent_ode::LatentOde::new(cfg, dims, vb)?),
+    use grud::gru::ImputedGru;
+    Ok(match cfg {
+        ModelConfig::Grud(c) => Box::new(grud::grud::GruD::new(c, dims, vb)?),
+        ModelConfig::GruMean(c) => Box::new(ImputedGru::new(grud::gru_mean::MeanImputation, c, dims, vb)?),
+        ModelConfig::GruForward(c) => Box::new(ImputedGru::new(grud::gru_forward::ForwardImputation, c, dims, vb)?),
+        ModelConfig::GruSimple(c) => Box::new(ImputedGru::new(grud::gru_simple::SimpleImputation, c, dims, vb)?),
+        ModelConfig::OdeGrud(c) => Box::new(ode::ode_grud::OdeGruD::new(c, dims, vb)?),
+        ModelConfig::ExtOdeGrud(c) => Box::new(ode::ext_ode_grud::ExtOdeGruD::new(c, dims, vb)?),
+        ModelConfig::OdeRnn(c) => Box::new(ode::ode_rnn::OdeRnn::new(c, dims, vb)?),
+        ModelConfig::LatentOde(c) => Box::new(ode::latent_ode::LatentOde::new(c, dims, vb)?),
     })
 }
 

@@ -3,11 +3,37 @@
 
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
-use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::config::{check_hidden_and_dropout, default_dropout, default_hidden};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::gru_cell::{scan_steps, GruCell};
 use crate::models::layers::head::Head;
+
+/// `model:` of kinds `gru_mean`, `gru_forward` and `gru_simple` (one body, so one config).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ImputedGruConfig {
+    /// Hidden size H.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Dropout before the output layer.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+}
+
+impl Default for ImputedGruConfig {
+    fn default() -> Self {
+        Self { hidden: default_hidden(), dropout: default_dropout() }
+    }
+}
+
+impl ImputedGruConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)
+    }
+}
 
 /// How a baseline turns a step's (x, m, delta, x_last) into the GRU's input.
 pub trait Imputation: std::fmt::Debug + Send + Sync {
@@ -27,7 +53,7 @@ pub struct ImputedGru<I: Imputation> {
 }
 
 impl<I: Imputation> ImputedGru<I> {
-    pub fn new(imputation: I, cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(imputation: I, cfg: &ImputedGruConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         let width = imputation.input_width(dims.channels);
         Ok(Self {
             imputation,

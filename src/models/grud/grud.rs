@@ -3,13 +3,43 @@
 
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
-use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::config::{check_hidden_and_dropout, default_dropout, default_fused, default_hidden};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::decay::{impute_with_decay, HiddenDecay, InputDecay};
 use crate::models::layers::gru_cell::{scan_steps, GruCell, InputPart};
 use crate::models::layers::head::Head;
 use super::grud_fused::{fused_grud, fused_supported};
+
+/// `model:` of kind `grud`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrudConfig {
+    /// Hidden size H.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Dropout before the output layer.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// Run the recurrence as one fused op on f32 CPU tensors (default true); false
+    /// records it op by op on candle's tape, the reference it is tested against.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for GrudConfig {
+    fn default() -> Self {
+        Self { hidden: default_hidden(), dropout: default_dropout(), fused: default_fused() }
+    }
+}
+
+impl GrudConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)
+    }
+}
 
 /// The decay-and-impute front of a GRU-D step, shared with ODE-GRU-D.
 ///
@@ -67,12 +97,12 @@ pub struct GruD {
 }
 
 impl GruD {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &GrudConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             front: GrudFront::new(dims, cfg.hidden, &vb.pp("front"))?,
             head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
             hidden: cfg.hidden,
-            fused: cfg.fused.unwrap_or(true),
+            fused: cfg.fused,
         })
     }
 

@@ -16,9 +16,13 @@
 
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, Init, Linear, Module, VarBuilder};
+use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
-use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::config::{
+    check_hidden_and_dropout, check_positive, check_solver, default_dropout, default_fused, default_hidden, default_solver,
+};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::grud::grud::decayed_step_inputs;
 use crate::models::layers::decay::decay_from_rate;
 use crate::models::layers::filter_linear::FilterLinear;
@@ -26,6 +30,61 @@ use crate::models::layers::gru_cell::{scan_steps, GruCell};
 use crate::models::layers::head::Head;
 use crate::ode::{solve, SolveStats, SolverConfig};
 use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
+
+fn default_interval() -> IntervalMode {
+    IntervalMode::Gap
+}
+
+/// Extended ODE-GRU-D measures time in hours, as ODE-GRU-D.
+fn default_time_scale() -> f64 {
+    1.0
+}
+
+/// `model:` of kind `ext_ode_grud` (ODE-GRU-D's options; the decay ODEs use the same solver).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtOdeGrudConfig {
+    /// Hidden size H.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Dropout before the output layer.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// The decay-rate and hidden-state solves (default rk4, one step per interval).
+    #[serde(default = "default_solver")]
+    pub solver: SolverConfig,
+    /// `gap` or `unit` hidden-state solve durations (default gap).
+    #[serde(default = "default_interval")]
+    pub interval: IntervalMode,
+    /// Hours per ODE time unit of the hidden-state solve (default 1).
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+    /// Use the fused right-hand-side kernels (default true); false: the taped
+    /// reference. Not read yet: until the fused kernels land, every solve is taped.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for ExtOdeGrudConfig {
+    fn default() -> Self {
+        Self {
+            hidden: default_hidden(),
+            dropout: default_dropout(),
+            solver: default_solver(),
+            interval: default_interval(),
+            time_scale: default_time_scale(),
+            fused: default_fused(),
+        }
+    }
+}
+
+impl ExtOdeGrudConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)?;
+        check_solver(&self.solver)?;
+        check_positive("time_scale", self.time_scale)
+    }
+}
 
 /// The two decay-rate ODEs. Parameters: `rate_fl.*` (FilterLinear over 2D
 /// variables: the D input rates, then the D hidden rates), `rate_init` (2D) = a0,
@@ -85,15 +144,15 @@ pub struct ExtOdeGruD {
 }
 
 impl ExtOdeGruD {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &ExtOdeGrudConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             decay: DecayOde::new(dims.channels, cfg.hidden, &vb.pp("decay"))?,
             cell: GruCell::new(2 * dims.channels, cfg.hidden, vb.pp("cell"))?,
             head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
             hidden: cfg.hidden,
-            solver: cfg.solver_or_default(),
-            interval: cfg.interval.unwrap_or(IntervalMode::Gap),
-            time_scale: cfg.time_scale.unwrap_or(1.0),
+            solver: cfg.solver.clone(),
+            interval: cfg.interval,
+            time_scale: cfg.time_scale,
         })
     }
 

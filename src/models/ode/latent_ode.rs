@@ -22,12 +22,15 @@ use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
-use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::config::{
+    check_hidden_and_dropout, check_ode_units, check_positive, check_solver, default_fused, default_hidden, default_solver,
+};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::gru_cell::{scan_steps, GruCell};
 use crate::models::layers::mlp::TanhMlp;
 use crate::ode::{solve_scaled, SolveStats, SolverConfig};
 use super::ext_ode_grud::softplus;
-use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
+use super::ode_rnn::{default_time_scale, masked_inputs, OdeRnnEncoder};
 
 /// The Latent ODE's encoder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -35,6 +38,122 @@ use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
 pub enum EncoderKind {
     Rnn,
     Ode,
+}
+
+fn default_encoder() -> EncoderKind {
+    EncoderKind::Rnn
+}
+
+fn default_latent_dim() -> usize {
+    20
+}
+
+/// In z-score units.
+fn default_obs_std() -> f64 {
+    0.5
+}
+
+/// As in Rubanova et al.'s code.
+fn default_ce_weight() -> f64 {
+    100.0
+}
+
+fn default_kl_warmup_epochs() -> usize {
+    10
+}
+
+/// `model:` of kind `latent_ode`. Its variants (run-folder labels): `encoder: rnn`
+/// (`latent_ode_rnn`), `encoder: ode` (`latent_ode_ode`), `poisson: true` (`latent_ode_poisson`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatentOdeConfig {
+    /// Hidden size H of the encoder.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Must be 0: the Latent ODE has no dropout layer. The key is kept because the
+    /// shipped configs and the run folders of earlier versions carry `dropout: 0.0`.
+    #[serde(default)]
+    pub dropout: f64,
+    /// The encoder's (ODE-RNN) and decoder's solves (default rk4, one step per interval).
+    #[serde(default = "default_solver")]
+    pub solver: SolverConfig,
+    /// Hours per ODE time unit (default 48).
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+    /// Hidden units of the dynamics, ODE-RNN and classifier MLPs; `null` (the default): the hidden size.
+    #[serde(default)]
+    pub ode_units: Option<usize>,
+    /// Size of z (default 20).
+    #[serde(default = "default_latent_dim")]
+    pub latent_dim: usize,
+    /// `rnn` or `ode` encoder (default rnn).
+    #[serde(default = "default_encoder")]
+    pub encoder: EncoderKind,
+    /// Add the Poisson process likelihood of the observation times (default false).
+    #[serde(default)]
+    pub poisson: bool,
+    /// Fixed std of the Gaussian likelihood (default 0.5, in z-score units).
+    #[serde(default = "default_obs_std")]
+    pub obs_std: f64,
+    /// Weight of the classification loss against the ELBO (default 100).
+    #[serde(default = "default_ce_weight")]
+    pub ce_weight: f64,
+    /// Epochs over which the KL weight rises linearly from 0 to 1 (default 10).
+    #[serde(default = "default_kl_warmup_epochs")]
+    pub kl_warmup_epochs: usize,
+    /// Use the fused right-hand-side kernels (default true); false: the taped
+    /// reference. Not read yet: until the fused kernels land, every solve is taped.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for LatentOdeConfig {
+    fn default() -> Self {
+        Self {
+            hidden: default_hidden(),
+            dropout: 0.0,
+            solver: default_solver(),
+            time_scale: default_time_scale(),
+            ode_units: None,
+            latent_dim: default_latent_dim(),
+            encoder: default_encoder(),
+            poisson: false,
+            obs_std: default_obs_std(),
+            ce_weight: default_ce_weight(),
+            kl_warmup_epochs: default_kl_warmup_epochs(),
+            fused: default_fused(),
+        }
+    }
+}
+
+impl LatentOdeConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)?;
+        if self.dropout != 0.0 {
+            return Err(format!(
+                "model.dropout = {} has no effect on kind latent_ode (it has no dropout layer); set it to 0",
+                self.dropout
+            ));
+        }
+        if self.latent_dim == 0 {
+            return Err("model.latent_dim must be at least 1 (try 20)".into());
+        }
+        check_solver(&self.solver)?;
+        check_ode_units(self.ode_units)?;
+        for (key, value) in [("time_scale", self.time_scale), ("obs_std", self.obs_std), ("ce_weight", self.ce_weight)] {
+            check_positive(key, value)?;
+        }
+        Ok(())
+    }
+
+    /// The variant's name for run folders and tables.
+    pub fn variant_label(&self) -> &'static str {
+        match (self.poisson, self.encoder) {
+            (true, _) => "latent_ode_poisson",
+            (false, EncoderKind::Rnn) => "latent_ode_rnn",
+            (false, EncoderKind::Ode) => "latent_ode_ode",
+        }
+    }
 }
 
 /// Weight of the Poisson log-likelihood in the ELBO (as in Rubanova et al.'s code).
@@ -83,20 +202,20 @@ pub fn masked_gaussian_loglik(x: &Tensor, mean: &Tensor, m: &Tensor, std: f64) -
 }
 
 impl LatentOde {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &LatentOdeConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         let d = dims.channels;
         let hidden = cfg.hidden;
-        let latent = cfg.latent_dim.unwrap_or(20);
+        let latent = cfg.latent_dim;
         let units = cfg.ode_units.unwrap_or(hidden);
-        let solver = cfg.solver_or_default();
-        let time_scale = cfg.time_scale.unwrap_or(48.0);
-        let encoder = match cfg.encoder.unwrap_or(EncoderKind::Rnn) {
+        let solver = cfg.solver.clone();
+        let time_scale = cfg.time_scale;
+        let encoder = match cfg.encoder {
             EncoderKind::Rnn => Encoder::Rnn { cell: GruCell::new(2 * d + 1, hidden, vb.pp("encoder").pp("cell"))?, hidden },
             EncoderKind::Ode => {
                 Encoder::Ode(OdeRnnEncoder::new(2 * d, hidden, units, solver.clone(), time_scale, &vb.pp("encoder"))?)
             }
         };
-        let intensity = if cfg.poisson.unwrap_or(false) { Some(linear(latent, d, vb.pp("intensity"))?) } else { None };
+        let intensity = if cfg.poisson { Some(linear(latent, d, vb.pp("intensity"))?) } else { None };
         Ok(Self {
             encoder,
             q_mu: linear(hidden, latent, vb.pp("q_mu"))?,
@@ -108,9 +227,9 @@ impl LatentOde {
             latent,
             solver,
             time_scale,
-            obs_std: cfg.obs_std.unwrap_or(0.5),
-            ce_weight: cfg.ce_weight.unwrap_or(100.0),
-            kl_warmup_epochs: cfg.kl_warmup_epochs.unwrap_or(10),
+            obs_std: cfg.obs_std,
+            ce_weight: cfg.ce_weight,
+            kl_warmup_epochs: cfg.kl_warmup_epochs,
         })
     }
 

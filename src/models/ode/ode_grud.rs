@@ -14,7 +14,10 @@ use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
-use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::config::{
+    check_hidden_and_dropout, check_positive, check_solver, default_dropout, default_fused, default_hidden, default_solver,
+};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::grud::grud::GrudFront;
 use crate::models::layers::gru_cell::{scan_steps, GruCell, InputPart};
 use crate::models::layers::head::Head;
@@ -30,6 +33,61 @@ pub enum IntervalMode {
     Gap,
     /// [0, 1] at every step (the paper: the gap length is not used by the hidden dynamics).
     Unit,
+}
+
+fn default_interval() -> IntervalMode {
+    IntervalMode::Gap
+}
+
+/// ODE-GRU-D measures time in hours.
+fn default_time_scale() -> f64 {
+    1.0
+}
+
+/// `model:` of kind `ode_grud`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdeGrudConfig {
+    /// Hidden size H.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Dropout before the output layer.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// The hidden-state solve of each step (default rk4, one step per interval).
+    #[serde(default = "default_solver")]
+    pub solver: SolverConfig,
+    /// `gap` or `unit` solve durations (default gap).
+    #[serde(default = "default_interval")]
+    pub interval: IntervalMode,
+    /// Hours per ODE time unit (default 1).
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+    /// Use the fused right-hand-side kernels (default true); false: the taped
+    /// reference. Not read yet: until the fused kernels land, every solve is taped.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for OdeGrudConfig {
+    fn default() -> Self {
+        Self {
+            hidden: default_hidden(),
+            dropout: default_dropout(),
+            solver: default_solver(),
+            interval: default_interval(),
+            time_scale: default_time_scale(),
+            fused: default_fused(),
+        }
+    }
+}
+
+impl OdeGrudConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)?;
+        check_solver(&self.solver)?;
+        check_positive("time_scale", self.time_scale)
+    }
 }
 
 /// Per-sample solve durations (B,) for step `t`: 0 on padding.
@@ -69,14 +127,14 @@ pub struct OdeGruD {
 }
 
 impl OdeGruD {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &OdeGrudConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             front: GrudFront::new(dims, cfg.hidden, &vb.pp("front"))?,
             head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
             hidden: cfg.hidden,
-            solver: cfg.solver_or_default(),
-            interval: cfg.interval.unwrap_or(IntervalMode::Gap),
-            time_scale: cfg.time_scale.unwrap_or(1.0),
+            solver: cfg.solver.clone(),
+            interval: cfg.interval,
+            time_scale: cfg.time_scale,
         })
     }
 

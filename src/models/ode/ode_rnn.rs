@@ -4,13 +4,70 @@
 
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
-use crate::models::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
+use crate::models::config::{
+    check_hidden_and_dropout, check_ode_units, check_positive, check_solver, default_dropout, default_fused, default_hidden, default_solver,
+};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::gru_cell::{scan_steps, GruCell};
 use crate::models::layers::head::Head;
 use crate::models::layers::mlp::TanhMlp;
 use crate::ode::{solve_scaled, SolveStats, SolverConfig};
+
+/// ODE-RNN and the Latent ODE measure time in units of the 48-hour window, as
+/// Rubanova et al.'s PhysioNet code does.
+pub(crate) fn default_time_scale() -> f64 {
+    48.0
+}
+
+/// `model:` of kind `ode_rnn`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdeRnnConfig {
+    /// Hidden size H.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Dropout before the output layer.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// The solve between observations (default rk4, one step per interval).
+    #[serde(default = "default_solver")]
+    pub solver: SolverConfig,
+    /// Hours per ODE time unit (default 48).
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+    /// Hidden units of the right-hand-side MLP; `null` (the default): the hidden size.
+    #[serde(default)]
+    pub ode_units: Option<usize>,
+    /// Use the fused right-hand-side kernels (default true); false: the taped
+    /// reference. Not read yet: until the fused kernels land, every solve is taped.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for OdeRnnConfig {
+    fn default() -> Self {
+        Self {
+            hidden: default_hidden(),
+            dropout: default_dropout(),
+            solver: default_solver(),
+            time_scale: default_time_scale(),
+            ode_units: None,
+            fused: default_fused(),
+        }
+    }
+}
+
+impl OdeRnnConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)?;
+        check_solver(&self.solver)?;
+        check_ode_units(self.ode_units)?;
+        check_positive("time_scale", self.time_scale)
+    }
+}
 
 /// An ODE-RNN over a batch, forwards or backwards in time.
 /// Parameters: `ode_func.*` (H -> units -> H), `cell.*` (GRU on [x*m; m], input 2D).
@@ -81,13 +138,13 @@ pub struct OdeRnn {
 }
 
 impl OdeRnn {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &OdeRnnConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         let encoder = OdeRnnEncoder::new(
             2 * dims.channels,
             cfg.hidden,
             cfg.ode_units.unwrap_or(cfg.hidden),
-            cfg.solver_or_default(),
-            cfg.time_scale.unwrap_or(48.0),
+            cfg.solver.clone(),
+            cfg.time_scale,
             &vb.pp("encoder"),
         )?;
         Ok(Self { encoder, head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))? })

@@ -1,0 +1,278 @@
+//! The `model:` section of an experiment config: `kind` picks one typed config, and
+//! each kind's struct (beside its model: [`GrudConfig`] in `grud/grud.rs`, ...) holds
+//! that model's options with their defaults. A key the kind does not have is refused
+//! with its name, the kind and the kind's keys; the serialised config (saved with each
+//! run) writes every option out, defaults included.
+
+use serde::de::{DeserializeOwned, Error as _};
+use serde::{Deserialize, Deserializer, Serialize};
+
+pub use super::grud::gru::ImputedGruConfig;
+pub use super::grud::grud::GrudConfig;
+pub use super::ode::ext_ode_grud::ExtOdeGrudConfig;
+pub use super::ode::latent_ode::{EncoderKind, LatentOdeConfig};
+pub use super::ode::ode_grud::{IntervalMode, OdeGrudConfig};
+pub use super::ode::ode_rnn::OdeRnnConfig;
+use crate::ode::SolverConfig;
+use crate::util::serde_fields::field_names;
+
+/// Which model a config builds (the `kind` key).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ModelKind {
+    Grud,
+    GruMean,
+    GruForward,
+    GruSimple,
+    OdeGrud,
+    ExtOdeGrud,
+    OdeRnn,
+    LatentOde,
+}
+
+impl ModelKind {
+    pub fn name(&self) -> &'static str {
+        match self {
+            ModelKind::Grud => "grud",
+            ModelKind::GruMean => "gru_mean",
+            ModelKind::GruForward => "gru_forward",
+            ModelKind::GruSimple => "gru_simple",
+            ModelKind::OdeGrud => "ode_grud",
+            ModelKind::ExtOdeGrud => "ext_ode_grud",
+            ModelKind::OdeRnn => "ode_rnn",
+            ModelKind::LatentOde => "latent_ode",
+        }
+    }
+}
+
+/// The `model:` section: one variant per kind, tagged by `kind` (the three GRU
+/// imputation baselines share one body and so one config).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum ModelConfig {
+    Grud(GrudConfig),
+    GruMean(ImputedGruConfig),
+    GruForward(ImputedGruConfig),
+    GruSimple(ImputedGruConfig),
+    OdeGrud(OdeGrudConfig),
+    ExtOdeGrud(ExtOdeGrudConfig),
+    OdeRnn(OdeRnnConfig),
+    LatentOde(LatentOdeConfig),
+}
+
+impl ModelConfig {
+    pub fn kind(&self) -> ModelKind {
+        match self {
+            ModelConfig::Grud(_) => ModelKind::Grud,
+            ModelConfig::GruMean(_) => ModelKind::GruMean,
+            ModelConfig::GruForward(_) => ModelKind::GruForward,
+            ModelConfig::GruSimple(_) => ModelKind::GruSimple,
+            ModelConfig::OdeGrud(_) => ModelKind::OdeGrud,
+            ModelConfig::ExtOdeGrud(_) => ModelKind::ExtOdeGrud,
+            ModelConfig::OdeRnn(_) => ModelKind::OdeRnn,
+            ModelConfig::LatentOde(_) => ModelKind::LatentOde,
+        }
+    }
+
+    /// Hidden size H (every kind has one).
+    pub fn hidden(&self) -> usize {
+        match self {
+            ModelConfig::Grud(c) => c.hidden,
+            ModelConfig::GruMean(c) | ModelConfig::GruForward(c) | ModelConfig::GruSimple(c) => c.hidden,
+            ModelConfig::OdeGrud(c) => c.hidden,
+            ModelConfig::ExtOdeGrud(c) => c.hidden,
+            ModelConfig::OdeRnn(c) => c.hidden,
+            ModelConfig::LatentOde(c) => c.hidden,
+        }
+    }
+
+    /// The ODE solver, for the kinds that integrate one.
+    pub fn solver(&self) -> Option<&SolverConfig> {
+        match self {
+            ModelConfig::OdeGrud(c) => Some(&c.solver),
+            ModelConfig::ExtOdeGrud(c) => Some(&c.solver),
+            ModelConfig::OdeRnn(c) => Some(&c.solver),
+            ModelConfig::LatentOde(c) => Some(&c.solver),
+            ModelConfig::Grud(_) | ModelConfig::GruMean(_) | ModelConfig::GruForward(_) | ModelConfig::GruSimple(_) => None,
+        }
+    }
+
+    /// Checks the values; the error names the key and a valid range.
+    pub fn validate(&self) -> Result<(), String> {
+        match self {
+            ModelConfig::Grud(c) => c.validate(),
+            ModelConfig::GruMean(c) | ModelConfig::GruForward(c) | ModelConfig::GruSimple(c) => c.validate(),
+            ModelConfig::OdeGrud(c) => c.validate(),
+            ModelConfig::ExtOdeGrud(c) => c.validate(),
+            ModelConfig::OdeRnn(c) => c.validate(),
+            ModelConfig::LatentOde(c) => c.validate(),
+        }
+    }
+
+    /// A name for run folders and tables: the kind, and for the Latent ODE its variant
+    /// (`latent_ode_rnn`, `latent_ode_ode`, `latent_ode_poisson`).
+    pub fn label(&self) -> String {
+        match self {
+            ModelConfig::LatentOde(c) => c.variant_label().into(),
+            other => other.kind().name().into(),
+        }
+    }
+
+    /// The default config of `kind` with hidden size `hidden` and no dropout (tests, benchmarks).
+    pub fn plain(kind: ModelKind, hidden: usize) -> Self {
+        match kind {
+            ModelKind::Grud => ModelConfig::Grud(GrudConfig { hidden, dropout: 0.0, ..Default::default() }),
+            ModelKind::GruMean => ModelConfig::GruMean(ImputedGruConfig { hidden, dropout: 0.0 }),
+            ModelKind::GruForward => ModelConfig::GruForward(ImputedGruConfig { hidden, dropout: 0.0 }),
+            ModelKind::GruSimple => ModelConfig::GruSimple(ImputedGruConfig { hidden, dropout: 0.0 }),
+            ModelKind::OdeGrud => ModelConfig::OdeGrud(OdeGrudConfig { hidden, dropout: 0.0, ..Default::default() }),
+            ModelKind::ExtOdeGrud => ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { hidden, dropout: 0.0, ..Default::default() }),
+            ModelKind::OdeRnn => ModelConfig::OdeRnn(OdeRnnConfig { hidden, dropout: 0.0, ..Default::default() }),
+            ModelKind::LatentOde => ModelConfig::LatentOde(LatentOdeConfig { hidden, ..Default::default() }),
+        }
+    }
+}
+
+/// Reads `kind`, then the other keys into that kind's struct. (serde's internally
+/// tagged enums do the same, but their errors name neither the section nor the kind.)
+/// The YAML parser places an error at the `model:` section; the message adds the
+/// line of the key at fault.
+impl<'de> Deserialize<'de> for ModelConfig {
+    fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
+        let mut section = deserializer.deserialize_map(SectionVisitor)?;
+        let kind = section.keys.remove("kind").ok_or_else(|| {
+            D::Error::custom(
+                "model.kind is missing: one of grud, gru_mean, gru_forward, gru_simple, ode_grud, ext_ode_grud, ode_rnn, latent_ode",
+            )
+        })?;
+        let kind = ModelKind::deserialize(kind).map_err(|e| D::Error::custom(format!("model.kind: {e}")))?;
+        ModelConfig::from_section(kind, section).map_err(D::Error::custom)
+    }
+}
+
+/// The keys of a `model:` section and, when read from YAML, the line of each.
+struct Section {
+    keys: serde_json::Map<String, serde_json::Value>,
+    lines: std::collections::HashMap<String, u64>,
+}
+
+impl Section {
+    /// ` (line N)` for `key` when its line is known.
+    fn at(&self, key: &str) -> String {
+        self.lines.get(key).map(|line| format!(" (line {line})")).unwrap_or_default()
+    }
+}
+
+struct SectionVisitor;
+
+impl<'de> serde::de::Visitor<'de> for SectionVisitor {
+    type Value = Section;
+
+    fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+        f.write_str("a `model:` section (a mapping with `kind` and the kind's options)")
+    }
+
+    fn visit_map<A: serde::de::MapAccess<'de>>(self, mut map: A) -> Result<Section, A::Error> {
+        let mut section = Section { keys: serde_json::Map::new(), lines: Default::default() };
+        // A spanned key carries its line from YAML; other sources (JSON, `--set`) give line 0.
+        while let Some(key) = map.next_key::<serde_saphyr::Spanned<String>>()? {
+            let value = map.next_value::<serde_json::Value>()?;
+            if key.referenced.line() > 0 {
+                section.lines.insert(key.value.clone(), key.referenced.line());
+            }
+            if section.keys.insert(key.value.clone(), value).is_some() {
+                return Err(A::Error::custom(format!("model.{} is given twice", key.value)));
+            }
+        }
+        Ok(section)
+    }
+}
+
+impl ModelConfig {
+    /// The config of `kind` from the section's other keys.
+    fn from_section(kind: ModelKind, section: Section) -> Result<Self, String> {
+        Ok(match kind {
+            ModelKind::Grud => ModelConfig::Grud(parse_kind(kind, section)?),
+            ModelKind::GruMean => ModelConfig::GruMean(parse_kind(kind, section)?),
+            ModelKind::GruForward => ModelConfig::GruForward(parse_kind(kind, section)?),
+            ModelKind::GruSimple => ModelConfig::GruSimple(parse_kind(kind, section)?),
+            ModelKind::OdeGrud => ModelConfig::OdeGrud(parse_kind(kind, section)?),
+            ModelKind::ExtOdeGrud => ModelConfig::ExtOdeGrud(parse_kind(kind, section)?),
+            ModelKind::OdeRnn => ModelConfig::OdeRnn(parse_kind(kind, section)?),
+            ModelKind::LatentOde => ModelConfig::LatentOde(parse_kind(kind, section)?),
+        })
+    }
+}
+
+/// The section as the config struct `T` of `kind`: a key `T` does not have is
+/// refused (naming the kind's keys), other errors name the key path under `model.`.
+fn parse_kind<T: DeserializeOwned>(kind: ModelKind, section: Section) -> Result<T, String> {
+    let allowed = field_names::<T>();
+    if let Some(key) = section.keys.keys().find(|k| !allowed.contains(&k.as_str())) {
+        return Err(format!(
+            "model.{key}{} is not used by kind {}; remove it (its keys: kind, {})",
+            section.at(key),
+            kind.name(),
+            allowed.join(", ")
+        ));
+    }
+    let at = |path: &serde_path_to_error::Path| {
+        let top = path.iter().next().map(|segment| segment.to_string()).unwrap_or_default();
+        section.at(&top)
+    };
+    serde_path_to_error::deserialize(serde_json::Value::Object(section.keys.clone()))
+        .map_err(|e| format!("model.{}{}: {}", e.path(), at(e.path()), e.inner()))
+}
+
+/// Default hidden size H.
+pub(crate) fn default_hidden() -> usize {
+    64
+}
+
+/// Default dropout before the output layer.
+pub(crate) fn default_dropout() -> f64 {
+    0.3
+}
+
+/// `fused` is on unless a config turns it off.
+pub(crate) fn default_fused() -> bool {
+    true
+}
+
+/// The ODE models' default solver: rk4 with one step per interval.
+pub(crate) fn default_solver() -> SolverConfig {
+    SolverConfig::rk4(1)
+}
+
+/// The checks every kind shares: hidden size and dropout.
+pub(crate) fn check_hidden_and_dropout(hidden: usize, dropout: f64) -> Result<(), String> {
+    if hidden == 0 {
+        return Err("model.hidden must be at least 1 (try 64)".into());
+    }
+    if !(0.0..1.0).contains(&dropout) {
+        return Err(format!("model.dropout = {dropout} must be in [0, 1) (try 0.3)"));
+    }
+    Ok(())
+}
+
+/// The solver's own checks, under `model.solver`.
+pub(crate) fn check_solver(solver: &SolverConfig) -> Result<(), String> {
+    solver.validate().map_err(|e| format!("model.solver: {e}"))
+}
+
+/// `model.ode_units`, where set, must be at least 1.
+pub(crate) fn check_ode_units(ode_units: Option<usize>) -> Result<(), String> {
+    match ode_units {
+        Some(0) => Err("model.ode_units must be at least 1, or null for the hidden size".into()),
+        _ => Ok(()),
+    }
+}
+
+/// `model.<key>` must be a positive finite number.
+pub(crate) fn check_positive(key: &str, value: f64) -> Result<(), String> {
+    if value > 0.0 && value.is_finite() {
+        Ok(())
+    } else {
+        Err(format!("model.{key} = {value} must be positive"))
+    }
+}
