@@ -3,7 +3,12 @@
 
 use std::path::Path;
 
-use odegrud::models::{GrudConfig, ModelConfig, ModelKind};
+use odegrud::models::{
+    EncoderKind, ExtOdeGrudConfig, GrudConfig, ImputedGruConfig, IntervalMode, LatentOdeConfig, ModelConfig, ModelKind,
+    OdeGrudConfig, OdeRnnConfig,
+};
+use odegrud::ode::SolverConfig;
+use odegrud::util::serde_fields::field_names;
 use odegrud::train::config::{ExperimentConfig, Problem};
 
 const BASE: &str = "\
@@ -122,3 +127,168 @@ fn resolved_config_round_trips_through_yaml() {
     assert_eq!(back.optimizer.grad_clip, None);
 }
 
+
+/// BASE with `model:` replaced by `kind` and the YAML lines `extra` (two-space indented).
+fn with_model(kind: &str, extra: &[&str]) -> String {
+    let mut model = format!("model:\n  kind: {kind}\n");
+    for line in extra {
+        model.push_str(&format!("  {line}\n"));
+    }
+    BASE.replace("model:\n  kind: grud\n", &model)
+}
+
+/// The resolved `model:` section writes every key of the kind's struct (defaults
+/// included) and every key of the solver, so a run folder says exactly what ran.
+fn assert_resolved_shows_every_key<T: for<'de> serde::Deserialize<'de>>(cfg: &ExperimentConfig) {
+    let value = serde_json::to_value(&cfg.model).unwrap();
+    let keys: Vec<&str> = value.as_object().unwrap().keys().map(String::as_str).collect();
+    let mut want: Vec<&str> = field_names::<T>().to_vec();
+    want.push("kind");
+    let (mut got, mut want) = (keys.clone(), want);
+    got.sort();
+    want.sort();
+    assert_eq!(got, want, "resolved model section of kind {}", cfg.model.label());
+    if let Some(solver) = value.get("solver") {
+        let mut got: Vec<&str> = solver.as_object().unwrap().keys().map(String::as_str).collect();
+        let mut want = field_names::<SolverConfig>().to_vec();
+        got.sort();
+        want.sort();
+        assert_eq!(got, want, "resolved solver");
+    }
+    // And the YAML written with the run reads back to the same config.
+    assert_eq!(&load(&cfg.to_yaml().unwrap(), &[]).unwrap(), cfg);
+}
+
+/// A key of another kind is refused, naming the key, its line, the kind and the fix.
+fn assert_refused(kind: &str, line: &str, key: &str) {
+    let err = load(&with_model(kind, &["hidden: 8", line]), &[]).unwrap_err();
+    let want = format!("model.{key} (line 6) is not used by kind {kind}; remove it");
+    assert!(err.contains("test.yaml") && err.contains(&want), "{err}");
+}
+
+#[test]
+fn grud_config_defaults_and_keys() {
+    let cfg = load(&with_model("grud", &[]), &[]).unwrap();
+    assert_eq!(cfg.model, ModelConfig::Grud(GrudConfig { hidden: 64, dropout: 0.3, fused: true }));
+    assert_resolved_shows_every_key::<GrudConfig>(&cfg);
+    assert_refused("grud", "solver: {method: rk4}", "solver");
+    assert_refused("grud", "interval: gap", "interval");
+}
+
+#[test]
+fn imputation_baseline_configs_defaults_and_keys() {
+    for kind in ["gru_mean", "gru_forward", "gru_simple"] {
+        let cfg = load(&with_model(kind, &["hidden: 16"]), &[]).unwrap();
+        assert_eq!(cfg.model.kind().name(), kind);
+        assert_eq!(cfg.model.label(), kind);
+        let want = ImputedGruConfig { hidden: 16, dropout: 0.3 };
+        let got = match &cfg.model {
+            ModelConfig::GruMean(c) | ModelConfig::GruForward(c) | ModelConfig::GruSimple(c) => c,
+            other => panic!("{kind} parsed as {other:?}"),
+        };
+        assert_eq!(got, &want);
+        assert_resolved_shows_every_key::<ImputedGruConfig>(&cfg);
+        assert_refused(kind, "fused: false", "fused");
+        assert_refused(kind, "time_scale: 2.0", "time_scale");
+    }
+}
+
+#[test]
+fn ode_grud_config_defaults_and_keys() {
+    let cfg = load(&with_model("ode_grud", &[]), &[]).unwrap();
+    let want = OdeGrudConfig {
+        hidden: 64,
+        dropout: 0.3,
+        solver: SolverConfig::rk4(1),
+        interval: IntervalMode::Gap,
+        time_scale: 1.0,
+        fused: true,
+    };
+    assert_eq!(cfg.model, ModelConfig::OdeGrud(want));
+    assert_resolved_shows_every_key::<OdeGrudConfig>(&cfg);
+    assert_refused("ode_grud", "latent_dim: 4", "latent_dim");
+    assert_refused("ode_grud", "ode_units: 4", "ode_units");
+    let err = load(&with_model("ode_grud", &["time_scale: -1.0"]), &[]).unwrap_err();
+    assert!(err.contains("model.time_scale = -1 must be positive"), "{err}");
+    let err = load(&with_model("ode_grud", &["interval: sometimes"]), &[]).unwrap_err();
+    assert!(err.contains("model.interval (line 5)") && err.contains("sometimes"), "{err}");
+}
+
+#[test]
+fn ext_ode_grud_config_defaults_and_keys() {
+    let cfg = load(&with_model("ext_ode_grud", &["interval: unit", "fused: false"]), &[]).unwrap();
+    let want = ExtOdeGrudConfig {
+        hidden: 64,
+        dropout: 0.3,
+        solver: SolverConfig::rk4(1),
+        interval: IntervalMode::Unit,
+        time_scale: 1.0,
+        fused: false,
+    };
+    assert_eq!(cfg.model, ModelConfig::ExtOdeGrud(want));
+    assert_resolved_shows_every_key::<ExtOdeGrudConfig>(&cfg);
+    assert_refused("ext_ode_grud", "encoder: rnn", "encoder");
+    let err = load(&with_model("ext_ode_grud", &["solver: {method: rk4, stepz: 2}"]), &[]).unwrap_err();
+    assert!(err.contains("model.solver.stepz (line 5)") && err.contains("unknown field"), "{err}");
+}
+
+#[test]
+fn ode_rnn_config_defaults_and_keys() {
+    let cfg = load(&with_model("ode_rnn", &[]), &[]).unwrap();
+    let want = OdeRnnConfig {
+        hidden: 64,
+        dropout: 0.3,
+        solver: SolverConfig::rk4(1),
+        time_scale: 48.0,
+        ode_units: None,
+        fused: true,
+    };
+    assert_eq!(cfg.model, ModelConfig::OdeRnn(want));
+    assert_resolved_shows_every_key::<OdeRnnConfig>(&cfg);
+    // `null` (the hidden size) is written out, not left implicit.
+    assert!(cfg.to_yaml().unwrap().contains("ode_units: null"));
+    assert_refused("ode_rnn", "interval: gap", "interval");
+    let err = load(&with_model("ode_rnn", &["ode_units: 0"]), &[]).unwrap_err();
+    assert!(err.contains("model.ode_units must be at least 1"), "{err}");
+}
+
+#[test]
+fn latent_ode_config_defaults_variants_and_keys() {
+    let cfg = load(&with_model("latent_ode", &[]), &[]).unwrap();
+    let want = LatentOdeConfig {
+        hidden: 64,
+        dropout: 0.0,
+        solver: SolverConfig::rk4(1),
+        time_scale: 48.0,
+        ode_units: None,
+        latent_dim: 20,
+        encoder: EncoderKind::Rnn,
+        poisson: false,
+        obs_std: 0.5,
+        ce_weight: 100.0,
+        kl_warmup_epochs: 10,
+        fused: true,
+    };
+    assert_eq!(cfg.model, ModelConfig::LatentOde(want));
+    assert_resolved_shows_every_key::<LatentOdeConfig>(&cfg);
+    assert_eq!(cfg.run_name(), "mortality-latent_ode_rnn-fold0-seed0");
+    for (extra, label) in [
+        (&["encoder: rnn"][..], "latent_ode_rnn"),
+        (&["encoder: ode"][..], "latent_ode_ode"),
+        (&["encoder: ode", "poisson: true"][..], "latent_ode_poisson"),
+    ] {
+        assert_eq!(load(&with_model("latent_ode", extra), &[]).unwrap().model.label(), label);
+    }
+    assert_refused("latent_ode", "interval: gap", "interval");
+    // It has no dropout layer: a non-zero dropout would be silently ignored, so it is refused.
+    let err = load(&with_model("latent_ode", &["dropout: 0.3"]), &[]).unwrap_err();
+    assert!(err.contains("model.dropout = 0.3") && err.contains("latent_ode"), "{err}");
+    let err = load(&with_model("latent_ode", &["obs_std: 0.0"]), &[]).unwrap_err();
+    assert!(err.contains("model.obs_std = 0 must be positive"), "{err}");
+}
+
+#[test]
+fn model_kind_must_be_given() {
+    let err = load(&BASE.replace("  kind: grud\n", "  hidden: 8\n"), &[]).unwrap_err();
+    assert!(err.contains("test.yaml") && err.contains("model.kind is missing") && err.contains("latent_ode"), "{err}");
+}

@@ -220,8 +220,12 @@ fn parse_kind<T: DeserializeOwned>(kind: ModelKind, section: Section) -> Result<
         let top = path.iter().next().map(|segment| segment.to_string()).unwrap_or_default();
         section.at(&top)
     };
-    serde_path_to_error::deserialize(serde_json::Value::Object(section.keys.clone()))
-        .map_err(|e| format!("model.{}{}: {}", e.path(), at(e.path()), e.inner()))
+    serde_path_to_error::deserialize(serde_json::Value::Object(section.keys.clone())).map_err(|e| {
+        // An error of the section as a whole (a missing key) has the empty path ".".
+        let path = e.path().to_string();
+        let key = if path == "." { String::new() } else { format!(".{path}") };
+        format!("model{key}{}: {}", at(e.path()), e.inner())
+    })
 }
 
 /// Default hidden size H.
