@@ -1,7 +1,9 @@
-//! The fast tanh agrees with libm's tanh in value (f32 and f64) and in gradient.
+//! The fast tanh agrees with libm's tanh in value (f32 and f64) and in gradient, and
+//! in f32 it is exactly the fused kernels' tanh (one implementation).
 
 use candle_core::{Device, Tensor, Var};
 use odegrud::models::layers::activation::tanh;
+use odegrud::models::layers::fast_math;
 
 fn grid() -> Vec<f64> {
     let mut xs: Vec<f64> = (-4000..=4000).map(|i| i as f64 / 400.0).collect();
@@ -41,4 +43,13 @@ fn fast_tanh_gradient_is_one_minus_tanh_squared() {
     let m = Tensor::new(&[[0.1f32, 0.2], [0.3, 0.4]], &Device::Cpu).unwrap().t().unwrap();
     let out = tanh(&m).unwrap().to_vec2::<f32>().unwrap();
     assert!((out[0][1] - 0.3f32.tanh()).abs() < 1e-7);
+}
+
+#[test]
+fn f32_op_is_the_fused_kernels_tanh_bit_for_bit() {
+    let xs32: Vec<f32> = grid().iter().map(|&x| x as f32).chain([f32::NAN, f32::INFINITY, -0.0]).collect();
+    let got = tanh(&Tensor::new(xs32.as_slice(), &Device::Cpu).unwrap()).unwrap().to_vec1::<f32>().unwrap();
+    for (x, g) in xs32.iter().zip(&got) {
+        assert_eq!(g.to_bits(), fast_math::tanh(*x).to_bits(), "tanh({x}): op {g}, fast_math {}", fast_math::tanh(*x));
+    }
 }

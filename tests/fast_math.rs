@@ -5,7 +5,7 @@ use odegrud::models::layers::fast_math::{decay, exp, sigmoid, tanh};
 /// -100 to 100 in steps of 1/64, plus the clamp edges and special values.
 fn grid() -> Vec<f32> {
     let mut xs: Vec<f32> = (-6400..=6400).map(|i| i as f32 / 64.0).collect();
-    xs.extend([-87.0, 88.0, 1e-30, -1e-30, 0.0, -0.0, 0.346, -0.347, 1e-7, 20.5, -16.7]);
+    xs.extend([-87.0, 88.0, 1e-30, -1e-30, 0.0, -0.0, 0.346, -0.347, 1e-7, 20.5, -16.7, 0.0624, 0.0626, -0.0625]);
     xs
 }
 
@@ -40,6 +40,8 @@ fn sigmoid_and_tanh_match_libm_to_a_few_1e_8() {
         let want_tanh = xd.tanh();
         let got = tanh(x) as f64;
         assert!((got - want_tanh).abs() <= 2e-7, "tanh({x}) = {got}, libm {want_tanh}");
+        // Relative too, also near 0 (where 2 sigmoid(2x) - 1 would cancel).
+        assert!((got - want_tanh).abs() <= 4.0 * f32::EPSILON as f64 * want_tanh.abs(), "tanh({x}) = {got}, libm {want_tanh}");
         assert!((-1.0..=1.0).contains(&got));
     }
 }
