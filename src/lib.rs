@@ -4,7 +4,7 @@
 //! Layout (one concept per file):
 //! - [`data`]: PhysioNet 2012 reader, tensorisation, folds, HDF5 cache, batches.
 //! - [`ode`]: Butcher tableaux and the explicit Runge-Kutta solvers on the candle tape.
-//! - [`models`]: GRU-D, the GRU baselines and the neural-ODE models.
+//! - [`models`]: the shared layers, the GRU-D family and the neural-ODE family, one typed config per model.
 //! - [`train`]: configs, trainer, metrics, checkpoints.
 //! - [`cli`]: the thin command-line front end.
 
