@@ -292,3 +292,17 @@ fn model_kind_must_be_given() {
     let err = load(&BASE.replace("  kind: grud\n", "  hidden: 8\n"), &[]).unwrap_err();
     assert!(err.contains("test.yaml") && err.contains("model.kind is missing") && err.contains("latent_ode"), "{err}");
 }
+
+#[test]
+fn every_kind_round_trips_and_its_tag_is_its_name() {
+    for kind in ModelKind::ALL {
+        let cfg = ModelConfig::plain(kind, 8);
+        assert_eq!(cfg.kind(), kind);
+        let json = serde_json::to_value(&cfg).unwrap();
+        assert_eq!(json["kind"], kind.name(), "{kind:?}");
+        assert_eq!(serde_json::from_value::<ModelConfig>(json).unwrap(), cfg);
+        assert_eq!(cfg.hidden(), 8);
+        assert_eq!(cfg.solver().is_some(), kind.name().contains("ode"), "{kind:?}");
+        cfg.validate().unwrap();
+    }
+}

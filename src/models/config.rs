@@ -31,6 +31,19 @@ pub enum ModelKind {
 }
 
 impl ModelKind {
+    /// Every kind, in the order of MODELS.md.
+    pub const ALL: [ModelKind; 8] = [
+        ModelKind::Grud,
+        ModelKind::GruMean,
+        ModelKind::GruForward,
+        ModelKind::GruSimple,
+        ModelKind::OdeGrud,
+        ModelKind::ExtOdeGrud,
+        ModelKind::OdeRnn,
+        ModelKind::LatentOde,
+    ];
+
+    /// The name configs use (`kind: ode_grud`).
     pub fn name(&self) -> &'static str {
         match self {
             ModelKind::Grud => "grud",
@@ -141,9 +154,8 @@ impl<'de> Deserialize<'de> for ModelConfig {
     fn deserialize<D: Deserializer<'de>>(deserializer: D) -> Result<Self, D::Error> {
         let mut section = deserializer.deserialize_map(SectionVisitor)?;
         let kind = section.keys.remove("kind").ok_or_else(|| {
-            D::Error::custom(
-                "model.kind is missing: one of grud, gru_mean, gru_forward, gru_simple, ode_grud, ext_ode_grud, ode_rnn, latent_ode",
-            )
+            let names: Vec<&str> = ModelKind::ALL.iter().map(ModelKind::name).collect();
+            D::Error::custom(format!("model.kind is missing: one of {}", names.join(", ")))
         })?;
         let kind = ModelKind::deserialize(kind).map_err(|e| D::Error::custom(format!("model.kind: {e}")))?;
         ModelConfig::from_section(kind, section).map_err(D::Error::custom)
