@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use candle_core::Device;
 use odegrud::models::{EncoderKind, Instance, IntervalMode, ModelConfig};
-use odegrud::ode::SolverConfig;
+use odegrud::ode::Method;
 use odegrud::train::checkpoint::{read_card, safetensors_bytes, ModelCard};
 use odegrud::train::export::{load_exported, CARD_KEY, FORMAT, FORMAT_KEY};
 
@@ -57,12 +57,14 @@ fn old_cards_keep_their_values_and_take_todays_defaults_for_keys_they_lack() {
     assert_eq!(grud.dropout, 0.3);
     let ModelConfig::Grud(taped) = card("grud_taped").config.model else { panic!("grud_taped") };
     assert!(!taped.fused);
+    // The solver's fields one by one: keys added to SolverConfig later take their defaults.
     let ModelConfig::OdeGrud(ode) = card("ode_grud_dopri5").config.model else { panic!("ode_grud_dopri5") };
-    assert_eq!(ode.solver, SolverConfig::dopri5(1e-3, 1e-4));
+    let s = &ode.solver;
+    assert_eq!((s.method, s.rtol, s.atol, s.max_steps, s.min_step), (Method::Dopri5, Some(1e-3), Some(1e-4), 10_000, 1e-10));
     assert_eq!(ode.interval, IntervalMode::Gap);
     assert!(ode.fused);
     let ModelConfig::OdeGrud(unit) = card("ode_grud_unit").config.model else { panic!("ode_grud_unit") };
-    assert_eq!((unit.interval, unit.solver), (IntervalMode::Unit, SolverConfig::rk4(1)));
+    assert_eq!((unit.interval, unit.solver.method, unit.solver.steps), (IntervalMode::Unit, Method::Rk4, 1));
     let ModelConfig::OdeRnn(rnn) = card("ode_rnn").config.model else { panic!("ode_rnn") };
     assert_eq!((rnn.ode_units, rnn.time_scale), (Some(64), 48.0));
     let ModelConfig::LatentOde(lat) = card("latent_ode_poisson").config.model else { panic!("latent_ode_poisson") };
