@@ -3,8 +3,8 @@
 //! `cargo run --release --example profile_ode_ops`
 use std::time::Instant;
 use candle_core::{Device, Tensor, Var};
-use odegrud::models::fused_host::RowScale;
-use odegrud::models::gru_velocity_fused::fused_gru_velocity;
+use odegrud::models::layers::fused_host::RowScale;
+use odegrud::models::layers::gru_velocity_fused::fused_gru_velocity;
 
 fn time<F: FnMut()>(name: &str, n: usize, mut f: F) {
     f();

@@ -6,9 +6,9 @@
 mod common;
 
 use candle_core::{DType, Device, Tensor};
-use odegrud::models::ext_ode_grud::ExtOdeGruD;
-use odegrud::models::init::SeededInit;
-use odegrud::models::{Classifier, Dims, Instance, ModelConfig, ModelKind};
+use odegrud::models::layers::init::SeededInit;
+use odegrud::models::ode::ext_ode_grud::ExtOdeGruD;
+use odegrud::models::{Classifier, Dims, ExtOdeGrudConfig, Instance};
 use odegrud::util::rng::Rng;
 
 /// Fraction of the gammas at real steps that are exactly 0 or 1.
@@ -29,7 +29,7 @@ fn saturated_fraction(model: &ExtOdeGruD, batch: &odegrud::data::batch::Batch) -
 }
 
 fn model(dims: &Dims) -> (Instance, ExtOdeGruD) {
-    let cfg = ModelConfig::plain(ModelKind::ExtOdeGrud, 64);
+    let cfg = ExtOdeGrudConfig { hidden: 64, ..Default::default() };
     let varmap = candle_nn::VarMap::new();
     let ext = ExtOdeGruD::new(&cfg, dims, SeededInit::var_builder(&varmap, 0, DType::F32, &Device::Cpu)).unwrap();
     (Instance { varmap, model: Box::new(ext.clone()) }, ext)

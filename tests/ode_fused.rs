@@ -10,11 +10,13 @@
 mod common;
 
 use candle_core::{DType, Device, Tensor, Var};
-use odegrud::models::decay_rate_fused::fused_decay_rate;
-use odegrud::models::fused_host::RowScale;
-use odegrud::models::gru_velocity_fused::fused_gru_velocity;
-use odegrud::models::mlp_fused::{fused_tanh_mlp, pack_mlp, MlpDims};
-use odegrud::models::{Dims, EncoderKind, Instance, IntervalMode, ModelConfig, ModelKind};
+use odegrud::models::layers::fused_host::RowScale;
+use odegrud::models::layers::gru_velocity_fused::fused_gru_velocity;
+use odegrud::models::layers::mlp_fused::{fused_tanh_mlp, pack_mlp, MlpDims};
+use odegrud::models::ode::decay_rate_fused::fused_decay_rate;
+use odegrud::models::{
+    Dims, EncoderKind, ExtOdeGrudConfig, Instance, IntervalMode, LatentOdeConfig, ModelConfig, OdeGrudConfig, OdeRnnConfig,
+};
 use odegrud::ode::{Method, SolverConfig};
 use odegrud::util::rng::Rng;
 
@@ -141,29 +143,41 @@ fn decay_rate_matches_softplus_of_filter_linear() {
     compare("decay rate", (&f_out, &f_vars), (&r_out, &r_vars), &random(&mut rng, &[b, w], 1.0));
 }
 
-/// Every ODE model's config, with `solver`.
+/// Every ODE model's config, with `solver`, hidden 16 and dropout 0.2.
 fn ode_models(solver: &SolverConfig) -> Vec<ModelConfig> {
-    let with = |kind: ModelKind| {
-        let mut c = ModelConfig::plain(kind, 16);
-        c.solver = Some(solver.clone());
-        c.dropout = 0.2;
-        c
-    };
-    let mut gap = with(ModelKind::OdeGrud);
-    gap.interval = Some(IntervalMode::Gap);
-    let mut ext = with(ModelKind::ExtOdeGrud);
-    ext.interval = Some(IntervalMode::Gap);
+    let (hidden, dropout, solver) = (16, 0.2, solver.clone());
     let latent = |encoder: EncoderKind, poisson: bool| {
-        let mut c = with(ModelKind::LatentOde);
-        c.encoder = Some(encoder);
-        c.poisson = Some(poisson);
-        c.latent_dim = Some(6);
-        c.ode_units = Some(12);
-        c
+        ModelConfig::LatentOde(LatentOdeConfig {
+            hidden,
+            solver: solver.clone(),
+            encoder,
+            poisson,
+            latent_dim: 6,
+            ode_units: Some(12),
+            ..Default::default()
+        })
     };
-    let mut rnn = with(ModelKind::OdeRnn);
-    rnn.ode_units = Some(12);
-    vec![gap, ext, rnn, latent(EncoderKind::Rnn, false), latent(EncoderKind::Ode, false), latent(EncoderKind::Ode, true)]
+    vec![
+        ModelConfig::OdeGrud(OdeGrudConfig { hidden, dropout, solver: solver.clone(), interval: IntervalMode::Gap, ..Default::default() }),
+        ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { hidden, dropout, solver: solver.clone(), interval: IntervalMode::Gap, ..Default::default() }),
+        ModelConfig::OdeRnn(OdeRnnConfig { hidden, dropout, solver: solver.clone(), ode_units: Some(12), ..Default::default() }),
+        latent(EncoderKind::Rnn, false),
+        latent(EncoderKind::Ode, false),
+        latent(EncoderKind::Ode, true),
+    ]
+}
+
+/// `cfg` with the fused ops switched off (the taped reference).
+fn taped(cfg: &ModelConfig) -> ModelConfig {
+    let mut c = cfg.clone();
+    match &mut c {
+        ModelConfig::OdeGrud(x) => x.fused = false,
+        ModelConfig::ExtOdeGrud(x) => x.fused = false,
+        ModelConfig::OdeRnn(x) => x.fused = false,
+        ModelConfig::LatentOde(x) => x.fused = false,
+        other => panic!("{} has no fused switch", other.label()),
+    }
+    c
 }
 
 #[test]
@@ -176,10 +190,8 @@ fn every_ode_model_matches_its_taped_reference_through_whole_solves() {
     for solver in [SolverConfig::bounded(Method::Rk4, 1.0), SolverConfig::dopri5(1e-4, 1e-5)] {
         for cfg in ode_models(&solver) {
             let name = format!("{} ({})", cfg.label(), solver.method);
-            let mut taped_cfg = cfg.clone();
-            taped_cfg.fused = Some(false);
             let fused = Instance::new(&cfg, &dims, 5, &Device::Cpu).unwrap();
-            let taped = Instance::new(&taped_cfg, &dims, 5, &Device::Cpu).unwrap();
+            let taped = Instance::new(&taped(&cfg), &dims, 5, &Device::Cpu).unwrap();
             let (lf, lt) = (common::loss_of(fused.model.as_ref(), &batch), common::loss_of(taped.model.as_ref(), &batch));
             let err = rel_err(&host(&lf), &host(&lt));
             assert!(err < 1e-4, "{name}: loss {} fused vs {} taped", host(&lf)[0], host(&lt)[0]);

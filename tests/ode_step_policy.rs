@@ -11,10 +11,10 @@ mod common;
 
 use candle_core::{DType, Device, Tensor};
 use odegrud::data::batch::Batch;
-use odegrud::models::grud::GrudFront;
-use odegrud::models::gru_cell::CellVelocity;
-use odegrud::models::init::SeededInit;
-use odegrud::models::ode_grud::solve_hidden;
+use odegrud::models::grud::grud::GrudFront;
+use odegrud::models::layers::gru_cell::CellVelocity;
+use odegrud::models::layers::init::SeededInit;
+use odegrud::models::ode::ode_grud::solve_hidden;
 use odegrud::models::Dims;
 use odegrud::ode::{Method, SolveStats, SolverConfig};
 

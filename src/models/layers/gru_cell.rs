@@ -9,10 +9,10 @@
 use candle_core::{Result, Tensor};
 use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
 
+use crate::data::batch::Batch;
 use super::activation::tanh;
 use super::fused_host::{fused_ops_supported, RowScale};
 use super::gru_velocity_fused::fused_gru_velocity;
-use crate::data::batch::Batch;
 
 /// GRU cell with input width `input` and hidden width `hidden`.
 ///

@@ -16,18 +16,78 @@
 
 use candle_core::{Result, Tensor};
 use candle_nn::{Init, Linear, Module, VarBuilder};
+use serde::{Deserialize, Serialize};
 
-use super::decay::decay_from_rate;
-use super::decay_rate_fused::fused_decay_rate;
-use super::filter_linear::FilterLinear;
-use super::fused_host::fused_ops_supported;
-use super::grud::decayed_step_inputs;
-use super::gru_cell::{advance, scan_steps_with, CellVelocity, GruCell};
-use super::head::Head;
-use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::config::{
+    check_hidden_and_dropout, check_positive, check_solver, default_dropout, default_fused, default_hidden, default_solver,
+};
+use crate::models::grud::grud::decayed_step_inputs;
+use crate::models::layers::decay::decay_from_rate;
+use crate::models::layers::filter_linear::FilterLinear;
+use crate::models::layers::fused_host::fused_ops_supported;
+use crate::models::layers::gru_cell::{advance, scan_steps_with, CellVelocity, GruCell};
+use crate::models::layers::head::Head;
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, SolveStats, SolverConfig};
+use super::decay_rate_fused::fused_decay_rate;
+use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
+
+fn default_interval() -> IntervalMode {
+    IntervalMode::Gap
+}
+
+/// Extended ODE-GRU-D measures time in hours, as ODE-GRU-D.
+fn default_time_scale() -> f64 {
+    1.0
+}
+
+/// `model:` of kind `ext_ode_grud` (ODE-GRU-D's options; the decay ODEs use the same solver).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ExtOdeGrudConfig {
+    /// Hidden size H.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Dropout before the output layer.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// The decay-rate and hidden-state solves (default rk4, steps of at most one time unit).
+    #[serde(default = "default_solver")]
+    pub solver: SolverConfig,
+    /// `gap` or `unit` hidden-state solve durations (default gap).
+    #[serde(default = "default_interval")]
+    pub interval: IntervalMode,
+    /// Hours per ODE time unit of the hidden-state solve (default 1).
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+    /// Evaluate each right-hand side (and GRU jump) as one fused op where it runs
+    /// (f32 on the CPU; default true); false records them op by op on the tape, the
+    /// reference the fused ops are tested against. The solver's stages are taped either way.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for ExtOdeGrudConfig {
+    fn default() -> Self {
+        Self {
+            hidden: default_hidden(),
+            dropout: default_dropout(),
+            solver: default_solver(),
+            interval: default_interval(),
+            time_scale: default_time_scale(),
+            fused: default_fused(),
+        }
+    }
+}
+
+impl ExtOdeGrudConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)?;
+        check_solver(&self.solver)?;
+        check_positive("time_scale", self.time_scale)
+    }
+}
 
 /// softplus^-1(w) = ln(e^w - 1): the FilterLinear bias whose softplus is the slope w.
 fn inverse_softplus(w: f64) -> f64 {
@@ -190,15 +250,15 @@ pub struct ExtOdeGruD {
 }
 
 impl ExtOdeGruD {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &ExtOdeGrudConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             decay: DecayOde::new(dims.channels, cfg.hidden, &vb.pp("decay"))?,
             cell: GruCell::new(2 * dims.channels, cfg.hidden, vb.pp("cell"))?,
             head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
             hidden: cfg.hidden,
-            solver: cfg.solver_or_default(),
-            interval: cfg.interval.unwrap_or(IntervalMode::Gap),
-            run: RunOptions { time_scale: cfg.time_scale.unwrap_or(1.0), fused: cfg.fused.unwrap_or(true) },
+            solver: cfg.solver.clone(),
+            interval: cfg.interval,
+            run: RunOptions { time_scale: cfg.time_scale, fused: cfg.fused },
         })
     }
 

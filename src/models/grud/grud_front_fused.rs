@@ -21,8 +21,8 @@ use std::sync::Arc;
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
-use super::fast_math::decay;
-use super::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, SavedForward};
+use crate::models::layers::fast_math::decay;
+use crate::models::layers::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, SavedForward};
 use crate::data::batch::Batch;
 use crate::util::gemm::{matmul, MatRef};
 

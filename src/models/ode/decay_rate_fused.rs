@@ -16,8 +16,8 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
-use super::fast_math::{exp, sigmoid};
-use super::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, SavedForward};
+use crate::models::layers::fast_math::{exp, sigmoid};
+use crate::models::layers::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, SavedForward};
 
 const OP: &str = "fused-decay-rate";
 

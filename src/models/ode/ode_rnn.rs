@@ -4,14 +4,72 @@
 
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
 
-use super::fused_host::RowScale;
-use super::gru_cell::{scan_steps, CellVelocity, GruCell};
-use super::head::Head;
-use super::mlp::{MlpRhs, TanhMlp};
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::config::{
+    check_hidden_and_dropout, check_ode_units, check_positive, check_solver, default_dropout, default_fused, default_hidden, default_solver,
+};
+use crate::models::layers::fused_host::RowScale;
+use crate::models::layers::gru_cell::{scan_steps, CellVelocity, GruCell};
+use crate::models::layers::head::Head;
+use crate::models::layers::mlp::{MlpRhs, TanhMlp};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, solve_scaled, SolveStats, SolverConfig};
+
+/// ODE-RNN and the Latent ODE measure time in units of the 48-hour window, as
+/// Rubanova et al.'s PhysioNet code does.
+pub(crate) fn default_time_scale() -> f64 {
+    48.0
+}
+
+/// `model:` of kind `ode_rnn`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct OdeRnnConfig {
+    /// Hidden size H.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Dropout before the output layer.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// The solve between observations (default rk4, steps of at most one time unit).
+    #[serde(default = "default_solver")]
+    pub solver: SolverConfig,
+    /// Hours per ODE time unit (default 48).
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+    /// Hidden units of the right-hand-side MLP; `null` (the default): the hidden size.
+    #[serde(default)]
+    pub ode_units: Option<usize>,
+    /// Evaluate each right-hand side (and GRU jump) as one fused op where it runs
+    /// (f32 on the CPU; default true); false records them op by op on the tape, the
+    /// reference the fused ops are tested against. The solver's stages are taped either way.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for OdeRnnConfig {
+    fn default() -> Self {
+        Self {
+            hidden: default_hidden(),
+            dropout: default_dropout(),
+            solver: default_solver(),
+            time_scale: default_time_scale(),
+            ode_units: None,
+            fused: default_fused(),
+        }
+    }
+}
+
+impl OdeRnnConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)?;
+        check_solver(&self.solver)?;
+        check_ode_units(self.ode_units)?;
+        check_positive("time_scale", self.time_scale)
+    }
+}
 
 /// An ODE-RNN over a batch, forwards or backwards in time.
 /// Parameters: `ode_func.*` (H -> units -> H), `cell.*` (GRU on [x*m; m], input 2D).
@@ -102,14 +160,14 @@ pub struct OdeRnn {
 }
 
 impl OdeRnn {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &OdeRnnConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         let encoder = OdeRnnEncoder::new(
             2 * dims.channels,
             cfg.hidden,
             cfg.ode_units.unwrap_or(cfg.hidden),
-            cfg.solver_or_default(),
-            cfg.time_scale.unwrap_or(48.0),
-            cfg.fused.unwrap_or(true),
+            cfg.solver.clone(),
+            cfg.time_scale,
+            cfg.fused,
             &vb.pp("encoder"),
         )?;
         Ok(Self { encoder, head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))? })
