@@ -1,8 +1,10 @@
 #!/usr/bin/env bash
 # Training cost of one epoch per model (mortality, fold 0's 2800 training records,
-# batch 64, hidden 64, 1 thread, release build), one model after another, written to
-# results/cost_per_epoch.md: seconds, samples/s, right-hand-side evaluations of the
-# forward passes, peak RSS. Run it on an otherwise idle machine.
+# batch 64, hidden 64, 1 thread, release build), one model after another in one run,
+# written to results/cost_per_epoch.md: seconds, the ratio to the fused GRU-D of the
+# same run, samples/s, right-hand-side evaluations of the forward passes, peak RSS.
+# Also GRU-D, ODE-GRU-D and ODE-RNN at 1-minute resolution. Run it on an otherwise
+# idle machine; the ratios are what compares across machines.
 #
 # Usage: scripts/bench_models.sh [EPOCHS]   (default 1)
 set -euo pipefail
@@ -13,35 +15,59 @@ cargo build --release --quiet
 out=results/cost_per_epoch.md
 mkdir -p results
 rows=()
-for cfg in configs/mortality/{grud,gru_mean,gru_forward,gru_simple,ode_grud,ext_ode_grud,ode_rnn,latent_ode_rnn,latent_ode_ode,latent_ode_poisson}.yaml \
-           configs/mortality/ablations/{ode_grud_unit,ode_grud_dopri5}.yaml; do
-  echo "timing $cfg" >&2
-  rows+=("$(basename "$cfg" .yaml) $(target/release/odegrud bench-train --config "$cfg" --epochs "$epochs" 2>/dev/null | tail -n 1)")
+bench() { # NAME CONFIG [--set ...]
+  local name=$1 cfg=$2
+  shift 2
+  echo "timing $name ($cfg $*)" >&2
+  rows+=("$name $(target/release/odegrud bench-train --config "$cfg" --epochs "$epochs" "$@" 2>/dev/null | tail -n 1)")
+}
+for m in grud gru_mean gru_forward gru_simple ode_grud ext_ode_grud ode_rnn latent_ode_rnn latent_ode_ode latent_ode_poisson; do
+  bench "$m" "configs/mortality/$m.yaml"
 done
-# GRU-D recorded op by op on candle's tape (the machinery the ODE models use), for comparison.
-echo "timing configs/mortality/grud.yaml with model.fused=false" >&2
-rows+=("grud_taped $(target/release/odegrud bench-train --config configs/mortality/grud.yaml --set model.fused=false --epochs "$epochs" 2>/dev/null | tail -n 1)")
-python3 - "$out" "$epochs" "${rows[@]}" <<'PY'
+for m in ode_grud_unit ode_grud_dopri5; do
+  bench "$m" "configs/mortality/ablations/$m.yaml"
+done
+# The same models recorded op by op on candle's tape, for comparison.
+bench grud_taped configs/mortality/grud.yaml --set model.fused=false
+bench ode_grud_taped configs/mortality/ode_grud.yaml --set model.fused=false
+# 1-minute resolution (the raw observation times).
+for m in grud ode_grud ode_rnn; do
+  bench "${m}@1min" "configs/mortality/$m.yaml" --set data.resolution_minutes=1
+done
+python3 - "$out" "$epochs" "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- src || echo '-dirty')" "${rows[@]}" <<'PY'
 import json, sys
-out, epochs, rows = sys.argv[1], sys.argv[2], sys.argv[3:]
+out, epochs, commit, rows = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
 parsed = [(r.split(" ", 1)[0], json.loads(r.split(" ", 1)[1])) for r in rows]
-base = dict(parsed)["grud"]["seconds"]
+by = dict(parsed)
+# issue 15's targets: per-epoch time relative to the fused GRU-D, hourly grid, rk4.
+targets = {"ode_grud": 2.5, "ode_rnn": 2.5, "latent_ode_rnn": 3.5, "latent_ode_ode": 3.5,
+           "latent_ode_poisson": 3.5, "ext_ode_grud": 3.5}
 lines = [
     "# Training cost per epoch (mortality, fold 0)",
     "",
-    f"Made by `scripts/bench_models.sh {epochs}`: {epochs} epoch(s) of fold 0's 2800 training records per model, batch 64,",
-    "hidden 64, 1 CPU thread, release build, models timed one after another on an otherwise idle 2-core machine.",
-    "RHS evals are the ODE right-hand-side evaluations of the forward passes. `grud` runs the fused",
-    "kernel; `grud_taped` is the same model recorded op by op on candle's tape (`model.fused=false`),",
-    "the machinery every other model uses.",
+    f"Made by `scripts/bench_models.sh {epochs}` at commit {commit}: {epochs} epoch(s) of fold 0's 2800",
+    "training records per model, batch 64, hidden 64, 1 CPU thread, release build, models timed one after",
+    "another in one run. `x GRU-D` is the time per epoch over the fused GRU-D's of the same run (at 1-minute",
+    "resolution, over GRU-D's at 1 minute). RHS evals are the ODE right-hand-side evaluations of the forward",
+    "passes. `_taped` rows record every op on candle's tape (`model.fused=false`), the reference the fused",
+    "kernels are tested against. Fixed-step ODE models use the shipped step policy (max_step 1 h for the",
+    "ODE-GRU-D models, 12 h for ODE-RNN and the Latent ODE).",
     "",
-    "| model | s / epoch | x GRU-D | x GRU-D taped | samples / s | RHS evals / epoch | peak RSS MiB |",
+    "| model | s / epoch | x GRU-D | target | samples / s | RHS evals / epoch | peak RSS MiB |",
     "|---|---|---|---|---|---|---|",
 ]
-taped = dict(parsed)["grud_taped"]["seconds"]
 for name, r in parsed:
+    base = by["grud@1min"] if name.endswith("@1min") else by["grud"]
+    ratio = r["seconds"] / base["seconds"]
+    t = targets.get(name)
+    verdict = "" if t is None else (f"<= {t}: met" if ratio <= t else f"<= {t}: NOT met")
     s = r["seconds"] / int(epochs)
-    lines.append(f"| {name} | {s:.1f} | {r['seconds'] / base:.2f} | {r['seconds'] / taped:.2f} | {r['samples_per_sec']:.0f} | {r['nfe_per_epoch']:.0f} | {r['peak_rss_mib']:.0f} |")
+    lines.append(f"| {name} | {s:.2f} | {ratio:.2f} | {verdict} | {r['samples_per_sec']:.0f} | {r['nfe_per_epoch']:.0f} | {r['peak_rss_mib']:.0f} |")
+lines += [
+    "",
+    "The Latent ODE paper's PyTorch code trained ODE-RNN at about 4 samples/s on this kind of machine at",
+    "1-minute quantisation (827 s for a 3200-record epoch); compare the `ode_rnn@1min` row.",
+]
 open(out, "w").write("\n".join(lines) + "\n")
 print("\n".join(lines))
 PY

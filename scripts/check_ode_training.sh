@@ -15,7 +15,7 @@ mkdir -p results
 {
   echo "# ODE-GRU-D models train on set-a with rk4 and dopri5, hourly and at 1 minute"
   echo
-  echo "Made by \`scripts/check_ode_training.sh $batches\`: $batches training batches of 64 (mortality, fold 0) per row;"
+  echo "Made by \`scripts/check_ode_training.sh $batches\` at commit $(git rev-parse --short HEAD): $batches training batches of 64 (mortality, fold 0) per row;"
   echo "a non-finite loss would have stopped the run with an error."
   echo
   echo "| model | resolution | solver | samples/s | RHS evals | peak RSS MiB |"
@@ -23,7 +23,7 @@ mkdir -p results
 } >"$out"
 for model in ode_grud ext_ode_grud; do
   for res in 60 1; do
-    for solver in '{method: rk4, steps: 1}' '{method: dopri5, rtol: 1.0e-3, atol: 1.0e-4}'; do
+    for solver in '{method: rk4, max_step: 1.0}' '{method: dopri5, rtol: 1.0e-3, atol: 1.0e-4}'; do
       line=$(target/release/odegrud bench-train --config "configs/mortality/$model.yaml" --epochs 1 \
         --set "model.solver=$solver" --set "data.resolution_minutes=$res" \
         --set "training.max_batches_per_epoch=$batches" 2>/dev/null | tail -n 1)

@@ -8,11 +8,22 @@
 //!
 //! gamma_x = exp(-relu(a_x(delta))), gamma_h = exp(-relu(W_h a_h(delta) + b_h)).
 //! The right-hand side is non-negative, so a grows with elapsed time and gamma never
-//! rises while a variable stays unobserved. Durations differ per variable, so the
-//! solve runs over tau in [0, 1] with the right-hand side scaled by delta elementwise.
-//! The input and hidden rate ODEs are independent per variable and share one solve
-//! (state [a_x; a_h], (B, 2D)). With FL's weights zero, a = a0 + softplus(bias) delta
-//! and the decays are GRU-D's with w = softplus(bias) (a tested identity).
+//! rises while a variable stays unobserved. The input and hidden rate ODEs are
+//! independent per variable and share one solve (state [a_x; a_h], (B, 2D)).
+//!
+//! How it is solved (same flow, cheaper and bounded): delta_t grows by the gap while a
+//! variable is unobserved and restarts after an observation, so a(delta_t) is the
+//! previous step's rate carried on over the gap, or a fresh solve from a0 over the
+//! gap ([`RateSchedule`]). Each step's decay solve therefore runs over one gap per
+//! patient, with the solver's bounded fixed steps ([`crate::ode::solve_rows`]), not
+//! over up to 48 hours of delta in one step. Per-variable durations differ, so each
+//! row runs over its own tau in [0, 1] with the right-hand side scaled by the
+//! variable's duration.
+//!
+//! Initialisation ([`DecayOde`]): FL's weights start at 0, where a = a0 +
+//! softplus(bias) delta and the decays are exactly GRU-D's with w = softplus(bias) (a
+//! tested identity), with slopes on GRU-D's scale and every rate positive, so the
+//! decays start unsaturated (`tests/ext_ode_grud_init.rs`).
 
 use candle_core::{Result, Tensor};
 use candle_nn::{Init, Linear, Module, VarBuilder};
