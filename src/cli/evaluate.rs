@@ -7,9 +7,10 @@ use anyhow::Result;
 use candle_core::Device;
 
 use super::data_args::DataArgs;
-use crate::data::{PrepSettings, PreparedData};
-use crate::train::evaluate::evaluate;
-use crate::train::session::{load_data, TrainedModel};
+use crate::data::source::{file_sha256, records_checksum};
+use crate::data::{InputChecksums, PrepSettings, PreparedData};
+use crate::train::evaluate::{evaluate, Evaluation};
+use crate::train::session::{load_data, prep_settings, TrainedModel};
 use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
@@ -17,8 +18,10 @@ pub struct EvaluateArgs {
     /// Run folder written by `odegrud train`.
     #[arg(long)]
     pub run: PathBuf,
-    /// --records and --outcomes score every record of that set instead of the test fold;
+    /// --records and --outcomes score every record of that set instead of the test fold
+    /// (unless they are the run's own training data: then its test fold);
     /// --data-dir locates the run's own data (else its data.dir, else PHYSIONET_DIR).
+    /// The run's test fold is scored only on the data recorded in its model.json.
     #[command(flatten)]
     pub data: DataArgs,
     /// Bootstrap resamples for the 95% intervals.
@@ -55,6 +58,12 @@ fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
     let cfg = &model.card.config;
     match (&args.data.records, &args.data.outcomes) {
         (Some(records), Some(outcomes)) => {
+            let given = InputChecksums { records_sha256: records_checksum(records)?, outcomes_sha256: file_sha256(outcomes)? };
+            if model.card.data.as_ref().is_some_and(|d| d.same_inputs(&given)) {
+                eprintln!("{} and {} are the run's training data: scoring its test fold only", records.display(), outcomes.display());
+                let data = PreparedData::prepare(records, outcomes, &prep_settings(cfg))?;
+                return own_test_fold(args, &model, &data, format!("{}", records.display()));
+            }
             let settings = PrepSettings { resolution_minutes: cfg.data.resolution_minutes, lenient: cfg.data.lenient, ..PrepSettings::default() };
             let data = PreparedData::prepare(records, outcomes, &settings)?;
             let all: Vec<usize> = (0..data.sequences.len()).collect();
@@ -62,10 +71,26 @@ fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
         }
         (None, None) => {
             let data = load_data(cfg, &args.data)?;
-            let fold = cfg.training.fold;
-            let test = data.folds[fold].test.clone();
-            evaluate(&model, &data, &test, format!("test fold {fold} of set {}", cfg.data.set), args.bootstrap)
+            own_test_fold(args, &model, &data, format!("set {}", cfg.data.set))
         }
         _ => anyhow::bail!("--records and --outcomes go together: give both to score another set, or neither for the test fold"),
     }
+}
+
+/// The run's test fold, after checking that `data` is what the run was trained on.
+fn own_test_fold(args: &EvaluateArgs, model: &TrainedModel, data: &PreparedData, of: String) -> Result<Evaluation> {
+    match &model.card.data {
+        Some(trained_on) => trained_on.ensure_matches(data, &args.run.display().to_string())?,
+        None => eprintln!(
+            "warning: {}/model.json does not record its training data (written by an older version): \
+             cannot check that this is the data it was trained on",
+            args.run.display()
+        ),
+    }
+    let fold = model.card.config.training.fold;
+    let test = match data.folds.get(fold) {
+        Some(f) => f.test.clone(),
+        None => anyhow::bail!("the run's fold {fold} is not among the data's {} folds", data.folds.len()),
+    };
+    evaluate(model, data, &test, format!("test fold {fold} of {of}"), args.bootstrap)
 }

@@ -6,7 +6,7 @@ use anyhow::{Context, Result};
 use candle_core::Device;
 
 use crate::data::channels::channel_names;
-use crate::data::{parse_record_text, sequence_from_record, Sequence};
+use crate::data::{parse_record_bytes, read_records, sequence_from_record, ParsedRecord, RecordFile, Sequence};
 use crate::train::evaluate::card_view;
 use crate::train::export::load_exported;
 use crate::train::inference::predict;
@@ -17,10 +17,10 @@ pub struct PredictArgs {
     /// Model file written by `odegrud export`.
     #[arg(long)]
     pub model: PathBuf,
-    /// A record file (<RecordID>.txt) or a folder of them.
+    /// A record file (<RecordID>.txt), a folder of them, or a .tar.gz / .tar archive of them.
     #[arg(long)]
     pub record: PathBuf,
-    /// Skip malformed lines (counted on stderr) instead of failing.
+    /// Skip malformed lines and unreadable files (counted on stderr) instead of failing.
     #[arg(long)]
     pub lenient: bool,
     /// Print JSON lines instead of a table.
@@ -28,21 +28,44 @@ pub struct PredictArgs {
     pub json: bool,
 }
 
-/// Record files under `path` (itself if a file), sorted by name.
-fn record_files(path: &Path) -> Result<Vec<PathBuf>> {
-    if path.is_file() {
-        return Ok(vec![path.to_path_buf()]);
+/// True when the file starts like a gzip stream or a tar archive.
+fn looks_like_archive(path: &Path) -> bool {
+    let mut head = [0u8; 265];
+    let n = std::fs::File::open(path).and_then(|mut f| std::io::Read::read(&mut f, &mut head)).unwrap_or(0);
+    head[..n].starts_with(&[0x1f, 0x8b]) || (n >= 262 && &head[257..262] == b"ustar")
+}
+
+/// The records under `path`: one record file, a folder of them, or a .tar.gz / .tar
+/// archive (read as `prepare` reads it), sorted by record id. Lenient mode skips (and
+/// lists on stderr) malformed lines and files that are not UTF-8, empty or no record.
+fn read_inputs(path: &Path, lenient: bool) -> Result<Vec<ParsedRecord>> {
+    let usage = "give a record file (.txt), a folder of them, or a .tar.gz / .tar archive of them";
+    if path.is_file() && !looks_like_archive(path) {
+        if !path.extension().is_some_and(|e| e == "txt") {
+            anyhow::bail!("{} is neither a record file (.txt) nor an archive: {usage}", path.display());
+        }
+        let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        return match parse_record_bytes(&path.display().to_string(), &bytes, lenient)? {
+            RecordFile::Record(rec, issues) => {
+                if !issues.is_empty() {
+                    eprintln!("{}: skipped {} malformed line(s)", path.display(), issues.count());
+                }
+                Ok(vec![rec])
+            }
+            RecordFile::Skipped(s) => anyhow::bail!("{}: {}: nothing to predict", s.file, s.reason),
+        };
     }
-    let mut files: Vec<PathBuf> = std::fs::read_dir(path)
-        .with_context(|| format!("cannot read {}: give a record file or a folder of them", path.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "txt"))
-        .collect();
-    files.sort();
-    if files.is_empty() {
-        anyhow::bail!("no .txt record files in {}", path.display());
+    if !path.exists() {
+        anyhow::bail!("cannot read {}: it does not exist; {usage}", path.display());
     }
-    Ok(files)
+    let set = read_records(path, lenient)?;
+    for issues in &set.issues {
+        eprintln!("{}: skipped {} malformed line(s)", issues.file, issues.count());
+    }
+    if !set.skipped_files.is_empty() {
+        eprintln!("skipped {} file(s) that are not records (--lenient)", set.skipped_files.len());
+    }
+    Ok(set.records)
 }
 
 /// Per-record probabilities (record id, K probabilities) for the files under `path`.
@@ -50,11 +73,12 @@ pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(V
     let model = load_exported(model_path, &Device::Cpu)?;
     let card = &model.card;
     let mut seqs: Vec<Sequence> = Vec::new();
-    for file in record_files(path)? {
-        let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
-        let (rec, issues) = parse_record_text(&file.display().to_string(), &text, lenient)?;
-        if !issues.is_empty() {
-            eprintln!("{}: skipped {} malformed line(s)", file.display(), issues.count());
+    for rec in read_inputs(path, lenient)? {
+        if !rec.has_series() {
+            eprintln!(
+                "warning: {} (record {}) has no time-series value: its probability rests on the descriptors alone",
+                rec.name, rec.record_id
+            );
         }
         seqs.push(sequence_from_record(&rec, card.config.data.resolution_minutes));
     }

@@ -8,7 +8,8 @@
 //! - `channels` (D,), `tasks` (4,), `static_names` (4,), `outcome_names` (5,): UTF-8 strings.
 //! - `folds/<k>/train|val|test` int64 indices; `folds/<k>/mean|std` (D,) f32.
 //! - root attributes: `format`, `format_version`, the settings, `records_sha256`,
-//!   `outcomes_sha256`, `report_json`.
+//!   `outcomes_sha256`, `report_json`, `content_sha256` (of the datasets themselves, see
+//!   [`content_sha256`]; checked on every load, so a damaged cache is never used).
 
 use super::{FoldSplit, Normalizer, Outcome, PrepSettings, PreparedData, PrepareReport};
 use anyhow::{bail, ensure, Context, Result};
@@ -17,7 +18,7 @@ use hdf5::{Group, H5Type, Location};
 use std::path::Path;
 
 /// Bumped whenever the layout or the preparation rules change.
-pub const FORMAT_VERSION: u32 = 1;
+pub const FORMAT_VERSION: u32 = 2;
 /// The `format` attribute of every odegrud cache.
 pub const FORMAT_NAME: &str = "odegrud-physionet2012";
 
@@ -94,6 +95,55 @@ fn get_attr_str(l: &Location, name: &str) -> Result<String> {
     Ok(get_attr::<VarLenUnicode>(l, name)?.as_str().to_string())
 }
 
+/// sha256 over everything a cache stores besides its own header: per record the id, the
+/// step count and the times, x, m, delta and x_last values (f32 little-endian bits), the
+/// labels, statics and outcomes, the channel names, each fold's indices and statistics,
+/// and the report as stored (`report_json`). Written as the `content_sha256` attribute and
+/// recomputed on load.
+pub fn content_sha256(d: &PreparedData, report_json: &str) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    let floats = |h: &mut Sha256, v: &[f32]| {
+        for x in v {
+            h.update(x.to_bits().to_le_bytes());
+        }
+    };
+    let ints = |h: &mut Sha256, v: &[usize]| {
+        h.update((v.len() as u64).to_le_bytes());
+        for &i in v {
+            h.update((i as u64).to_le_bytes());
+        }
+    };
+    for name in &d.channels {
+        h.update(name.as_bytes());
+        h.update([0u8]);
+    }
+    for s in &d.sequences {
+        h.update(s.record_id.to_le_bytes());
+        h.update((s.len() as u64).to_le_bytes());
+        for part in [&s.times, &s.x, &s.m, &s.delta, &s.x_last] {
+            floats(&mut h, part);
+        }
+    }
+    for (l, st) in d.labels.iter().zip(&d.statics) {
+        floats(&mut h, l);
+        floats(&mut h, st);
+    }
+    for o in &d.outcomes {
+        h.update(o.record_id.to_le_bytes());
+        floats(&mut h, &[o.saps1, o.sofa, o.length_of_stay, o.survival, o.in_hospital_death as u8 as f32]);
+    }
+    for (f, n) in d.folds.iter().zip(&d.normalizers) {
+        ints(&mut h, &f.train);
+        ints(&mut h, &f.val);
+        ints(&mut h, &f.test);
+        floats(&mut h, &n.mean);
+        floats(&mut h, &n.std);
+    }
+    h.update(report_json.as_bytes());
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
 fn idx_i64(v: &[usize]) -> Vec<i64> {
     v.iter().map(|&i| i as i64).collect()
 }
@@ -158,7 +208,9 @@ fn write_file(d: &PreparedData, path: &Path) -> Result<()> {
     attr(&f, "lenient", &(s.lenient as u8))?;
     attr_str(&f, "records_sha256", &d.input_checksums.records_sha256)?;
     attr_str(&f, "outcomes_sha256", &d.input_checksums.outcomes_sha256)?;
-    attr_str(&f, "report_json", &serde_json::to_string(&d.report)?)?;
+    let report_json = serde_json::to_string(&d.report)?;
+    attr_str(&f, "report_json", &report_json)?;
+    attr_str(&f, "content_sha256", &content_sha256(d, &report_json))?;
     f.flush()?;
     Ok(())
 }
@@ -168,12 +220,23 @@ pub fn save(d: &PreparedData, path: &Path) -> Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     let fname = path.file_name().with_context(|| format!("{} is not a file path", path.display()))?;
+    remove_stale_temps(path);
     let tmp = dir.join(format!(".{}.tmp-{}", fname.to_string_lossy(), std::process::id()));
     let r = write_file(d, &tmp).and_then(|_| std::fs::rename(&tmp, path).map_err(Into::into));
     if r.is_err() {
         let _ = std::fs::remove_file(&tmp);
     }
     r.with_context(|| format!("writing HDF5 cache {}", path.display()))
+}
+
+/// Removes the temporary files (`.<name>.tmp-PID`) that killed writers of the cache at
+/// `path` left beside it; a live writer's file is kept. Says on stderr what it removed.
+pub fn remove_stale_temps(path: &Path) {
+    for tmp in crate::util::atomic::stale_temps(path) {
+        if std::fs::remove_file(&tmp).is_ok() {
+            eprintln!("removed {}, left by an interrupted `prepare`", tmp.display());
+        }
+    }
 }
 
 fn open(path: &Path) -> Result<hdf5::File> {
@@ -262,5 +325,13 @@ fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
 /// Reads a whole cache; any problem is an error naming the file.
 pub fn load(path: &Path) -> Result<PreparedData> {
     let f = open(path)?;
-    load_inner(&f).with_context(|| format!("reading cache {}: corrupt or incomplete", path.display()))
+    let d = load_inner(&f).with_context(|| format!("reading cache {}: corrupt or incomplete", path.display()))?;
+    let want = get_attr_str(&f, "content_sha256").with_context(|| format!("cache {}: no content_sha256 attribute", path.display()))?;
+    let got = content_sha256(&d, &get_attr_str(&f, "report_json")?);
+    ensure!(
+        got == want,
+        "cache {} is corrupt: its datasets have sha256 {got}, the file recorded {want}; delete it (the next `prepare` or `train` rebuilds it)",
+        path.display()
+    );
+    Ok(d)
 }

@@ -23,7 +23,7 @@ pub mod tensorize;
 pub use cache::InputChecksums;
 pub use normalize::Normalizer;
 pub use outcomes::{read_outcomes, Outcome};
-pub use record::{parse_record_text, LineIssue, LineIssues, Observation, ParsedRecord};
+pub use record::{parse_record_bytes, parse_record_text, LineIssue, LineIssues, Observation, ParsedRecord, RecordFile, SkippedFile};
 pub use report::PrepareReport;
 pub use source::{read_records, DataPaths, RecordSet};
 pub use split::FoldSplit;
@@ -193,6 +193,8 @@ impl PreparedData {
             lines_skipped: set.lines_skipped(),
             files_with_skipped_lines: set.issues.len(),
             skipped_lines_first,
+            files_skipped: set.skipped_files.len(),
+            files_skipped_first: set.skipped_files.iter().take(report::FIRST_IDS).map(|f| format!("{}: {}", f.file, f.reason)).collect(),
             outcome_lines_skipped,
             channels: (0..d)
                 .map(|c| report::ChannelReport {
@@ -223,6 +225,7 @@ impl PreparedData {
     /// otherwise prepares from the inputs and (re)writes the cache, saying why on stderr.
     pub fn load_or_prepare(records: &Path, outcomes: &Path, cache: &Path, settings: &PrepSettings) -> Result<Self> {
         tensorize::check_resolution(settings.resolution_minutes)?;
+        cache::remove_stale_temps(cache);
         if cache.exists() {
             let want = InputChecksums {
                 records_sha256: source::records_checksum(records)?,

@@ -46,7 +46,7 @@ pub fn parse_outcomes_text(name: &str, text: &str, lenient: bool) -> Result<(BTr
                 return Err(format!("expected {} comma-separated fields, got {}", cols.len(), f.len()));
             }
             let num = |k: usize| -> std::result::Result<f32, String> {
-                f[k].parse::<f32>().ok().filter(|x| x.is_finite()).ok_or_else(|| format!("non-numeric value {:?} in column {}", f[k], cols[k]))
+                super::record::parse_value(f[k]).map_err(|e| format!("{e} in column {}", cols[k]))
             };
             let id: u32 = f[ci].parse().map_err(|_| format!("bad RecordID {:?}", f[ci]))?;
             let death = match f[cd] {

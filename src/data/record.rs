@@ -79,6 +79,61 @@ pub fn parse_time(s: &str) -> std::result::Result<u16, String> {
     Ok(t)
 }
 
+/// A finite value that fits in f32; a number beyond f32's range (e.g. `1e308`) is reported
+/// as out of range, not as non-numeric.
+pub fn parse_value(v: &str) -> std::result::Result<f32, String> {
+    match v.parse::<f64>() {
+        Ok(x) if x.is_finite() && x.abs() <= f32::MAX as f64 => Ok(x as f32),
+        Ok(x) if x.is_finite() => Err(format!("value {v:?} is out of range (beyond +-3.4e38)")),
+        _ => Err(format!("non-numeric value {v:?}")),
+    }
+}
+
+/// One record file read from bytes: a record, or (lenient mode only) a file skipped whole.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RecordFile {
+    Record(ParsedRecord, LineIssues),
+    Skipped(SkippedFile),
+}
+
+/// A file that lenient mode skipped whole, and why.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct SkippedFile {
+    pub file: String,
+    pub reason: String,
+}
+
+/// Parses one record file's bytes. Beyond [`parse_record_text`]: bytes that are not UTF-8
+/// (the error gives the byte offset and line), an empty file (no header), and a file that
+/// is no record (no RecordID line and no numeric file name, e.g. a stray `notes.txt`) are
+/// errors naming the file; with `lenient` such a file is skipped and returned as
+/// [`RecordFile::Skipped`]. A RecordID that contradicts the file name stays an error.
+pub fn parse_record_bytes(name: &str, bytes: &[u8], lenient: bool) -> Result<RecordFile> {
+    let skip = |reason: String| -> Result<RecordFile> {
+        if lenient {
+            Ok(RecordFile::Skipped(SkippedFile { file: name.to_string(), reason }))
+        } else {
+            bail!("{name}: {reason}; fix or remove the file, or pass --lenient to skip it")
+        }
+    };
+    let text = match std::str::from_utf8(bytes) {
+        Ok(t) => t,
+        Err(e) => {
+            let at = e.valid_up_to();
+            let line = bytes[..at].iter().filter(|&&b| b == b'\n').count() + 1;
+            return skip(format!("not UTF-8 text: byte 0x{:02x} at byte offset {at} (line {line}) is invalid", bytes[at]));
+        }
+    };
+    if text.strip_prefix('\u{feff}').unwrap_or(text).trim().is_empty() {
+        return skip("empty file: no header line \"Time,Parameter,Value\" and no data".into());
+    }
+    if lenient && id_from_name(name).is_none() && !text.lines().any(|l| l.split(',').nth(1).map(str::trim) == Some("RecordID")) {
+        return skip("not a record: no RecordID line and no numeric file name".into());
+    }
+    let (rec, issues) = parse_record_text(name, text, lenient)?;
+    Ok(RecordFile::Record(rec, issues))
+}
+
 /// The numeric id in a file name like `set-a/132539.txt`, if it has one.
 fn id_from_name(name: &str) -> Option<u32> {
     let base = name.rsplit(['/', '\\']).next().unwrap_or(name);
@@ -154,10 +209,10 @@ pub fn parse_record_text(name: &str, text: &str, lenient: bool) -> Result<(Parse
             )?;
             continue;
         };
-        let value: f32 = match v.parse::<f32>() {
-            Ok(x) if x.is_finite() => x,
-            _ => {
-                problem(format!("non-numeric value {v:?}"), &mut issues)?;
+        let value: f32 = match parse_value(v) {
+            Ok(x) => x,
+            Err(reason) => {
+                problem(reason, &mut issues)?;
                 continue;
             }
         };

@@ -55,6 +55,12 @@ pub struct PrepareReport {
     pub lines_skipped: usize,
     pub files_with_skipped_lines: usize,
     pub skipped_lines_first: Vec<String>,
+    /// Record files skipped whole with --lenient (not UTF-8, empty, not a record), and the
+    /// first of them as "file: reason".
+    #[serde(default)]
+    pub files_skipped: usize,
+    #[serde(default)]
+    pub files_skipped_first: Vec<String>,
     pub outcome_lines_skipped: usize,
     pub channels: Vec<ChannelReport>,
     pub tasks: Vec<TaskReport>,
@@ -87,6 +93,12 @@ impl PrepareReport {
                 self.lines_skipped, self.files_with_skipped_lines, self.outcome_lines_skipped);
             for l in &self.skipped_lines_first {
                 let _ = writeln!(s, "  {l}");
+            }
+        }
+        if self.files_skipped > 0 {
+            let _ = writeln!(s, "record files skipped (--lenient): {}", self.files_skipped);
+            for f in &self.files_skipped_first {
+                let _ = writeln!(s, "  {f}");
             }
         }
         let _ = writeln!(s, "values dropped as implausible: {}", self.implausible_dropped_total);

@@ -1,7 +1,7 @@
 //! Locating the data (flag / config / `PHYSIONET_DIR`) and reading every record of a
 //! `.tar.gz` or an extracted folder, any set name.
 
-use super::record::{parse_record_text, LineIssues, ParsedRecord};
+use super::record::{parse_record_bytes, LineIssues, ParsedRecord, RecordFile, SkippedFile};
 use anyhow::{bail, Context, Result};
 use sha2::{Digest, Sha256};
 use std::cell::Cell;
@@ -25,6 +25,8 @@ impl DataPaths {
     /// config value (a folder) > the environment variable `PHYSIONET_DIR`. In a folder the
     /// records are `set-<set>.tar.gz`, else `set-<set>/`, and the outcomes `Outcomes-<set>.txt`.
     /// A missing folder or file is an error saying where it looked and how to fetch the data.
+    /// With both `flag_records` and `flag_outcomes` given, no folder is looked at (so a stale
+    /// `PHYSIONET_DIR` or `data.dir` does not matter).
     pub fn resolve(
         flag_dir: Option<&Path>,
         flag_records: Option<&Path>,
@@ -33,7 +35,10 @@ impl DataPaths {
         set: &str,
     ) -> Result<Self> {
         let env_dir = std::env::var_os(ENV_DIR).filter(|v| !v.is_empty()).map(PathBuf::from);
-        let dir: Option<(PathBuf, String)> = if let Some(d) = flag_dir {
+        let needs_dir = flag_records.is_none() || flag_outcomes.is_none();
+        let dir: Option<(PathBuf, String)> = if !needs_dir {
+            None
+        } else if let Some(d) = flag_dir {
             Some((d.to_path_buf(), "the --data-dir flag".into()))
         } else if let Some(d) = config_dir {
             Some((d.to_path_buf(), "the config's data.dir".into()))
@@ -107,6 +112,8 @@ pub struct RecordSet {
     pub records: Vec<ParsedRecord>,
     /// Files with skipped lines (lenient mode), in reading order.
     pub issues: Vec<LineIssues>,
+    /// Files skipped whole (lenient mode): not UTF-8, empty, or not a record.
+    pub skipped_files: Vec<SkippedFile>,
     /// sha256 of the input (see [`records_checksum`]).
     pub sha256: String,
 }
@@ -179,6 +186,23 @@ fn progress(len: u64, what: &str) -> indicatif::ProgressBar {
     pb
 }
 
+/// Counts the bytes read through any reader (here: the decompressed tar stream).
+struct Counted<R> {
+    inner: R,
+    pos: Rc<Cell<u64>>,
+}
+
+impl<R: Read> Read for Counted<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        self.pos.set(self.pos.get() + n as u64);
+        Ok(n)
+    }
+}
+
+/// The tar block size: headers and data are padded to it; the archive ends with zero blocks.
+const TAR_BLOCK: u64 = 512;
+
 /// Counts the bytes read through it (drives the progress bar while decompressing).
 struct CountingReader<'a> {
     data: &'a [u8],
@@ -195,16 +219,27 @@ impl Read for CountingReader<'_> {
 
 /// Reads every record of a `.tar.gz` (or plain `.tar`) or of a folder of `*.txt` files,
 /// any set name. Files not ending in `.txt` are ignored. Records come back sorted by id;
-/// two files with one id are an error.
+/// two files with one id are an error. A file that is not UTF-8, empty or not a record is
+/// an error (see [`parse_record_bytes`]); with `lenient` it is skipped and listed in
+/// [`RecordSet::skipped_files`]. An archive that stops without its end-of-archive blocks
+/// (truncated at a member boundary) is an error; with `lenient` a warning.
 pub fn read_records(path: &Path, lenient: bool) -> Result<RecordSet> {
     let mut records = Vec::new();
     let mut issues = Vec::new();
-    let mut push = |name: &str, text: &str| -> Result<()> {
-        let (rec, iss) = parse_record_text(name, text, lenient)?;
-        if !iss.is_empty() {
-            issues.push(iss);
+    let mut skipped_files = Vec::new();
+    let mut push = |name: &str, bytes: &[u8]| -> Result<()> {
+        match parse_record_bytes(name, bytes, lenient)? {
+            RecordFile::Record(rec, iss) => {
+                if !iss.is_empty() {
+                    issues.push(iss);
+                }
+                records.push(rec);
+            }
+            RecordFile::Skipped(s) => {
+                eprintln!("warning: {}: {}; skipped (--lenient)", s.file, s.reason);
+                skipped_files.push(s);
+            }
         }
-        records.push(rec);
         Ok(())
     };
     let sha256 = if path.is_dir() {
@@ -216,8 +251,7 @@ pub fn read_records(path: &Path, lenient: bool) -> Result<RecordSet> {
             let bytes = std::fs::read(file).with_context(|| format!("reading {}", file.display()))?;
             hash_folder_entry(&mut h, name, &bytes);
             let shown = if prefix.is_empty() { name.clone() } else { format!("{prefix}/{name}") };
-            let text = std::str::from_utf8(&bytes).with_context(|| format!("{shown}: not UTF-8 text"))?;
-            push(&shown, text)?;
+            push(&shown, &bytes)?;
             pb.inc(1);
         }
         pb.finish_and_clear();
@@ -233,24 +267,40 @@ pub fn read_records(path: &Path, lenient: bool) -> Result<RecordSet> {
         } else {
             Box::new(reader)
         };
-        let mut archive = tar::Archive::new(inner);
-        let mut text = String::new();
+        let tar_pos = Rc::new(Cell::new(0u64));
+        let mut archive = tar::Archive::new(Counted { inner, pos: tar_pos.clone() });
+        let mut buf = Vec::new();
+        // Where the last member's data ends (padded to a block), and the member's name.
+        let mut end_of_members = 0u64;
+        let mut last_member = String::new();
         let entries = archive.entries().with_context(|| format!("{}: not a tar archive", path.display()))?;
         for entry in entries {
             let mut entry = entry.with_context(|| format!("{}: corrupt tar archive", path.display()))?;
-            if !entry.header().entry_type().is_file() {
-                continue;
-            }
             let name = entry.path()?.to_string_lossy().into_owned();
-            if !is_record_name(&name) {
+            end_of_members = entry.raw_file_position() + entry.size().div_ceil(TAR_BLOCK) * TAR_BLOCK;
+            last_member.clone_from(&name);
+            if !entry.header().entry_type().is_file() || !is_record_name(&name) {
                 continue;
             }
-            text.clear();
-            entry.read_to_string(&mut text).with_context(|| format!("{}: reading {name}", path.display()))?;
-            push(&name, &text)?;
+            buf.clear();
+            entry.read_to_end(&mut buf).with_context(|| format!("{}: reading {name}", path.display()))?;
+            push(&name, &buf)?;
             pb.set_position(pos.get());
         }
         pb.finish_and_clear();
+        // The tar reader stops quietly at the end of the stream; a complete archive has an
+        // end-of-archive (zero) block after its last member, which the reader consumed.
+        if end_of_members > 0 && tar_pos.get() < end_of_members + TAR_BLOCK {
+            let msg = format!(
+                "{}: the archive ends after member {last_member} without its end-of-archive block: it is probably truncated \
+                 (re-download it, e.g. scripts/fetch_physionet.sh --verify DIR)",
+                path.display()
+            );
+            if !lenient {
+                bail!("{msg}; pass --lenient to use the members read so far");
+            }
+            eprintln!("warning: {msg}; using the members read so far (--lenient)");
+        }
         sha
     };
     if records.is_empty() {
@@ -262,5 +312,5 @@ pub fn read_records(path: &Path, lenient: bool) -> Result<RecordSet> {
             bail!("record id {} appears twice: {} and {}", w[0].record_id, w[0].name, w[1].name);
         }
     }
-    Ok(RecordSet { records, issues, sha256 })
+    Ok(RecordSet { records, issues, skipped_files, sha256 })
 }

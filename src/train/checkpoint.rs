@@ -4,8 +4,10 @@
 //! - `config.yaml`: the resolved experiment config;
 //! - `model.json`: the [`ModelCard`] (config, input channels, normalisation, sizes);
 //! - `last/` and `best/`: checkpoints, each `weights.safetensors` (+ `optimizer.safetensors`
-//!   in `last/`) and `state.json` ([`TrainerState`] with the SHA-256 of each file);
-//! - `metrics.jsonl` (one line per epoch), `summary.json`, `curves.svg`.
+//!   and the `metrics.jsonl` history in `last/`) and `state.json` ([`TrainerState`] with the
+//!   SHA-256 of each file);
+//! - `metrics.jsonl` (one line per epoch; a copy of `last/metrics.jsonl`), `summary.json`,
+//!   `curves.svg`; `train.lock` while a run owns the folder (see [`super::lock`]).
 //!
 //! A checkpoint is written into a fresh `<name>.tmp/` folder and swapped in with
 //! renames, so a crash leaves either the old or the new checkpoint, never a mix;
@@ -19,6 +21,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::config::ExperimentConfig;
+use super::provenance::TrainingData;
 use crate::models::Dims;
 use crate::util::atomic::{sha256_hex, write_atomic};
 
@@ -34,6 +37,9 @@ pub struct ModelCard {
     pub std: Vec<f32>,
     pub dims: Dims,
     pub task_names: Vec<String>,
+    /// The data the model was trained on (absent in cards from older versions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub data: Option<TrainingData>,
 }
 
 /// Where the loop stands; saved with every checkpoint.
@@ -72,6 +78,8 @@ pub struct Checkpoint {
     pub weights: HashMap<String, Tensor>,
     pub optimizer: Option<HashMap<String, Tensor>>,
     pub state: TrainerState,
+    /// Other files saved with the checkpoint (e.g. `metrics.jsonl`), checksum-verified.
+    pub extra: BTreeMap<String, Vec<u8>>,
 }
 
 /// Paths inside a run folder.
@@ -146,6 +154,17 @@ pub fn save_checkpoint(
     optimizer: Option<&HashMap<String, Tensor>>,
     state: &TrainerState,
 ) -> Result<()> {
+    save_checkpoint_with(dir, weights, optimizer, state, &[])
+}
+
+/// As [`save_checkpoint`], with `extra` files (name, bytes) in the same atomic swap.
+pub fn save_checkpoint_with(
+    dir: &Path,
+    weights: &HashMap<String, Tensor>,
+    optimizer: Option<&HashMap<String, Tensor>>,
+    state: &TrainerState,
+    extra: &[(&str, &[u8])],
+) -> Result<()> {
     let tmp = dir.with_extension("tmp");
     if tmp.exists() {
         std::fs::remove_dir_all(&tmp)?;
@@ -157,9 +176,10 @@ pub fn save_checkpoint(
     if let Some(opt) = optimizer {
         files.push(("optimizer.safetensors", safetensors_bytes(opt, None)?));
     }
-    for (name, bytes) in &files {
-        write_atomic(&tmp.join(name), bytes)?;
-        state.files.insert(name.to_string(), sha256_hex(bytes));
+    let extra = extra.iter().map(|(n, b)| (*n, b.to_vec()));
+    for (name, bytes) in files.into_iter().chain(extra) {
+        write_atomic(&tmp.join(name), &bytes)?;
+        state.files.insert(name.to_string(), sha256_hex(&bytes));
     }
     write_atomic(&tmp.join("state.json"), serde_json::to_string_pretty(&state)?.as_bytes())?;
     swap_in(&tmp, dir)
@@ -184,19 +204,39 @@ fn swap_in(tmp: &Path, dir: &Path) -> Result<()> {
 /// Loads and verifies a checkpoint folder. A missing folder falls back to the
 /// backup an interrupted swap leaves; a checksum mismatch is reported as corrupt.
 pub fn load_checkpoint(dir: &Path, device: &Device) -> Result<Checkpoint> {
-    let dir = if dir.join("state.json").exists() { dir.to_path_buf() } else { backup_of(dir) };
+    let asked = dir;
+    let dir = if dir.join("state.json").exists() || !backup_of(dir).join("state.json").exists() {
+        dir.to_path_buf()
+    } else {
+        backup_of(dir)
+    };
     let state_path = dir.join("state.json");
-    let text = std::fs::read_to_string(&state_path)
-        .with_context(|| format!("no checkpoint at {}", state_path.display()))?;
+    let text = std::fs::read_to_string(&state_path).with_context(|| {
+        format!("no checkpoint at {}: the file is missing (and there is no backup {})", state_path.display(), backup_of(asked).display())
+    })?;
     let state: TrainerState = serde_json::from_str(&text)
         .with_context(|| format!("checkpoint {} is corrupt: state.json does not parse", dir.display()))?;
     let weights = load_verified(&dir, "weights.safetensors", &state, device)?
         .with_context(|| format!("checkpoint {} is corrupt: weights.safetensors is missing", dir.display()))?;
     let optimizer = load_verified(&dir, "optimizer.safetensors", &state, device)?;
-    Ok(Checkpoint { weights, optimizer, state })
+    let mut extra = BTreeMap::new();
+    for name in state.files.keys().filter(|n| !n.ends_with(".safetensors")) {
+        extra.insert(name.clone(), read_verified(&dir, name, &state)?.expect("listed in state.files"));
+    }
+    Ok(Checkpoint { weights, optimizer, state, extra })
 }
 
 fn load_verified(dir: &Path, name: &str, state: &TrainerState, device: &Device) -> Result<Option<HashMap<String, Tensor>>> {
+    let Some(bytes) = read_verified(dir, name, state)? else {
+        return Ok(None);
+    };
+    let tensors = candle_core::safetensors::load_buffer(&bytes, device)
+        .with_context(|| format!("checkpoint {} is corrupt: {name} is not a safetensors file", dir.display()))?;
+    Ok(Some(tensors))
+}
+
+/// The bytes of a checkpoint file listed in `state.files`, checked against its sha256.
+fn read_verified(dir: &Path, name: &str, state: &TrainerState) -> Result<Option<Vec<u8>>> {
     let Some(expected) = state.files.get(name) else {
         return Ok(None);
     };
@@ -210,7 +250,5 @@ fn load_verified(dir: &Path, name: &str, state: &TrainerState, device: &Device) 
             dir.display()
         );
     }
-    let tensors = candle_core::safetensors::load_buffer(&bytes, device)
-        .with_context(|| format!("checkpoint {} is corrupt: {name} is not a safetensors file", dir.display()))?;
-    Ok(Some(tensors))
+    Ok(Some(bytes))
 }

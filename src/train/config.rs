@@ -230,6 +230,9 @@ impl ExperimentConfig {
         if self.optimizer.lr <= 0.0 || !self.optimizer.lr.is_finite() {
             return Err(format!("optimizer.lr = {} must be positive", self.optimizer.lr));
         }
+        if self.optimizer.weight_decay < 0.0 || !self.optimizer.weight_decay.is_finite() {
+            return Err(format!("optimizer.weight_decay = {} must be 0 or positive", self.optimizer.weight_decay));
+        }
         if let Some(c) = self.optimizer.grad_clip {
             if c <= 0.0 {
                 return Err(format!("optimizer.grad_clip = {c} must be positive or null"));
@@ -237,6 +240,9 @@ impl ExperimentConfig {
         }
         if self.training.batch_size == 0 || self.training.eval_batch_size == 0 {
             return Err("training.batch_size and training.eval_batch_size must be at least 1".into());
+        }
+        if self.training.max_batches_per_epoch == Some(0) {
+            return Err("training.max_batches_per_epoch must be at least 1, or null for all batches".into());
         }
         if self.training.epochs == 0 {
             return Err("training.epochs must be at least 1".into());
@@ -263,6 +269,28 @@ impl ExperimentConfig {
     /// The resolved config as YAML (saved with each run).
     pub fn to_yaml(&self) -> Result<String> {
         serde_saphyr::to_string(self).map_err(|e| anyhow::anyhow!("cannot write config as YAML: {e}"))
+    }
+}
+
+/// The dotted keys whose values differ between two configs, each as `key: old -> new`.
+pub fn config_diff(old: &ExperimentConfig, new: &ExperimentConfig) -> Result<Vec<String>> {
+    let mut out = Vec::new();
+    diff_values("", &serde_json::to_value(old)?, &serde_json::to_value(new)?, &mut out);
+    Ok(out)
+}
+
+fn diff_values(path: &str, a: &serde_json::Value, b: &serde_json::Value, out: &mut Vec<String>) {
+    use serde_json::Value;
+    match (a, b) {
+        (Value::Object(x), Value::Object(y)) => {
+            let keys: std::collections::BTreeSet<&String> = x.keys().chain(y.keys()).collect();
+            for k in keys {
+                let sub = if path.is_empty() { k.clone() } else { format!("{path}.{k}") };
+                diff_values(&sub, x.get(k).unwrap_or(&Value::Null), y.get(k).unwrap_or(&Value::Null), out);
+            }
+        }
+        _ if a != b => out.push(format!("{path}: {a} -> {b}")),
+        _ => {}
     }
 }
 

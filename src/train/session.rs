@@ -49,8 +49,9 @@ pub struct TrainedModel {
 }
 
 impl TrainedModel {
-    /// Loads `run/model.json` and `run/best/`.
+    /// Loads `run/model.json` and `run/best/`; refuses a folder a live `train` holds.
     pub fn from_run(run: &Path, device: &Device) -> Result<Self> {
+        super::lock::ensure_not_locked(run, "read its model")?;
         let run = RunDir::new(run);
         let card = run.read_card()?;
         let ckpt = load_checkpoint(&run.best(), device)?;
@@ -61,6 +62,9 @@ impl TrainedModel {
     pub fn from_parts(card: ModelCard, weights: &std::collections::HashMap<String, candle_core::Tensor>, device: &Device) -> Result<Self> {
         // A hand-edited card must not reach the model (or the tensoriser) with bad values.
         card.config.validate().map_err(|e| anyhow::anyhow!("the model's config is invalid: {e}"))?;
+        if card.channels.is_empty() {
+            anyhow::bail!("the model card lists no input channel: the file is corrupt");
+        }
         if card.mean.len() != card.channels.len() || card.std.len() != card.channels.len() || card.dims.channels != card.channels.len() {
             anyhow::bail!("the model card's channels, normalisation and sizes disagree: the file is corrupt");
         }

@@ -13,8 +13,10 @@ use candle_core::{Device, Tensor};
 use indicatif::{ProgressBar, ProgressStyle};
 use serde::{Deserialize, Serialize};
 
-use super::checkpoint::{load_checkpoint, save_checkpoint, ModelCard, RunDir, TrainerState};
+use super::checkpoint::{load_checkpoint, save_checkpoint, save_checkpoint_with, ModelCard, RunDir, TrainerState};
 use super::config::{ExperimentConfig, Problem};
+use super::lock::RunLock;
+use super::provenance::TrainingData;
 use super::inference::predict;
 use super::loss::bce_with_logits;
 use super::metrics::{task_metrics, TaskMetrics};
@@ -88,6 +90,7 @@ impl<'a> RunData<'a> {
             std: view.std.clone(),
             dims: Dims { channels: view.width(), tasks: problem.tasks() },
             task_names: problem.task_names().iter().map(|s| s.to_string()).collect(),
+            data: Some(TrainingData::of(data)),
         };
         Ok(Self { data, view, card, train: split.train.clone(), val: split.val.clone(), test: split.test.clone() })
     }
@@ -116,9 +119,15 @@ pub fn channel_view(cfg: &ExperimentConfig, data: &PreparedData, fold: usize) ->
             bail!("data.exclude_channels names `{name}`, which is not a channel; channels are: {}", data.channels.join(", "));
         }
     }
-    let columns = (0..data.channels.len())
+    let columns: Vec<usize> = (0..data.channels.len())
         .filter(|&c| !cfg.data.exclude_channels.contains(&data.channels[c]))
         .collect();
+    if columns.is_empty() {
+        bail!(
+            "data.exclude_channels excludes all {} channels, which leaves the model no input channel: keep at least one",
+            data.channels.len()
+        );
+    }
     let norm = data.normalizers.get(fold).context("no normaliser for this fold")?;
     Ok(ChannelView::new(columns, norm))
 }
@@ -141,8 +150,19 @@ pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, opts: Tr
     let rd = RunData::new(cfg, data)?;
     let inst = Instance::new(&cfg.model, &rd.card.dims, cfg.training.seed, &device)?;
     let mut adam = Adam::new(inst.named_vars(), &cfg.optimizer)?;
-    let mut state = start_or_resume(cfg, run, resume, &rd, &inst, &mut adam, &device)?;
-    let mut history = read_history(run, state.epochs_done)?;
+    if resume && !run.root.is_dir() {
+        bail!(nothing_to_resume(run));
+    }
+    // Held until this function returns: no other run writes into the folder meanwhile.
+    let lock = RunLock::acquire(&run.root)?;
+    if resume && !run.has_checkpoint() {
+        bail!(nothing_to_resume(run));
+    }
+    let leftovers = lock.remove_leftovers()?;
+    if !leftovers.is_empty() {
+        eprintln!("removed leftovers of an interrupted run from {}: {}", run.root.display(), leftovers.join(", "));
+    }
+    let (mut state, mut history) = start_or_resume(cfg, run, resume, &rd, &inst, &mut adam, &device)?;
 
     let batches_per_epoch = batches_per_epoch(cfg, rd.train.len());
     let bar = progress_bar((cfg.training.epochs - state.epochs_done.min(cfg.training.epochs)) * batches_per_epoch);
@@ -169,16 +189,35 @@ pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, opts: Tr
             state.epochs_since_best += 1;
         }
         state.finished = state.epochs_since_best >= cfg.training.patience || state.epochs_done == cfg.training.epochs;
-        save_checkpoint(&run.last(), &inst.snapshot()?, Some(&adam.state_tensors()?), &state)?;
-        bar.println(epoch_line(cfg, &record, &state));
+        let line = epoch_line(cfg, &record, &state);
         history.push(record);
-        write_history(run, &history)?;
+        // The history goes into the checkpoint's atomic swap; metrics.jsonl is a copy of it.
+        let metrics = history_text(&history)?;
+        save_checkpoint_with(&run.last(), &inst.snapshot()?, Some(&adam.state_tensors()?), &state, &[(METRICS_IN_CHECKPOINT, metrics.as_bytes())])?;
+        bar.println(line);
+        write_atomic(&run.metrics(), metrics.as_bytes())?;
         write_curves(run, &history)?;
     }
     bar.finish_and_clear();
     finish(cfg, run, &rd, &inst, &state, &history, best_weights, &device).map(Some)
 }
 
+/// The error for `--resume` on a folder without a checkpoint, saying what is missing.
+fn nothing_to_resume(run: &RunDir) -> String {
+    let missing = if !run.root.is_dir() {
+        format!("the run folder {} does not exist", run.root.display())
+    } else if !run.last().is_dir() {
+        format!("{} holds no checkpoint: {} is missing", run.root.display(), run.last().display())
+    } else {
+        format!("{} holds no checkpoint: {} is missing", run.root.display(), run.last().join("state.json").display())
+    };
+    format!("--resume: nothing to resume, {missing}; start the run without --resume (this starts it over)")
+}
+
+/// Name of the epoch history inside the `last/` checkpoint.
+const METRICS_IN_CHECKPOINT: &str = "metrics.jsonl";
+
+/// A fresh run's state, or the resumed one with its epoch history.
 fn start_or_resume(
     cfg: &ExperimentConfig,
     run: &RunDir,
@@ -187,7 +226,7 @@ fn start_or_resume(
     inst: &Instance,
     adam: &mut Adam,
     device: &Device,
-) -> Result<TrainerState> {
+) -> Result<(TrainerState, Vec<EpochRecord>)> {
     if run.has_checkpoint() && !resume {
         bail!(
             "run folder {} already holds a checkpoint: pass --resume to continue it, or choose another --out / output.run_name",
@@ -198,21 +237,40 @@ fn start_or_resume(
     if !run.has_checkpoint() {
         write_atomic(&run.config(), cfg.to_yaml()?.as_bytes())?;
         run.write_card(&rd.card)?;
-        return Ok(TrainerState::fresh());
+        return Ok((TrainerState::fresh(), Vec::new()));
     }
     let saved = run.read_card()?;
     if saved.config != *cfg {
         bail!(
-            "--resume: the config differs from the one saved in {}; resume with the same config and --set values",
-            run.config().display()
+            "--resume: the config differs from the one saved in {} in {}; resume with the same config and --set values",
+            run.config().display(),
+            super::config::config_diff(&saved.config, cfg)?.join(", ")
         );
+    }
+    if let (Some(was), Some(now)) = (&saved.data, &rd.card.data) {
+        if !was.same_inputs(&now.checksums) || was.settings != now.settings {
+            bail!(
+                "--resume: {} was trained on other data ({} and {}, {} records); resume it with the same data",
+                run.root.display(),
+                was.records_path,
+                was.outcomes_path,
+                was.records
+            );
+        }
     }
     let ckpt = load_checkpoint(&run.last(), device)?;
     inst.load_weights(&ckpt.weights).with_context(|| format!("resuming {}", run.last().display()))?;
     let opt = ckpt.optimizer.context("the last checkpoint has no optimizer state")?;
     adam.load_state(&opt, ckpt.state.adam_step, &run.last())?;
     eprintln!("resuming {} after epoch {}", run.root.display(), ckpt.state.epochs_done);
-    Ok(ckpt.state)
+    let history = match ckpt.extra.get(METRICS_IN_CHECKPOINT) {
+        Some(bytes) => parse_history(&String::from_utf8_lossy(bytes), &run.last().join(METRICS_IN_CHECKPOINT), ckpt.state.epochs_done)?,
+        // A checkpoint from an older version: the folder's copy is all there is.
+        None => read_history(run, ckpt.state.epochs_done)?,
+    };
+    // Restores metrics.jsonl if a kill lost its last line after the checkpoint swap.
+    write_atomic(&run.metrics(), history_text(&history)?.as_bytes())?;
+    Ok((ckpt.state, history))
 }
 
 fn batches_per_epoch(cfg: &ExperimentConfig, n_train: usize) -> usize {
@@ -371,10 +429,15 @@ fn read_history(run: &RunDir, epochs_done: usize) -> Result<Vec<EpochRecord>> {
     let Ok(text) = std::fs::read_to_string(run.metrics()) else {
         return Ok(Vec::new());
     };
+    parse_history(&text, &run.metrics(), epochs_done)
+}
+
+/// The epoch records of a `metrics.jsonl` text before `epochs_done`; `path` names it in errors.
+fn parse_history(text: &str, path: &std::path::Path, epochs_done: usize) -> Result<Vec<EpochRecord>> {
     let mut out = Vec::new();
     for (i, line) in text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty()) {
         let rec: EpochRecord = serde_json::from_str(line)
-            .with_context(|| format!("{} line {}: not an epoch record", run.metrics().display(), i + 1))?;
+            .with_context(|| format!("{} line {}: not an epoch record", path.display(), i + 1))?;
         // Epochs after the checkpoint (from a run killed mid-write) are dropped; they are rerun.
         if rec.epoch < epochs_done {
             out.push(rec);
@@ -383,13 +446,13 @@ fn read_history(run: &RunDir, epochs_done: usize) -> Result<Vec<EpochRecord>> {
     Ok(out)
 }
 
-fn write_history(run: &RunDir, history: &[EpochRecord]) -> Result<()> {
+fn history_text(history: &[EpochRecord]) -> Result<String> {
     let mut text = String::new();
     for r in history {
         text.push_str(&serde_json::to_string(r)?);
         text.push('\n');
     }
-    write_atomic(&run.metrics(), text.as_bytes())
+    Ok(text)
 }
 
 fn write_curves(run: &RunDir, history: &[EpochRecord]) -> Result<()> {

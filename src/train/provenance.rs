@@ -1,0 +1,81 @@
+//! Which data a run was trained on, stored in its `model.json`, so that `evaluate`
+//! scores a run's own test fold only on the data (and split) it was trained on.
+
+use anyhow::{bail, Result};
+use serde::{Deserialize, Serialize};
+
+use crate::data::{InputChecksums, PrepSettings, PreparedData};
+
+/// The inputs and split settings of a run's prepared data.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+pub struct TrainingData {
+    /// The records path as given when training (informational; the checksums decide).
+    pub records_path: String,
+    pub outcomes_path: String,
+    pub checksums: InputChecksums,
+    /// Resolution, fold seed, fold count, validation fraction, leniency.
+    pub settings: PrepSettings,
+    /// Labelled records (N).
+    pub records: usize,
+}
+
+impl TrainingData {
+    /// The provenance of prepared data.
+    pub fn of(data: &PreparedData) -> Self {
+        Self {
+            records_path: data.report.records_path.clone(),
+            outcomes_path: data.report.outcomes_path.clone(),
+            checksums: data.input_checksums.clone(),
+            settings: data.settings.clone(),
+            records: data.len(),
+        }
+    }
+
+    /// True when `checksums` are those of this run's inputs.
+    pub fn same_inputs(&self, checksums: &InputChecksums) -> bool {
+        self.checksums == *checksums
+    }
+
+    /// Fails, saying what differs and what to pass, unless `data` is this run's data
+    /// prepared with the same split. `run` names the run folder in the message.
+    pub fn ensure_matches(&self, data: &PreparedData, run: &str) -> Result<()> {
+        let mut diffs = Vec::new();
+        if self.checksums.records_sha256 != data.input_checksums.records_sha256 {
+            diffs.push(format!(
+                "records: trained on {} (sha256 {}), found {} (sha256 {}, {} labelled records)",
+                self.records_path,
+                short(&self.checksums.records_sha256),
+                data.report.records_path,
+                short(&data.input_checksums.records_sha256),
+                data.len()
+            ));
+        }
+        if self.checksums.outcomes_sha256 != data.input_checksums.outcomes_sha256 {
+            diffs.push(format!(
+                "outcomes: trained on {} (sha256 {}), found {} (sha256 {})",
+                self.outcomes_path,
+                short(&self.checksums.outcomes_sha256),
+                data.report.outcomes_path,
+                short(&data.input_checksums.outcomes_sha256)
+            ));
+        }
+        if self.settings != data.settings {
+            diffs.push(format!("split settings: trained with {:?}, found {:?}", self.settings, data.settings));
+        }
+        if diffs.is_empty() {
+            return Ok(());
+        }
+        bail!(
+            "{run} was not trained on this data, so its test fold cannot be scored on it ({}). Pass the run's own data \
+             (--records {} --outcomes {}, or a --data-dir holding them), or score every record of another set with \
+             --records and --outcomes",
+            diffs.join("; "),
+            self.records_path,
+            self.outcomes_path
+        )
+    }
+}
+
+fn short(sha: &str) -> &str {
+    &sha[..sha.len().min(12)]
+}
