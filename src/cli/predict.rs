@@ -41,7 +41,7 @@ fn looks_like_archive(path: &Path) -> bool {
 fn read_inputs(path: &Path, lenient: bool) -> Result<Vec<ParsedRecord>> {
     let usage = "give a record file (.txt), a folder of them, or a .tar.gz / .tar archive of them";
     if path.is_file() && !looks_like_archive(path) {
-        if !path.extension().is_some_and(|e| e == "txt") {
+        if path.extension().is_none_or(|e| e != "txt") {
             anyhow::bail!("{} is neither a record file (.txt) nor an archive: {usage}", path.display());
         }
         let bytes = std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -63,7 +63,7 @@ fn read_inputs(path: &Path, lenient: bool) -> Result<Vec<ParsedRecord>> {
         eprintln!("{}: skipped {} malformed line(s)", issues.file, issues.count());
     }
     if !set.skipped_files.is_empty() {
-        eprintln!("skipped {} file(s) that are not records (--lenient)", set.skipped_files.len());
+        eprintln!("skipped {} file(s) that could not be read as records (--lenient)", set.skipped_files.len());
     }
     Ok(set.records)
 }

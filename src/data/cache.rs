@@ -96,23 +96,19 @@ fn get_attr_str(l: &Location, name: &str) -> Result<String> {
 }
 
 /// sha256 over everything a cache stores besides its own header: per record the id, the
-/// step count and the times, x, m, delta and x_last values (f32 little-endian bits), the
+/// step count and the times, x, m, delta and x_last values (f32 bits, native byte order), the
 /// labels, statics and outcomes, the channel names, each fold's indices and statistics,
 /// and the report as stored (`report_json`). Written as the `content_sha256` attribute and
 /// recomputed on load.
 pub fn content_sha256(d: &PreparedData, report_json: &str) -> String {
     use sha2::{Digest, Sha256};
     let mut h = Sha256::new();
-    let floats = |h: &mut Sha256, v: &[f32]| {
-        for x in v {
-            h.update(x.to_bits().to_le_bytes());
-        }
-    };
+    // Whole slices at once (native byte order): hashing 4 bytes per call would cost more
+    // than reading the cache.
+    let floats = |h: &mut Sha256, v: &[f32]| h.update(bytemuck::cast_slice::<f32, u8>(v));
     let ints = |h: &mut Sha256, v: &[usize]| {
         h.update((v.len() as u64).to_le_bytes());
-        for &i in v {
-            h.update((i as u64).to_le_bytes());
-        }
+        h.update(bytemuck::cast_slice::<usize, u8>(v));
     };
     for name in &d.channels {
         h.update(name.as_bytes());
@@ -330,7 +326,7 @@ pub fn load(path: &Path) -> Result<PreparedData> {
     let got = content_sha256(&d, &get_attr_str(&f, "report_json")?);
     ensure!(
         got == want,
-        "cache {} is corrupt: its datasets have sha256 {got}, the file recorded {want}; delete it (the next `prepare` or `train` rebuilds it)",
+        "cache {} is corrupt: its datasets have sha256 {got}, the file recorded {want}; `prepare` and `train` rebuild it from the inputs",
         path.display()
     );
     Ok(d)

@@ -234,7 +234,7 @@ impl PreparedData {
             match cache::read_header(cache) {
                 Ok((s, c)) if s == *settings && c == want => match Self::load_h5(cache) {
                     Ok(d) => return Ok(d),
-                    Err(e) => eprintln!("cache {} is unreadable ({e:#}); rebuilding", cache.display()),
+                    Err(e) => eprintln!("cache {} cannot be used ({e:#}); rebuilding it", cache.display()),
                 },
                 Ok(_) => eprintln!("cache {} was built from other inputs/settings; rebuilding", cache.display()),
                 Err(e) => eprintln!("cache {} is unreadable ({e:#}); rebuilding", cache.display()),

@@ -91,6 +91,7 @@ pub fn parse_value(v: &str) -> std::result::Result<f32, String> {
 
 /// One record file read from bytes: a record, or (lenient mode only) a file skipped whole.
 #[derive(Debug, Clone, PartialEq)]
+#[allow(clippy::large_enum_variant)] // one short-lived value per file read
 pub enum RecordFile {
     Record(ParsedRecord, LineIssues),
     Skipped(SkippedFile),

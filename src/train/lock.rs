@@ -45,7 +45,10 @@ impl RunLock {
                 .with_context(|| format!("cannot open the run lock {}", path.display()))?;
             match file.try_lock() {
                 Ok(()) => {}
-                Err(TryLockError::WouldBlock) => bail!(held_message(root, &path, "start another run in it")),
+                Err(TryLockError::WouldBlock) => bail!(
+                    "{}, or choose another --out / output.run_name",
+                    held_message(root, &path, "start another run in it")
+                ),
                 Err(TryLockError::Error(e)) => {
                     return Err(e).with_context(|| format!("cannot lock {}", path.display()));
                 }
@@ -126,8 +129,7 @@ fn read_pid(path: &Path) -> Option<u32> {
 fn held_message(root: &Path, lock: &Path, what: &str) -> String {
     let owner = read_pid(lock).map_or("another process".to_string(), |p| format!("process {p}"));
     format!(
-        "run folder {} is in use by a running `odegrud train` ({owner}, lock file {}): wait for it to end before you {what}, \
-         or choose another --out / output.run_name",
+        "run folder {} is in use by a running `odegrud train` ({owner}, lock file {}): wait for it to end before you {what}",
         root.display(),
         lock.display()
     )

@@ -23,8 +23,8 @@ impl TrainingData {
     /// The provenance of prepared data.
     pub fn of(data: &PreparedData) -> Self {
         Self {
-            records_path: data.report.records_path.clone(),
-            outcomes_path: data.report.outcomes_path.clone(),
+            records_path: absolute(&data.report.records_path),
+            outcomes_path: absolute(&data.report.outcomes_path),
             checksums: data.input_checksums.clone(),
             settings: data.settings.clone(),
             records: data.len(),
@@ -74,6 +74,12 @@ impl TrainingData {
             self.outcomes_path
         )
     }
+}
+
+/// The absolute form of a path that exists (so the card says where the data was); the
+/// path as given otherwise.
+fn absolute(path: &str) -> String {
+    std::fs::canonicalize(path).map_or_else(|_| path.to_string(), |p| p.display().to_string())
 }
 
 fn short(sha: &str) -> &str {
