@@ -425,6 +425,13 @@ fn a_changed_config_on_resume_names_the_keys_that_differ() {
     let err = format!("{:#}", run_train(&other, &data, resume()).unwrap_err());
     assert!(err.contains("optimizer.lr: 0.01 -> 0.5") && err.contains("training.patience: 10 -> 3"), "{err}");
     assert!(!err.contains("model.hidden"), "only the keys that differ: {err}");
+    // The same config on other data.
+    let other_data = {
+        let (r, o) = write_synthetic_set(&tmp.path().join("other"), 80, 6);
+        PreparedData::prepare(&r, &o, &PrepSettings::default()).unwrap()
+    };
+    let err = format!("{:#}", run_train(&cfg, &other_data, resume()).unwrap_err());
+    assert!(err.contains("trained on other data") && err.contains("120 records"), "{err}");
 }
 
 // 8. Evaluate a run only on its own data.

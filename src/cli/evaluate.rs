@@ -62,7 +62,7 @@ fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
             if model.card.data.as_ref().is_some_and(|d| d.same_inputs(&given)) {
                 eprintln!("{} and {} are the run's training data: scoring its test fold only", records.display(), outcomes.display());
                 let data = PreparedData::prepare(records, outcomes, &prep_settings(cfg))?;
-                return own_test_fold(args, &model, &data, format!("{}", records.display()));
+                return own_test_fold(args, &model, &data, records.display().to_string());
             }
             let settings = PrepSettings { resolution_minutes: cfg.data.resolution_minutes, lenient: cfg.data.lenient, ..PrepSettings::default() };
             let data = PreparedData::prepare(records, outcomes, &settings)?;

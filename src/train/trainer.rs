@@ -242,7 +242,7 @@ fn start_or_resume(
     let saved = run.read_card()?;
     if saved.config != *cfg {
         bail!(
-            "--resume: the config differs from the one saved in {} in {}; resume with the same config and --set values",
+            "--resume: the config differs from the one saved in {} ({}); resume with the same config and --set values",
             run.config().display(),
             super::config::config_diff(&saved.config, cfg)?.join(", ")
         );
