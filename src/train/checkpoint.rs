@@ -21,7 +21,7 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 
 use super::config::ExperimentConfig;
-use super::provenance::TrainingData;
+use super::training_data::TrainingData;
 use crate::models::Dims;
 use crate::util::atomic::{sha256_hex, write_atomic};
 

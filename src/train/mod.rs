@@ -11,7 +11,7 @@ pub mod loss;
 pub mod metrics;
 pub mod optim;
 pub mod plot;
-pub mod provenance;
 pub mod report;
 pub mod session;
 pub mod trainer;
+pub mod training_data;

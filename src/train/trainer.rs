@@ -16,7 +16,7 @@ use serde::{Deserialize, Serialize};
 use super::checkpoint::{load_checkpoint, save_checkpoint, save_checkpoint_with, ModelCard, RunDir, TrainerState};
 use super::config::{ExperimentConfig, Problem};
 use super::lock::RunLock;
-use super::provenance::TrainingData;
+use super::training_data::TrainingData;
 use super::inference::predict;
 use super::loss::bce_with_logits;
 use super::metrics::{task_metrics, TaskMetrics};

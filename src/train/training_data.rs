@@ -20,7 +20,7 @@ pub struct TrainingData {
 }
 
 impl TrainingData {
-    /// The provenance of prepared data.
+    /// Where prepared data came from, and how it was split.
     pub fn of(data: &PreparedData) -> Self {
         Self {
             records_path: absolute(&data.report.records_path),
