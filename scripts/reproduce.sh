@@ -58,8 +58,7 @@ for e in "${entries[@]}"; do
       continue
     fi
     resume=""
-    # A checkpoint, or its backup from a kill mid-swap (what `train --resume` accepts).
-    { [ -f "checkpoints/$run/last/state.json" ] || [ -f "checkpoints/$run/last.old/state.json" ]; } && resume="--resume"
+    [ -d "checkpoints/$run/last" ] && resume="--resume"
     printf '%q ' "$ODEGRUD" train --config "$cfg" --fold "$k" --set "output.run_name=$run" $resume "${extra[@]}" >>"$jobs_file"
     printf '> checkpoints/logs/%q.log 2>&1 && echo done %q || { echo FAILED %q, see checkpoints/logs/%q.log; exit 1; }\n' "$run" "$run" "$run" "$run" >>"$jobs_file"
   done
