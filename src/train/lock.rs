@@ -57,7 +57,8 @@ impl RunLock {
                 continue;
             }
             if let Some(pid) = read_pid(&path).filter(|&p| p != std::process::id()) {
-                eprintln!("note: {} was left by process {pid}, which {}; taking it over", path.display(), if pid_alive(pid) { "no longer holds it" } else { "is not running" });
+                let why = if pid_alive(pid) { "no longer holds it" } else { "is not running" };
+                eprintln!("note: {} was left by process {pid}, which {why}; taking it over", path.display());
             }
             let mut lock = Self { file, path };
             lock.write_pid()?;
