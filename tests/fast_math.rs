@@ -55,3 +55,19 @@ fn decay_is_one_for_negative_rates_and_exp_of_minus_the_rate_otherwise() {
         assert!(((decay(rate) as f64) - want).abs() <= 4.0 * f32::EPSILON as f64 * want, "decay({rate})");
     }
 }
+
+#[test]
+fn softplus_matches_libm_to_a_few_ulps() {
+    use odegrud::models::layers::fast_math::{ln_1p_unit, softplus};
+    for i in 0..=4096 {
+        let x = i as f32 / 4096.0;
+        let (got, want) = (ln_1p_unit(x) as f64, (x as f64).ln_1p());
+        assert!((got - want).abs() <= 4.0 * f32::EPSILON as f64 * want.max(f32::MIN_POSITIVE as f64), "ln_1p({x}) = {got}, libm {want}");
+    }
+    for x in grid() {
+        let want = (x as f64).max(0.0) + (-(x as f64).abs()).exp().ln_1p();
+        let got = softplus(x) as f64;
+        assert!((got - want).abs() <= 4.0 * f32::EPSILON as f64 * want.max(1e-30), "softplus({x}) = {got}, libm {want}");
+    }
+    assert!(softplus(f32::NAN).is_nan());
+}

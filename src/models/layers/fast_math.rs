@@ -80,3 +80,22 @@ pub fn decay(rate: f32) -> f32 {
 pub fn map_in_place(values: &mut [f32], f: impl Fn(f32) -> f32) {
     values.iter_mut().for_each(|v| *v = f(*v));
 }
+
+/// ln(1 + x) for x in [0, 1] (the softplus tail ln(1 + e^-|p|)), vectorisable: with
+/// s = x / (2 + x) in [0, 1/3], ln(1 + x) = 2 atanh(s) = 2 s (1 + s^2/3 + ... + s^12/13);
+/// the first omitted term is below 1.5e-8 relative.
+#[inline(always)]
+pub fn ln_1p_unit(x: f32) -> f32 {
+    let s = x / (2.0 + x);
+    let s2 = s * s;
+    let series = 1.0
+        + s2 * (1.0 / 3.0
+            + s2 * (1.0 / 5.0 + s2 * (1.0 / 7.0 + s2 * (1.0 / 9.0 + s2 * (1.0 / 11.0 + s2 * (1.0 / 13.0))))));
+    2.0 * s * series
+}
+
+/// softplus(p) = max(p, 0) + ln(1 + e^-|p|), without overflow.
+#[inline(always)]
+pub fn softplus(p: f32) -> f32 {
+    p.max(0.0) + ln_1p_unit(exp(-p.abs()))
+}

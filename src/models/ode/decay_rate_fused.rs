@@ -16,16 +16,10 @@
 
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
-use crate::models::layers::fast_math::{exp, sigmoid};
+use crate::models::layers::fast_math::{sigmoid, softplus};
 use crate::models::layers::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, SavedForward};
 
 const OP: &str = "fused-decay-rate";
-
-/// softplus(p) = max(p, 0) + ln(1 + e^-|p|), without overflow.
-#[inline]
-fn softplus(p: f32) -> f32 {
-    p.max(0.0) + exp(-p.abs()).ln_1p()
-}
 
 struct Saved {
     a: Vec<f32>,
