@@ -9,7 +9,8 @@ use candle_core::Device;
 use super::data_args::DataArgs;
 use crate::data::{PrepSettings, PreparedData};
 use crate::train::evaluate::evaluate;
-use crate::train::session::{load_data, TrainedModel};
+use crate::data::long_format;
+use crate::train::session::{load_card, load_data, TrainedModel};
 use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
@@ -17,7 +18,8 @@ pub struct EvaluateArgs {
     /// Run folder written by `odegrud train`.
     #[arg(long)]
     pub run: PathBuf,
-    /// --records and --outcomes score every record of that set instead of the test fold;
+    /// --records and --outcomes score every record of that set instead of the test fold
+    /// (for a model trained on a dataset card: an observations and an outcomes table in its format);
     /// --data-dir locates the run's own data (else its data.dir, else PHYSIONET_DIR).
     #[command(flatten)]
     pub data: DataArgs,
@@ -56,7 +58,14 @@ fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
     match (&args.data.records, &args.data.outcomes) {
         (Some(records), Some(outcomes)) => {
             let settings = PrepSettings { resolution_minutes: cfg.data.resolution_minutes, lenient: cfg.data.lenient, ..PrepSettings::default() };
-            let data = PreparedData::prepare(records, outcomes, &settings)?;
+            let data = match load_card(cfg)? {
+                // A long-format model scores files in its card's format, over the model's channels.
+                Some(card) => {
+                    let spec = long_format::fixed_spec(&card, &model.card.channels);
+                    long_format::prepare_files(&card, records, None, outcomes, spec, &settings)?
+                }
+                None => PreparedData::prepare(records, outcomes, &settings)?,
+            };
             let all: Vec<usize> = (0..data.sequences.len()).collect();
             evaluate(&model, &data, &all, format!("all {} records of {}", all.len(), records.display()), args.bootstrap)
         }

@@ -8,7 +8,9 @@ use candle_core::Device;
 use crate::data::channels::channel_names;
 use crate::data::{parse_record_text, sequence_from_record, Sequence};
 use crate::train::evaluate::card_view;
+use crate::data::long_format;
 use crate::train::export::load_exported;
+use crate::train::session::load_card;
 use crate::train::inference::predict;
 use crate::util::stack::with_big_stack;
 
@@ -17,7 +19,8 @@ pub struct PredictArgs {
     /// Model file written by `odegrud export`.
     #[arg(long)]
     pub model: PathBuf,
-    /// A record file (<RecordID>.txt) or a folder of them.
+    /// A record file (<RecordID>.txt) or a folder of them; for a model trained on a dataset
+    /// card, an observations table in the card's format (the card is read from the model's config).
     #[arg(long)]
     pub record: PathBuf,
     /// Skip malformed lines (counted on stderr) instead of failing.
@@ -50,7 +53,16 @@ pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(V
     let model = load_exported(model_path, &Device::Cpu)?;
     let card = &model.card;
     let mut seqs: Vec<Sequence> = Vec::new();
-    for file in record_files(path)? {
+    if card.config.data.card.is_some() {
+        // A model trained on a dataset card reads an observations table in the card's format.
+        let dataset = load_card(&card.config)?.expect("checked above");
+        let (s, skipped) = long_format::read_unlabelled(&dataset, path, &card.channels, card.config.data.resolution_minutes, lenient)?;
+        if skipped > 0 {
+            eprintln!("{}: skipped {skipped} malformed row(s)", path.display());
+        }
+        seqs = s;
+    }
+    for file in if seqs.is_empty() { record_files(path)? } else { Vec::new() } {
         let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
         let (rec, issues) = parse_record_text(&file.display().to_string(), &text, lenient)?;
         if !issues.is_empty() {
@@ -58,7 +70,8 @@ pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(V
         }
         seqs.push(sequence_from_record(&rec, card.config.data.resolution_minutes));
     }
-    let view = card_view(card, &channel_names())?;
+    let names = if card.config.data.card.is_some() { card.channels.clone() } else { channel_names() };
+    let view = card_view(card, &names)?;
     let refs: Vec<&Sequence> = seqs.iter().collect();
     let k = card.dims.tasks;
     let probs = predict(model.instance.model.as_ref(), &refs, k, &view, card.config.training.eval_batch_size, &Device::Cpu)?;

@@ -1,11 +1,12 @@
-//! `odegrud prepare`: read PhysioNet records and outcomes, tensorise them, write the HDF5
-//! cache and print the report.
+//! `odegrud prepare`: read PhysioNet records and outcomes (or a dataset card's long-format
+//! tables), tensorise them, write the HDF5 cache and print the report.
 
 use super::data_args::DataArgs;
-use crate::data::{PrepSettings, PreparedData};
+use crate::data::dataset_card::{check_resolution, LoadedCard};
+use crate::data::{long_format, PrepSettings, PreparedData};
 use crate::train::config::ExperimentConfig;
 use anyhow::{Context, Result};
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 #[derive(Debug, clap::Args)]
 pub struct PrepareArgs {
@@ -20,9 +21,12 @@ pub struct PrepareArgs {
     /// The HDF5 cache to write (reused when it was built from the same inputs and settings).
     #[arg(long)]
     pub out: PathBuf,
-    /// Time resolution of the steps, 1 to 60 minutes.
-    #[arg(long, default_value_t = 60)]
-    pub resolution_minutes: u32,
+    /// Time resolution of the steps, 1 to 60 minutes [default: the card's, else 60].
+    #[arg(long)]
+    pub resolution_minutes: Option<u32>,
+    /// A dataset card (YAML) describing a long-format dataset, instead of PhysioNet files.
+    #[arg(long, conflicts_with_all = ["data_dir", "records", "outcomes"])]
+    pub card: Option<PathBuf>,
     /// Seed of the stratified folds.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -37,25 +41,29 @@ pub struct PrepareArgs {
     pub json: bool,
 }
 
-/// The `data.dir` of an experiment config (relative to the working directory, as in `train`).
-pub fn config_data_dir(path: &Path) -> Result<Option<PathBuf>> {
-    Ok(ExperimentConfig::load(path, &[])?.data.dir)
-}
-
 pub fn run(args: PrepareArgs) -> Result<()> {
-    let config_dir = match &args.config {
-        Some(c) => config_data_dir(c)?,
-        None => None,
-    };
-    let paths = args.data.resolve(config_dir.as_deref(), &args.set)?;
+    let config = args.config.as_deref().map(|c| ExperimentConfig::load(c, &[])).transpose()?;
+    let card_path = args.card.clone().or_else(|| config.as_ref().and_then(|c| c.data.card.clone()));
+    let card = card_path.as_deref().map(LoadedCard::load).transpose()?;
+    let resolution_minutes = args.resolution_minutes.or(card.as_ref().and_then(|c| c.card.resolution_minutes)).unwrap_or(60);
     let settings = PrepSettings {
-        resolution_minutes: args.resolution_minutes,
+        resolution_minutes,
         seed: args.seed,
         n_folds: args.folds,
         lenient: args.lenient,
         ..PrepSettings::default()
     };
-    let data = PreparedData::load_or_prepare(&paths.records, &paths.outcomes, &args.out, &settings)?;
+    let data = match &card {
+        Some(card) => {
+            check_resolution(card, resolution_minutes)?;
+            long_format::load_or_prepare_card(card, &args.out, &settings)?
+        }
+        None => {
+            let config_dir = config.as_ref().and_then(|c| c.data.dir.clone());
+            let paths = args.data.resolve(config_dir.as_deref(), &args.set)?;
+            PreparedData::load_or_prepare(&paths.records, &paths.outcomes, &args.out, &settings)?
+        }
+    };
     let text = if args.json {
         format!("{}\n", serde_json::to_string_pretty(&data.report)?)
     } else {

@@ -3,9 +3,10 @@
 //! Layout (N records, S steps in all, D = 41 channels; see docs/data.md):
 //! - `offsets` (N+1,) int64: record i's steps are rows `offsets[i]..offsets[i+1]`.
 //! - `times` (S,) f32 hours; `x`, `m`, `delta`, `x_last` (S, D) f32 (x_last NaN = never observed).
-//! - `record_ids` (N,) uint32; `labels` (N, 4) f32; `statics` (N, 4) f32 (NaN = not recorded);
-//!   `outcomes` (N, 5) f32 [SAPS-I, SOFA, Length_of_stay, Survival, In-hospital_death].
-//! - `channels` (D,), `tasks` (4,), `static_names` (4,), `outcome_names` (5,): UTF-8 strings.
+//! - `record_ids` (N,) uint32; `labels` (N, K) f32; `statics` (N, S) f32 (NaN = not recorded);
+//!   `outcomes` (N, 5) f32 [SAPS-I, SOFA, Length_of_stay, Survival, In-hospital_death]
+//!   (PhysioNet; (0, 5) for a dataset card). PhysioNet: K = 4, S = 4.
+//! - `channels` (D,), `tasks` (K,), `static_names` (S,), `outcome_names` (5,): UTF-8 strings.
 //! - `folds/<k>/train|val|test` int64 indices; `folds/<k>/mean|std` (D,) f32.
 //! - root attributes: `format`, `format_version`, the settings, `records_sha256`,
 //!   `outcomes_sha256`, `report_json`.
@@ -124,20 +125,20 @@ fn write_file(d: &PreparedData, path: &Path) -> Result<()> {
     write_ds(&f, "x_last", &xl, &[s_total, dd])?;
     let ids: Vec<u32> = d.sequences.iter().map(|s| s.record_id).collect();
     write_ds(&f, "record_ids", &ids, &[n])?;
-    write_ds(&f, "labels", &d.labels.concat(), &[n, 4])?;
-    write_ds(&f, "statics", &d.statics.concat(), &[n, 4])?;
+    write_ds(&f, "labels", &d.labels.concat(), &[n, d.label_names.len()])?;
+    write_ds(&f, "statics", &d.statics.concat(), &[n, d.static_names.len()])?;
     let outs: Vec<f32> = d
         .outcomes
         .iter()
         .flat_map(|o| [o.saps1, o.sofa, o.length_of_stay, o.survival, o.in_hospital_death as u8 as f32])
         .collect();
-    write_ds(&f, "outcomes", &outs, &[n, 5])?;
+    write_ds(&f, "outcomes", &outs, &[d.outcomes.len(), 5])?;
     let outcome_ids: Vec<u32> = d.outcomes.iter().map(|o| o.record_id).collect();
-    write_ds(&f, "outcome_record_ids", &outcome_ids, &[n])?;
+    write_ds(&f, "outcome_record_ids", &outcome_ids, &[d.outcomes.len()])?;
     let ch: Vec<&str> = d.channels.iter().map(String::as_str).collect();
     write_strs(&f, "channels", &ch)?;
-    write_strs(&f, "tasks", &super::labels::TASKS)?;
-    write_strs(&f, "static_names", &super::channels::STATIC)?;
+    write_strs(&f, "tasks", &d.label_names.iter().map(String::as_str).collect::<Vec<_>>())?;
+    write_strs(&f, "static_names", &d.static_names.iter().map(String::as_str).collect::<Vec<_>>())?;
     write_strs(&f, "outcome_names", &OUTCOME_NAMES)?;
     let folds = f.create_group("folds")?;
     for (k, (fold, norm)) in d.folds.iter().zip(&d.normalizers).enumerate() {
@@ -233,11 +234,17 @@ fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
             }
         })
         .collect();
-    let rows4 = |v: Vec<f32>| v.chunks_exact(4).map(|c| [c[0], c[1], c[2], c[3]]).collect::<Vec<_>>();
-    let labels = rows4(read_ds(f, "labels", &[n, 4])?);
-    let statics = rows4(read_ds(f, "statics", &[n, 4])?);
-    let outs: Vec<f32> = read_ds(f, "outcomes", &[n, 5])?;
-    let outcome_ids: Vec<u32> = read_ds(f, "outcome_record_ids", &[n])?;
+    let label_names = read_strs(f, "tasks")?;
+    let static_names = read_strs(f, "static_names")?;
+    let rows = |v: Vec<f32>, w: usize| v.chunks_exact(w.max(1)).take(n).map(<[f32]>::to_vec).collect::<Vec<_>>();
+    let labels = rows(read_ds(f, "labels", &[n, label_names.len()])?, label_names.len());
+    let statics = if static_names.is_empty() {
+        vec![Vec::new(); n]
+    } else {
+        rows(read_ds(f, "statics", &[n, static_names.len()])?, static_names.len())
+    };
+    let outcome_ids: Vec<u32> = read_len(f, "outcome_record_ids")?;
+    let outs: Vec<f32> = read_ds(f, "outcomes", &[outcome_ids.len(), 5])?;
     let outcomes = outs
         .chunks_exact(5)
         .zip(&outcome_ids)
@@ -256,7 +263,20 @@ fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
         normalizers.push(Normalizer { mean: read_ds(&g, "mean", &[dd])?, std: read_ds(&g, "std", &[dd])? });
     }
     let report: PrepareReport = serde_json::from_str(&get_attr_str(f, "report_json")?).context("attribute report_json")?;
-    Ok(PreparedData { channels, sequences, labels, statics, outcomes, folds, normalizers, settings, input_checksums, report })
+    Ok(PreparedData {
+        channels,
+        sequences,
+        labels,
+        label_names,
+        statics,
+        static_names,
+        outcomes,
+        folds,
+        normalizers,
+        settings,
+        input_checksums,
+        report,
+    })
 }
 
 /// Reads a whole cache; any problem is an error naming the file.

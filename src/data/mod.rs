@@ -1,4 +1,4 @@
-//! PhysioNet 2012 data: reading, tensorisation, folds, normalisation and the HDF5 cache.
+//! PhysioNet 2012 data (and long-format datasets): reading, tensorisation, folds, normalisation and the HDF5 cache.
 //!
 //! - [`channels`]: the 41 input channels, their order and plausibility ranges.
 //! - [`record`]: parsing one record file; [`outcomes`]: `Outcomes-*.txt`.
@@ -7,11 +7,16 @@
 //! - [`labels`], [`split`], [`normalize`]: labels, stratified folds, z-score statistics.
 //! - [`cache`]: the HDF5 cache; [`report`]: the `prepare` report.
 //! - [`batch`]: padded, normalised per-step tensors for the models.
+//! - [`dataset_card`], [`long_format`]: any dataset as a long table `id, time, variable, value`
+//!   described by a YAML card; it joins the same pipeline (folds, z-scores, cache, report).
 
+mod assemble;
 pub mod batch;
 pub mod cache;
 pub mod channels;
+pub mod dataset_card;
 pub mod labels;
+pub mod long_format;
 pub mod normalize;
 pub mod outcomes;
 pub mod record;
@@ -55,15 +60,21 @@ impl Default for PrepSettings {
 /// Every labelled record tensorised, with labels, folds and per-fold normalisers.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PreparedData {
-    /// D = 41: the 37 series in MODELS.md order, then Age, Gender, Height, ICUType.
+    /// D channel names. PhysioNet: D = 41, the 37 series in MODELS.md order, then Age,
+    /// Gender, Height, ICUType. A dataset card: its variables (see [`dataset_card`]).
     pub channels: Vec<String>,
     /// N sequences sorted by record id (records with an outcome only).
     pub sequences: Vec<Sequence>,
-    /// N: [in-hospital death, LoS < 3, ICUType <= 2, ICUType in {2, 4}].
-    pub labels: Vec<[f32; 4]>,
-    /// N: the static descriptors [Age, Gender, Height, ICUType] in natural units, NaN if not recorded.
-    pub statics: Vec<[f32; 4]>,
-    /// N: the outcome rows.
+    /// N rows of K labels named by `label_names`. PhysioNet: K = 4, [in-hospital death,
+    /// LoS < 3, ICUType <= 2, ICUType in {2, 4}]; a dataset card: its `labels`.
+    pub labels: Vec<Vec<f32>>,
+    /// K label names (PhysioNet: [`labels::TASKS`]).
+    pub label_names: Vec<String>,
+    /// N rows of the static descriptors named by `static_names` in natural units, NaN if not
+    /// recorded. PhysioNet: [Age, Gender, Height, ICUType].
+    pub statics: Vec<Vec<f32>>,
+    pub static_names: Vec<String>,
+    /// N PhysioNet outcome rows; empty for a dataset card (its labels are all there is).
     pub outcomes: Vec<Outcome>,
     pub folds: Vec<FoldSplit>,
     /// One per fold, fitted on that fold's train indices only.
@@ -95,8 +106,8 @@ impl PreparedData {
     ) -> Result<Self> {
         tensorize::check_resolution(settings.resolution_minutes)?;
         let d = channels::NUM_CHANNELS;
-        let mut implausible = [0u64; channels::NUM_CHANNELS];
-        let mut missing = [0u64; channels::NUM_CHANNELS];
+        let mut implausible = vec![0u64; d];
+        let mut missing = vec![0u64; d];
         for r in &set.records {
             for c in 0..d {
                 implausible[c] += r.implausible[c] as u64;
@@ -111,112 +122,37 @@ impl PreparedData {
                 continue;
             };
             let st = tensorize::statics_of(r);
-            labels.push(labels::labels_for(o, st[3]));
-            statics.push(st);
+            labels.push(labels::labels_for(o, st[3]).to_vec());
+            statics.push(st.to_vec());
             outcomes.push(*o);
             sequences.push(sequence_from_record(r, settings.resolution_minutes));
         }
         let ids: std::collections::HashSet<u32> = set.records.iter().map(|r| r.record_id).collect();
         let without_record: Vec<u32> = outs.keys().copied().filter(|id| !ids.contains(id)).collect();
-        if !without_outcome.is_empty() {
-            eprintln!(
-                "warning: {} record(s) have no outcome in {} and are left out of the labelled data (first: {:?})",
-                without_outcome.len(),
-                outcomes_path.display(),
-                &without_outcome[..without_outcome.len().min(report::FIRST_IDS)]
-            );
-        }
-        if sequences.is_empty() {
-            anyhow::bail!(
-                "no record in {} has an outcome in {}",
-                records_path.display(),
-                outcomes_path.display()
-            );
-        }
-        let deaths: Vec<bool> = labels.iter().map(|l| l[0] > 0.5).collect();
-        let folds = split::stratified_folds(&deaths, settings.n_folds, settings.val_fraction_denominator, settings.seed)?;
-        let normalizers: Vec<Normalizer> =
-            folds.iter().map(|f| Normalizer::fit_sequences(f.train.iter().map(|&i| &sequences[i]), d)).collect();
-
-        // Report.
-        let n = sequences.len();
-        let total_steps: usize = sequences.iter().map(|s| s.len()).sum();
-        let mut obs_steps = vec![0usize; d];
-        let mut obs_records = vec![0usize; d];
-        for s in &sequences {
-            let mut any = vec![false; d];
-            for row in s.m.chunks_exact(d) {
-                for c in 0..d {
-                    if row[c] > 0.0 {
-                        obs_steps[c] += 1;
-                        any[c] = true;
-                    }
-                }
-            }
-            for c in 0..d {
-                obs_records[c] += any[c] as usize;
-            }
-        }
-        let no_series: Vec<u32> = sequences.iter().filter(|s| !s.has_series()).map(|s| s.record_id).collect();
-        let first = |v: &[u32]| v[..v.len().min(report::FIRST_IDS)].to_vec();
-        let tasks = (0..4)
-            .map(|t| {
-                let p = labels.iter().filter(|l| l[t] > 0.5).count();
-                report::TaskReport { task: labels::TASKS[t].to_string(), positives: p, prevalence: p as f64 / n as f64 }
-            })
-            .collect();
-        let skipped_lines_first = set
-            .issues
-            .iter()
-            .flat_map(|f| f.lines.iter().map(move |l| format!("{} line {}: {}, got {:?}", f.file, l.line, l.reason, l.content)))
-            .take(report::FIRST_IDS)
-            .collect();
-        let report = PrepareReport {
-            records_path: records_path.display().to_string(),
-            outcomes_path: outcomes_path.display().to_string(),
-            resolution_minutes: settings.resolution_minutes,
-            record_files: set.records.len(),
-            outcome_rows: outs.len(),
-            records: n,
-            deaths: deaths.iter().filter(|&&x| x).count(),
-            records_without_outcome: without_outcome.len(),
-            records_without_outcome_first: first(&without_outcome),
-            outcomes_without_record: without_record.len(),
-            outcomes_without_record_first: first(&without_record),
-            records_with_no_series: no_series.len(),
-            records_with_no_series_first: first(&no_series),
-            records_with_nothing_observed: sequences.iter().filter(|s| s.m.iter().all(|&v| v == 0.0)).count(),
-            length_of_stay_unknown: outcomes.iter().filter(|o| labels::los_unknown(o)).count(),
-            total_steps,
-            max_steps: sequences.iter().map(|s| s.len()).max().unwrap_or(0),
-            implausible_dropped_total: implausible.iter().sum(),
-            lines_skipped: set.lines_skipped(),
-            files_with_skipped_lines: set.issues.len(),
-            skipped_lines_first,
-            outcome_lines_skipped,
-            channels: (0..d)
-                .map(|c| report::ChannelReport {
-                    name: channels::channel_name(c).to_string(),
-                    observed_fraction: obs_steps[c] as f64 / total_steps as f64,
-                    records_observed_fraction: obs_records[c] as f64 / n as f64,
-                    implausible_dropped: implausible[c],
-                    recorded_as_missing: missing[c],
-                })
-                .collect(),
-            tasks,
-        };
-        Ok(Self {
+        let length_of_stay_unknown = outcomes.iter().filter(|o| labels::los_unknown(o)).count();
+        let parts = assemble::Parts {
             channels: channels::channel_names(),
+            is_static: (0..d).map(|c| c >= channels::NUM_SERIES).collect(),
             sequences,
             labels,
+            label_names: labels::TASKS.iter().map(|s| s.to_string()).collect(),
             statics,
+            static_names: channels::STATIC.iter().map(|s| s.to_string()).collect(),
             outcomes,
-            folds,
-            normalizers,
-            settings: settings.clone(),
-            input_checksums: InputChecksums { records_sha256: set.sha256.clone(), outcomes_sha256 },
-            report,
-        })
+            implausible,
+            missing,
+            records_path: records_path.display().to_string(),
+            outcomes_path: outcomes_path.display().to_string(),
+            record_files: set.records.len(),
+            outcome_rows: outs.len(),
+            without_outcome,
+            without_record,
+            length_of_stay_unknown,
+            issues: set.issues.clone(),
+            outcome_lines_skipped,
+        };
+        let checksums = InputChecksums { records_sha256: set.sha256.clone(), outcomes_sha256 };
+        assemble::assemble(parts, settings, checksums)
     }
 
     /// Uses the HDF5 cache at `cache` if its format, settings and input checksums match;

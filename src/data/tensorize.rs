@@ -1,10 +1,11 @@
 //! One record -> one irregular sequence (times, x, m, delta, x_last) at a time resolution.
 
 use super::channels::{self, NUM_CHANNELS};
-use super::record::ParsedRecord;
+use super::record::{Observation, ParsedRecord};
 use anyhow::{bail, Result};
 
-/// One patient's irregular sequence. All per-step arrays are (L, D) row-major, D = 41.
+/// One patient's irregular sequence. All per-step arrays are (L, D) row-major (PhysioNet:
+/// D = 41; a dataset card: its number of variables).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sequence {
     pub record_id: u32,
@@ -29,13 +30,13 @@ impl Sequence {
     pub fn is_empty(&self) -> bool {
         self.times.is_empty()
     }
-    /// True when any of the 37 time series is observed at some step.
+    /// True when any of PhysioNet's 37 time series is observed at some step (D = 41 only).
     pub fn has_series(&self) -> bool {
         self.m.chunks_exact(NUM_CHANNELS).any(|row| row[..channels::NUM_SERIES].iter().any(|&v| v > 0.0))
     }
     /// Number of channels D.
     pub fn num_channels(&self) -> usize {
-        NUM_CHANNELS
+        self.x.len() / self.len().max(1)
     }
 }
 
@@ -52,12 +53,18 @@ pub fn check_resolution(resolution_minutes: u32) -> Result<()> {
 /// observation. A record with nothing observed gets one step at t = 0 with an all-zero
 /// mask. Panics if `resolution_minutes` is not in 1..=60 (see [`check_resolution`]).
 pub fn sequence_from_record(rec: &ParsedRecord, resolution_minutes: u32) -> Sequence {
+    sequence_from_observations(rec.record_id, &rec.obs, NUM_CHANNELS, resolution_minutes)
+}
+
+/// Tensorises observations of `d` channels (every `channel` below `d`) by the rules of
+/// [`sequence_from_record`]; the long-format reader uses this too. Observations of one
+/// channel in one bin are averaged in the order given.
+pub fn sequence_from_observations(record_id: u32, obs: &[Observation], d: usize, resolution_minutes: u32) -> Sequence {
     assert!((1..=60).contains(&resolution_minutes), "time resolution must be 1 to 60 minutes, got {resolution_minutes}");
-    let d = NUM_CHANNELS;
     let res = resolution_minutes;
     // key = bin * D + channel; sorting groups bins in time order and channels within.
     let mut keyed: Vec<(u32, f32)> =
-        rec.obs.iter().map(|o| ((o.minute as u32 / res) * d as u32 + o.channel as u32, o.value)).collect();
+        obs.iter().map(|o| ((o.minute as u32 / res) * d as u32 + o.channel as u32, o.value)).collect();
     keyed.sort_by_key(|k| k.0);
     let mut bins: Vec<u32> = Vec::new();
     let mut x: Vec<f32> = Vec::new();
@@ -105,7 +112,7 @@ pub fn sequence_from_record(rec: &ParsedRecord, resolution_minutes: u32) -> Sequ
             }
         }
     }
-    Sequence { record_id: rec.record_id, times, x, m, delta, x_last }
+    Sequence { record_id, times, x, m, delta, x_last }
 }
 
 /// The static descriptors [Age, Gender, Height, ICUType] of a record in natural units,

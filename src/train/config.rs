@@ -18,20 +18,17 @@ pub enum Problem {
     Mortality,
     /// [death, length of stay < 3 days, cardiac condition, surgical recovery] (K = 4).
     Multitask,
+    /// The labels listed by the dataset card (`data.card`), in its order.
+    Card,
 }
 
 impl Problem {
-    pub fn tasks(&self) -> usize {
+    /// Task names; `card_labels` (the prepared data's label names) decide for [`Problem::Card`].
+    pub fn task_names(&self, card_labels: &[String]) -> Vec<String> {
         match self {
-            Problem::Mortality => 1,
-            Problem::Multitask => 4,
-        }
-    }
-
-    pub fn task_names(&self) -> &'static [&'static str] {
-        match self {
-            Problem::Mortality => &["mortality"],
-            Problem::Multitask => &["mortality", "los_lt_3", "cardiac", "surgery"],
+            Problem::Mortality => vec!["mortality".into()],
+            Problem::Multitask => ["mortality", "los_lt_3", "cardiac", "surgery"].map(String::from).to_vec(),
+            Problem::Card => card_labels.to_vec(),
         }
     }
 
@@ -39,6 +36,7 @@ impl Problem {
         match self {
             Problem::Mortality => "mortality",
             Problem::Multitask => "multitask",
+            Problem::Card => "card",
         }
     }
 }
@@ -93,6 +91,10 @@ pub struct DataConfig {
     pub dir: Option<PathBuf>,
     #[serde(default = "default_set")]
     pub set: String,
+    /// A dataset card (YAML, docs/own_data.md) describing a long-format dataset; used
+    /// instead of `dir`/`set`, with `problem: card`. Relative to the working directory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub card: Option<PathBuf>,
     /// HDF5 cache of the prepared tensors; default `checkpoints/cache/set-<set>-<res>min-seed<seed>.h5`.
     #[serde(default)]
     pub cache: Option<PathBuf>,
@@ -221,6 +223,18 @@ impl ExperimentConfig {
                 "data.resolution_minutes = {} must be between 1 and 60",
                 self.data.resolution_minutes
             ));
+        }
+        match (&self.data.card, self.data.problem) {
+            (Some(_), Problem::Card) | (None, Problem::Mortality | Problem::Multitask) => {}
+            (Some(_), p) => {
+                return Err(format!(
+                    "data.card is set, so data.problem must be `card` (the card's labels form the problem), not `{}`",
+                    p.name()
+                ))
+            }
+            (None, Problem::Card) => {
+                return Err("data.problem = card needs data.card: the path of a dataset card (docs/own_data.md)".into())
+            }
         }
         if self.data.problem == Problem::Multitask && !self.data.exclude_channels.iter().any(|c| c == "ICUType") {
             return Err("data.problem = multitask needs `exclude_channels: [ICUType]`: two of its labels \

@@ -9,12 +9,22 @@ use candle_core::Device;
 use super::checkpoint::{load_checkpoint, ModelCard, RunDir};
 use super::config::ExperimentConfig;
 use crate::cli::data_args::DataArgs;
-use crate::data::{PrepSettings, PreparedData};
+use crate::data::dataset_card::{check_resolution, LoadedCard};
+use crate::data::{long_format, PrepSettings, PreparedData};
 use crate::models::Instance;
 
-/// The cache file a config uses: `data.cache`, or one named by its settings.
+/// The cache file a config uses: `data.cache`, or one named by its settings (and card).
 pub fn cache_path(cfg: &ExperimentConfig) -> PathBuf {
     cfg.data.cache.clone().unwrap_or_else(|| {
+        if let Some(card) = &cfg.data.card {
+            let stem = card.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            return PathBuf::from(format!(
+                "checkpoints/cache/card-{}-{}min-split{}.h5",
+                stem.trim_end_matches(".card"),
+                cfg.data.resolution_minutes,
+                cfg.data.split_seed
+            ));
+        }
         PathBuf::from(format!(
             "checkpoints/cache/set-{}-{}min-split{}.h5",
             cfg.data.set, cfg.data.resolution_minutes, cfg.data.split_seed
@@ -33,13 +43,28 @@ pub fn prep_settings(cfg: &ExperimentConfig) -> PrepSettings {
 }
 
 /// Prepared data for a config, through its cache (rebuilt when inputs or settings changed).
+/// A config with `data.card` reads that long-format dataset (the data flags do not apply).
 pub fn load_data(cfg: &ExperimentConfig, flags: &DataArgs) -> Result<PreparedData> {
-    let paths = flags.resolve(cfg.data.dir.as_deref(), &cfg.data.set)?;
     let cache = cache_path(cfg);
     if let Some(parent) = cache.parent() {
         std::fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
     }
+    if let Some(card) = load_card(cfg)? {
+        if flags.data_dir.is_some() || flags.records.is_some() || flags.outcomes.is_some() {
+            anyhow::bail!("the config reads the dataset card {}: its files are named there, not by --data-dir/--records/--outcomes", card.path.display());
+        }
+        return long_format::load_or_prepare_card(&card, &cache, &prep_settings(cfg));
+    }
+    let paths = flags.resolve(cfg.data.dir.as_deref(), &cfg.data.set)?;
     PreparedData::load_or_prepare(&paths.records, &paths.outcomes, &cache, &prep_settings(cfg))
+}
+
+/// The config's dataset card, read and checked against the config's resolution.
+pub fn load_card(cfg: &ExperimentConfig) -> Result<Option<LoadedCard>> {
+    let Some(path) = &cfg.data.card else { return Ok(None) };
+    let card = LoadedCard::load(path)?;
+    check_resolution(&card, cfg.data.resolution_minutes)?;
+    Ok(Some(card))
 }
 
 /// A trained model: its card and the best weights of a run folder.

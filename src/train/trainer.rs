@@ -81,13 +81,14 @@ impl<'a> RunData<'a> {
         })?;
         let view = channel_view(cfg, data, fold)?;
         let problem = cfg.data.problem;
+        let task_names = problem.task_names(&data.label_names);
         let card = ModelCard {
             config: cfg.clone(),
             channels: view.columns.iter().map(|&c| data.channels[c].clone()).collect(),
             mean: view.mean.clone(),
             std: view.std.clone(),
-            dims: Dims { channels: view.width(), tasks: problem.tasks() },
-            task_names: problem.task_names().iter().map(|s| s.to_string()).collect(),
+            dims: Dims { channels: view.width(), tasks: task_names.len() },
+            task_names,
         };
         Ok(Self { data, view, card, train: split.train.clone(), val: split.val.clone(), test: split.test.clone() })
     }
@@ -102,10 +103,10 @@ impl<'a> RunData<'a> {
 }
 
 /// The label row of one record for a problem.
-pub fn task_labels(all: &[f32; 4], problem: Problem) -> Vec<f32> {
+pub fn task_labels(all: &[f32], problem: Problem) -> Vec<f32> {
     match problem {
         Problem::Mortality => vec![all[0]],
-        Problem::Multitask => all.to_vec(),
+        Problem::Multitask | Problem::Card => all.to_vec(),
     }
 }
 

@@ -1,0 +1,37 @@
+# Latent ODE with an ODE encoder (Rubanova et al. 2019; MODELS.md 2.6)
+# on the synthetic dataset shipped in datasets/synthetic/ (400 stays, 2 tasks): a quick check
+# that the model trains on a long-format dataset, in seconds.
+# Run: odegrud train --config configs/synthetic/latent_ode_ode.yaml
+data:
+  card: datasets/synthetic/synthetic.card.yaml   # the long-format dataset (docs/own_data.md)
+  problem: card                                   # the card's labels: [death, long_stay]
+  resolution_minutes: 60
+  split_seed: 0
+  exclude_channels: []
+model:
+  kind: latent_ode
+  hidden: 64
+  dropout: 0.0
+  encoder: ode
+  poisson: false
+  latent_dim: 20
+  ode_units: 64
+  solver: {method: rk4, steps: 1}
+  time_scale: 48.0
+  obs_std: 0.5
+  ce_weight: 100.0
+  kl_warmup_epochs: 2
+optimizer:
+  lr: 0.001
+  weight_decay: 0.0
+  grad_clip: 1.0
+training:
+  epochs: 5
+  batch_size: 32
+  eval_batch_size: 256
+  patience: 5
+  seed: 0
+  fold: 0
+  threads: 1
+output:
+  dir: checkpoints

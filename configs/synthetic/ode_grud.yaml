@@ -1,0 +1,34 @@
+# ODE-GRU-D (paper section 5.1; MODELS.md 2.3)
+# on the synthetic dataset shipped in datasets/synthetic/ (400 stays, 2 tasks): a quick check
+# that the model trains on a long-format dataset, in seconds.
+# Run: odegrud train --config configs/synthetic/ode_grud.yaml
+data:
+  card: datasets/synthetic/synthetic.card.yaml   # the long-format dataset (docs/own_data.md)
+  problem: card                                   # the card's labels: [death, long_stay]
+  resolution_minutes: 60
+  split_seed: 0
+  exclude_channels: []
+model:
+  kind: ode_grud
+  hidden: 64
+  dropout: 0.3
+  # The hidden-state solve per step; dopri5 needs rtol and atol, e.g.
+  # solver: {method: dopri5, rtol: 1.0e-3, atol: 1.0e-4}
+  solver: {method: rk4, steps: 1}
+  # gap: integrate over the hours since the previous step / time_scale; unit: over [0, 1].
+  interval: gap
+  time_scale: 1.0
+optimizer:
+  lr: 0.001
+  weight_decay: 0.0
+  grad_clip: 1.0
+training:
+  epochs: 5
+  batch_size: 32
+  eval_batch_size: 256
+  patience: 5
+  seed: 0
+  fold: 0
+  threads: 1
+output:
+  dir: checkpoints

@@ -1,0 +1,158 @@
+//! The reader-independent tail of preparation: stratified folds, training-split z-scores
+//! and the `prepare` report, from tensorised sequences and labels. Both the PhysioNet reader
+//! and the long-format reader end here, so everything after reading is one code path.
+
+use super::record::LineIssues;
+use super::report::{self, ChannelReport, PrepareReport, TaskReport};
+use super::{split, InputChecksums, Normalizer, Outcome, PrepSettings, PreparedData, Sequence};
+use anyhow::{bail, Result};
+
+/// What a reader hands over: N labelled sequences and what it counted on the way.
+pub struct Parts {
+    /// D channel names, in column order.
+    pub channels: Vec<String>,
+    /// D flags: static descriptors (they do not count as "series" in the report).
+    pub is_static: Vec<bool>,
+    /// N sequences, sorted by record id.
+    pub sequences: Vec<Sequence>,
+    /// N rows of K labels in {0, 1}; folds are stratified by label 0.
+    pub labels: Vec<Vec<f32>>,
+    pub label_names: Vec<String>,
+    /// N rows of S static values (NaN = not recorded).
+    pub statics: Vec<Vec<f32>>,
+    pub static_names: Vec<String>,
+    /// PhysioNet outcome rows (N), or empty.
+    pub outcomes: Vec<Outcome>,
+    /// D counts of values dropped as implausible, over all records read.
+    pub implausible: Vec<u64>,
+    /// D counts of values recorded as "missing" (PhysioNet's -1), over all records read.
+    pub missing: Vec<u64>,
+    pub records_path: String,
+    pub outcomes_path: String,
+    /// Records read (before matching outcomes).
+    pub record_files: usize,
+    /// Outcome rows read.
+    pub outcome_rows: usize,
+    /// Records left out for want of an outcome (or a label).
+    pub without_outcome: Vec<u32>,
+    /// Outcome rows with no record.
+    pub without_record: Vec<u32>,
+    pub length_of_stay_unknown: usize,
+    /// Lines skipped under `--lenient`, per file.
+    pub issues: Vec<LineIssues>,
+    pub outcome_lines_skipped: usize,
+}
+
+fn first(v: &[u32]) -> Vec<u32> {
+    v[..v.len().min(report::FIRST_IDS)].to_vec()
+}
+
+/// Splits, normalises and reports. Fails when no record has an outcome.
+pub fn assemble(p: Parts, settings: &PrepSettings, input_checksums: InputChecksums) -> Result<PreparedData> {
+    let d = p.channels.len();
+    if !p.without_outcome.is_empty() {
+        eprintln!(
+            "warning: {} record(s) have no outcome in {} and are left out of the labelled data (first: {:?})",
+            p.without_outcome.len(),
+            p.outcomes_path,
+            first(&p.without_outcome)
+        );
+    }
+    if p.sequences.is_empty() {
+        bail!("no record in {} has an outcome in {}", p.records_path, p.outcomes_path);
+    }
+    let strata: Vec<bool> = p.labels.iter().map(|l| l[0] > 0.5).collect();
+    let folds = split::stratified_folds(&strata, settings.n_folds, settings.val_fraction_denominator, settings.seed)?;
+    let normalizers: Vec<Normalizer> =
+        folds.iter().map(|f| Normalizer::fit_sequences(f.train.iter().map(|&i| &p.sequences[i]), d)).collect();
+    let report = build_report(&p, &strata, settings);
+    Ok(PreparedData {
+        channels: p.channels,
+        sequences: p.sequences,
+        labels: p.labels,
+        label_names: p.label_names,
+        statics: p.statics,
+        static_names: p.static_names,
+        outcomes: p.outcomes,
+        folds,
+        normalizers,
+        settings: settings.clone(),
+        input_checksums,
+        report,
+    })
+}
+
+fn build_report(p: &Parts, strata: &[bool], settings: &PrepSettings) -> PrepareReport {
+    let d = p.channels.len();
+    let n = p.sequences.len();
+    let total_steps: usize = p.sequences.iter().map(|s| s.len()).sum();
+    let mut obs_steps = vec![0usize; d];
+    let mut obs_records = vec![0usize; d];
+    let mut no_series = Vec::new();
+    for s in &p.sequences {
+        let mut any = vec![false; d];
+        for row in s.m.chunks_exact(d) {
+            for c in 0..d {
+                if row[c] > 0.0 {
+                    obs_steps[c] += 1;
+                    any[c] = true;
+                }
+            }
+        }
+        for c in 0..d {
+            obs_records[c] += any[c] as usize;
+        }
+        if !(0..d).any(|c| any[c] && !p.is_static[c]) {
+            no_series.push(s.record_id);
+        }
+    }
+    let tasks = p
+        .label_names
+        .iter()
+        .enumerate()
+        .map(|(t, name)| {
+            let positives = p.labels.iter().filter(|l| l[t] > 0.5).count();
+            TaskReport { task: name.clone(), positives, prevalence: positives as f64 / n as f64 }
+        })
+        .collect();
+    let skipped_lines_first = p
+        .issues
+        .iter()
+        .flat_map(|f| f.lines.iter().map(move |l| format!("{} line {}: {}, got {:?}", f.file, l.line, l.reason, l.content)))
+        .take(report::FIRST_IDS)
+        .collect();
+    PrepareReport {
+        records_path: p.records_path.clone(),
+        outcomes_path: p.outcomes_path.clone(),
+        resolution_minutes: settings.resolution_minutes,
+        record_files: p.record_files,
+        outcome_rows: p.outcome_rows,
+        records: n,
+        deaths: strata.iter().filter(|&&x| x).count(),
+        records_without_outcome: p.without_outcome.len(),
+        records_without_outcome_first: first(&p.without_outcome),
+        outcomes_without_record: p.without_record.len(),
+        outcomes_without_record_first: first(&p.without_record),
+        records_with_no_series: no_series.len(),
+        records_with_no_series_first: first(&no_series),
+        records_with_nothing_observed: p.sequences.iter().filter(|s| s.m.iter().all(|&v| v == 0.0)).count(),
+        length_of_stay_unknown: p.length_of_stay_unknown,
+        total_steps,
+        max_steps: p.sequences.iter().map(|s| s.len()).max().unwrap_or(0),
+        implausible_dropped_total: p.implausible.iter().sum(),
+        lines_skipped: p.issues.iter().map(|i| i.count()).sum(),
+        files_with_skipped_lines: p.issues.iter().filter(|i| !i.is_empty()).count(),
+        skipped_lines_first,
+        outcome_lines_skipped: p.outcome_lines_skipped,
+        channels: (0..d)
+            .map(|c| ChannelReport {
+                name: p.channels[c].clone(),
+                observed_fraction: obs_steps[c] as f64 / total_steps as f64,
+                records_observed_fraction: obs_records[c] as f64 / n as f64,
+                implausible_dropped: p.implausible[c],
+                recorded_as_missing: p.missing[c],
+            })
+            .collect(),
+        tasks,
+    }
+}

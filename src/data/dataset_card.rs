@@ -1,0 +1,278 @@
+//! The dataset card: a YAML file that describes a long-format dataset (docs/own_data.md).
+//!
+//! It says which file is which, how the columns are named, the time unit, the observation
+//! window, the variables (optionally with plausibility ranges) and which outcome columns
+//! form the problem. Unknown keys are errors naming the card, line and key. File paths in
+//! the card are relative to the card's folder.
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// The latest window end the tensoriser can hold: minutes are stored as u16.
+pub const MAX_WINDOW_HOURS: f64 = u16::MAX as f64 / 60.0;
+/// At most this many variables (channel indices are stored as u8).
+pub const MAX_VARIABLES: usize = 256;
+
+/// The unit of the time column.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum TimeUnit {
+    /// Decimal hours since the start of the record, e.g. `1.5`.
+    #[serde(rename = "hours")]
+    Hours,
+    /// Decimal minutes, e.g. `90`.
+    #[serde(rename = "minutes")]
+    Minutes,
+    /// Decimal seconds, e.g. `5400`.
+    #[serde(rename = "seconds")]
+    Seconds,
+    /// `HH:MM` (hours may exceed 24, e.g. `47:30`), as PhysioNet 2012 writes times.
+    #[serde(rename = "hh:mm")]
+    HoursMinutes,
+}
+
+impl TimeUnit {
+    /// Parses one time cell into minutes since the start of the record (not yet floored).
+    pub fn minutes(&self, cell: &str) -> std::result::Result<f64, String> {
+        let num = |s: &str| -> std::result::Result<f64, String> {
+            s.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| format!("non-numeric time {s:?}"))
+        };
+        match self {
+            TimeUnit::Hours => Ok(num(cell)? * 60.0),
+            TimeUnit::Minutes => num(cell),
+            TimeUnit::Seconds => Ok(num(cell)? / 60.0),
+            TimeUnit::HoursMinutes => {
+                let bad = || format!("bad time {cell:?} (expected HH:MM, e.g. 07:30 or 47:05)");
+                let (h, m) = cell.split_once(':').ok_or_else(bad)?;
+                let digits = |t: &str| !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit());
+                if !digits(h) || m.len() != 2 || !digits(m) || h.len() > 5 {
+                    return Err(bad());
+                }
+                let (h, m): (f64, f64) = (h.parse().map_err(|_| bad())?, m.parse().map_err(|_| bad())?);
+                if m >= 60.0 {
+                    return Err(format!("bad time {cell:?} (minutes must be below 60)"));
+                }
+                Ok(h * 60.0 + m)
+            }
+        }
+    }
+}
+
+/// `files:` the tables, relative to the card's folder.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CardFiles {
+    /// Long table `id, time, variable, value` (CSV, optionally gzipped).
+    pub observations: PathBuf,
+    /// `id, label_1, ..., label_K` with 0/1 labels; an empty or `NA` cell is a missing label.
+    pub outcomes: PathBuf,
+    /// Optional wide table `id, static_1, ..., static_S`; its values enter at time 0.
+    #[serde(default)]
+    pub statics: Option<PathBuf>,
+}
+
+fn col_id() -> String {
+    "id".into()
+}
+fn col_time() -> String {
+    "time".into()
+}
+fn col_variable() -> String {
+    "variable".into()
+}
+fn col_value() -> String {
+    "value".into()
+}
+
+/// `columns:` header names of the observation table (the id column name holds for every table).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CardColumns {
+    #[serde(default = "col_id")]
+    pub id: String,
+    #[serde(default = "col_time")]
+    pub time: String,
+    #[serde(default = "col_variable")]
+    pub variable: String,
+    #[serde(default = "col_value")]
+    pub value: String,
+}
+
+impl Default for CardColumns {
+    fn default() -> Self {
+        Self { id: col_id(), time: col_time(), variable: col_variable(), value: col_value() }
+    }
+}
+
+/// One entry of `variables:`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CardVariable {
+    /// The name as written in the variable column (or the statics table's header).
+    pub name: String,
+    /// Inclusive plausibility range `[lo, hi]`; values outside are dropped and counted.
+    #[serde(default)]
+    pub range: Option<[f32; 2]>,
+    /// A static descriptor: observed only at time 0 (or in the statics table).
+    #[serde(default, rename = "static")]
+    pub is_static: bool,
+}
+
+/// A whole dataset card.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DatasetCard {
+    /// A name shown in reports; defaults to the card's file stem.
+    #[serde(default)]
+    pub name: Option<String>,
+    pub files: CardFiles,
+    #[serde(default)]
+    pub columns: CardColumns,
+    pub time_unit: TimeUnit,
+    /// Observations at times in `[0, window_hours]` are used; a time outside is bad input.
+    pub window_hours: f64,
+    /// The resolution this dataset is meant for; the config's `data.resolution_minutes` must agree.
+    #[serde(default)]
+    pub resolution_minutes: Option<u32>,
+    /// Outcome columns that form the problem, in task order (folds are stratified by the first).
+    pub labels: Vec<String>,
+    /// The input channels in this order; omitted: every variable observed in the training
+    /// split of every fold, sorted by name (statics-table columns are static).
+    #[serde(default)]
+    pub variables: Option<Vec<CardVariable>>,
+}
+
+/// A card with the folder its relative paths start from.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LoadedCard {
+    pub card: DatasetCard,
+    /// The card file itself (in messages).
+    pub path: PathBuf,
+    /// The card file's bytes (part of the cache checksum: the card decides the preparation).
+    pub bytes: Vec<u8>,
+}
+
+impl LoadedCard {
+    /// Reads and checks a card; every problem is an error naming the card and the key.
+    pub fn load(path: &Path) -> Result<Self> {
+        let bytes = std::fs::read(path).with_context(|| format!("cannot read dataset card {}", path.display()))?;
+        let text = std::str::from_utf8(&bytes).with_context(|| format!("dataset card {}: not UTF-8 text", path.display()))?;
+        let card: DatasetCard =
+            serde_saphyr::from_str(text).map_err(|e| anyhow::anyhow!("dataset card {}: {e}", path.display()))?;
+        card.validate().map_err(|e| anyhow::anyhow!("dataset card {}: {e}", path.display()))?;
+        Ok(Self { card, path: path.to_path_buf(), bytes })
+    }
+
+    /// A path of the card resolved against the card's folder.
+    pub fn resolve(&self, p: &Path) -> PathBuf {
+        if p.is_absolute() {
+            return p.to_path_buf();
+        }
+        self.path.parent().unwrap_or(Path::new(".")).join(p)
+    }
+
+    pub fn observations(&self) -> PathBuf {
+        self.resolve(&self.card.files.observations)
+    }
+    pub fn outcomes(&self) -> PathBuf {
+        self.resolve(&self.card.files.outcomes)
+    }
+    pub fn statics(&self) -> Option<PathBuf> {
+        self.card.files.statics.as_deref().map(|p| self.resolve(p))
+    }
+
+    /// The name shown in reports and default cache names.
+    pub fn name(&self) -> String {
+        self.card.name.clone().unwrap_or_else(|| {
+            let stem = self.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+            stem.trim_end_matches(".card").to_string()
+        })
+    }
+
+    /// The window end in minutes.
+    pub fn window_minutes(&self) -> f64 {
+        self.card.window_hours * 60.0
+    }
+}
+
+impl DatasetCard {
+    /// Checks values and combinations; the message names the key and the fix.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        if !(self.window_hours > 0.0 && self.window_hours <= MAX_WINDOW_HOURS) {
+            return Err(format!("window_hours = {} must be above 0 and at most {MAX_WINDOW_HOURS:.1}", self.window_hours));
+        }
+        if let Some(r) = self.resolution_minutes {
+            if !(1..=60).contains(&r) {
+                return Err(format!("resolution_minutes = {r} must be between 1 and 60"));
+            }
+        }
+        if self.labels.is_empty() {
+            return Err("labels is empty: name at least one outcome column, e.g. `labels: [death]`".into());
+        }
+        let c = &self.columns;
+        let cols = [&c.id, &c.time, &c.variable, &c.value];
+        if cols.iter().any(|s| s.is_empty()) || (0..4).any(|i| (0..i).any(|j| cols[i] == cols[j])) {
+            return Err(format!("columns must be four different non-empty names, got {cols:?}"));
+        }
+        if let Some(dup) = first_duplicate(self.labels.iter()) {
+            return Err(format!("labels lists {dup:?} twice"));
+        }
+        if let Some(vars) = &self.variables {
+            if vars.is_empty() {
+                return Err("variables is empty: list the variables, or leave the key out to use all".into());
+            }
+            if vars.len() > MAX_VARIABLES {
+                return Err(format!("variables lists {} names; at most {MAX_VARIABLES} are supported", vars.len()));
+            }
+            if let Some(dup) = first_duplicate(vars.iter().map(|v| &v.name)) {
+                return Err(format!("variables lists {dup:?} twice"));
+            }
+            for v in vars {
+                if let Some([lo, hi]) = v.range {
+                    if !(lo.is_finite() && hi.is_finite() && lo <= hi) {
+                        return Err(format!("variables: {}: range [{lo}, {hi}] must be finite with lo <= hi", v.name));
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+fn first_duplicate<'a>(items: impl Iterator<Item = &'a String>) -> Option<&'a String> {
+    let mut seen = std::collections::HashSet::new();
+    items.into_iter().find(|s| !seen.insert(s.as_str()))
+}
+
+/// Fails unless the config's resolution agrees with the card's (when the card sets one).
+pub fn check_resolution(card: &LoadedCard, config_resolution: u32) -> Result<()> {
+    if let Some(r) = card.card.resolution_minutes {
+        if r != config_resolution {
+            bail!(
+                "dataset card {} sets resolution_minutes: {r}, but the config's data.resolution_minutes is \
+                 {config_resolution} (60 when not given): make them agree",
+                card.path.display()
+            );
+        }
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn time_units() {
+        assert_eq!(TimeUnit::Hours.minutes("1.5"), Ok(90.0));
+        assert_eq!(TimeUnit::Minutes.minutes("90"), Ok(90.0));
+        assert_eq!(TimeUnit::Seconds.minutes("5400"), Ok(90.0));
+        assert_eq!(TimeUnit::HoursMinutes.minutes("01:30"), Ok(90.0));
+        assert_eq!(TimeUnit::HoursMinutes.minutes("47:05"), Ok(47.0 * 60.0 + 5.0));
+        for bad in ["1:5", "01:60", "x", "1.5", "-1:00", ":30"] {
+            assert!(TimeUnit::HoursMinutes.minutes(bad).is_err(), "{bad}");
+        }
+        assert!(TimeUnit::Hours.minutes("abc").is_err());
+        assert!(TimeUnit::Hours.minutes("inf").is_err());
+    }
+}
