@@ -43,6 +43,14 @@ fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
 
+/// Asserts `a` and `b` are equal bit for bit, naming the first difference (not both arrays).
+fn same_bits(a: &[f32], b: &[f32], what: &str) {
+    assert_eq!(a.len(), b.len(), "{what}: lengths differ");
+    if let Some(i) = (0..a.len()).find(|&i| a[i].to_bits() != b[i].to_bits()) {
+        panic!("{what}: first difference at {i}: native {} vs long format {}", a[i], b[i]);
+    }
+}
+
 fn assert_same_pipeline(native: &PreparedData, long: &PreparedData) {
     assert_eq!(native.channels, long.channels);
     assert_eq!(native.sequences.len(), 4000);
@@ -50,11 +58,11 @@ fn assert_same_pipeline(native: &PreparedData, long: &PreparedData) {
     for (a, b) in native.sequences.iter().zip(&long.sequences) {
         let id = a.record_id;
         assert_eq!(id, b.record_id);
-        assert_eq!(bits(&a.times), bits(&b.times), "record {id}: times");
-        assert_eq!(bits(&a.x), bits(&b.x), "record {id}: x");
-        assert_eq!(bits(&a.m), bits(&b.m), "record {id}: m");
-        assert_eq!(bits(&a.delta), bits(&b.delta), "record {id}: delta");
-        assert_eq!(bits(&a.x_last), bits(&b.x_last), "record {id}: x_last");
+        same_bits(&a.times, &b.times, &format!("record {id}: times"));
+        same_bits(&a.x, &b.x, &format!("record {id}: x"));
+        same_bits(&a.m, &b.m, &format!("record {id}: m"));
+        same_bits(&a.delta, &b.delta, &format!("record {id}: delta"));
+        same_bits(&a.x_last, &b.x_last, &format!("record {id}: x_last"));
     }
     assert_eq!(native.labels, long.labels, "labels");
     assert_eq!(native.label_names, long.label_names);
@@ -62,8 +70,8 @@ fn assert_same_pipeline(native: &PreparedData, long: &PreparedData) {
     assert_eq!(st(native), st(long), "statics");
     assert_eq!(native.folds, long.folds, "folds");
     for (k, (a, b)) in native.normalizers.iter().zip(&long.normalizers).enumerate() {
-        assert_eq!(bits(&a.mean), bits(&b.mean), "fold {k}: mean");
-        assert_eq!(bits(&a.std), bits(&b.std), "fold {k}: std");
+        same_bits(&a.mean, &b.mean, &format!("fold {k}: mean"));
+        same_bits(&a.std, &b.std, &format!("fold {k}: std"));
     }
     let (ra, rb) = (&native.report, &long.report);
     assert_eq!(ra.implausible_dropped_total, rb.implausible_dropped_total);
