@@ -348,3 +348,21 @@ fn every_command_works_on_a_card_dataset() {
     assert_eq!(lines[0], "record_id\tdeath\tlong_stay");
     assert_eq!(lines.len(), 401, "one line per stay");
 }
+
+#[test]
+fn a_card_config_needs_problem_card_and_the_cards_resolution() {
+    let cfg = |data: &str| {
+        let text = format!("data:\n{data}\nmodel:\n  kind: grud\n  hidden: 8\n  dropout: 0.0\noptimizer: {{}}\ntraining: {{}}\n");
+        ExperimentConfig::from_yaml(&text, "t.yaml", &[]).map_err(|e| format!("{e:#}"))
+    };
+    let card = synthetic_card().display().to_string();
+    assert!(cfg(&format!("  card: {card}\n  problem: card")).is_ok());
+    let e = cfg(&format!("  card: {card}\n  problem: mortality")).unwrap_err();
+    assert!(e.contains("data.problem must be `card`"), "{e}");
+    let e = cfg("  problem: card").unwrap_err();
+    assert!(e.contains("needs data.card"), "{e}");
+    // The card says 60 minutes; a config asking for 30 is refused when the data is loaded.
+    let c = cfg(&format!("  card: {card}\n  problem: card\n  resolution_minutes: 30")).unwrap();
+    let e = format!("{:#}", odegrud::train::session::load_card(&c).unwrap_err());
+    assert!(e.contains("resolution_minutes: 60") && e.contains("30"), "{e}");
+}

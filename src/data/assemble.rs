@@ -18,7 +18,7 @@ pub struct Parts {
     /// N rows of K labels in {0, 1}; folds are stratified by label 0.
     pub labels: Vec<Vec<f32>>,
     pub label_names: Vec<String>,
-    /// N rows of S static values (NaN = not recorded).
+    /// N rows of P static values (NaN = not recorded).
     pub statics: Vec<Vec<f32>>,
     pub static_names: Vec<String>,
     /// PhysioNet outcome rows (N), or empty.

@@ -3,10 +3,10 @@
 //! Layout (N records, S steps in all, D = 41 channels; see docs/data.md):
 //! - `offsets` (N+1,) int64: record i's steps are rows `offsets[i]..offsets[i+1]`.
 //! - `times` (S,) f32 hours; `x`, `m`, `delta`, `x_last` (S, D) f32 (x_last NaN = never observed).
-//! - `record_ids` (N,) uint32; `labels` (N, K) f32; `statics` (N, S) f32 (NaN = not recorded);
+//! - `record_ids` (N,) uint32; `labels` (N, K) f32; `statics` (N, P) f32 (NaN = not recorded);
 //!   `outcomes` (N, 5) f32 [SAPS-I, SOFA, Length_of_stay, Survival, In-hospital_death]
-//!   (PhysioNet; (0, 5) for a dataset card). PhysioNet: K = 4, S = 4.
-//! - `channels` (D,), `tasks` (K,), `static_names` (S,), `outcome_names` (5,): UTF-8 strings.
+//!   (PhysioNet; (0, 5) for a dataset card). PhysioNet: K = 4, P = 4.
+//! - `channels` (D,), `tasks` (K,), `static_names` (P,), `outcome_names` (5,): UTF-8 strings.
 //! - `folds/<k>/train|val|test` int64 indices; `folds/<k>/mean|std` (D,) f32.
 //! - root attributes: `format`, `format_version`, the settings, `records_sha256`,
 //!   `outcomes_sha256`, `report_json`.
