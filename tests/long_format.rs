@@ -102,6 +102,11 @@ fn the_cache_is_reused_and_rebuilt_when_a_file_changes() {
     assert_eq!(a.folds, b.folds);
     assert_eq!(a.sequences.len(), b.sequences.len());
     assert!(a.statics.iter().flatten().zip(b.statics.iter().flatten()).all(|(x, y)| x.to_bits() == y.to_bits()));
+    // Same inputs and settings: the cache is read, not rewritten.
+    let written = std::fs::metadata(&cache).unwrap().modified().unwrap();
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    load_or_prepare_card(&card, &cache, &s).unwrap();
+    assert_eq!(std::fs::metadata(&cache).unwrap().modified().unwrap(), written, "a matching cache is reused");
     // Change one label: the outcomes checksum differs, so the cache is rebuilt.
     let o = std::fs::read_to_string(dir.join("outcomes.csv")).unwrap();
     // Flip stay 10001's death label.

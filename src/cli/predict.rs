@@ -48,29 +48,36 @@ fn record_files(path: &Path) -> Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// Per-record probabilities (record id, K probabilities) for the files under `path`.
-pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
-    let model = load_exported(model_path, &Device::Cpu)?;
-    let card = &model.card;
-    let mut seqs: Vec<Sequence> = Vec::new();
-    if card.config.data.card.is_some() {
-        // A model trained on a dataset card reads an observations table in the card's format.
-        let dataset = load_card(&card.config)?.expect("checked above");
-        let (s, skipped) = long_format::read_unlabelled(&dataset, path, &card.channels, card.config.data.resolution_minutes, lenient)?;
-        if skipped > 0 {
-            eprintln!("{}: skipped {skipped} malformed row(s)", path.display());
-        }
-        seqs = s;
-    }
-    for file in if seqs.is_empty() { record_files(path)? } else { Vec::new() } {
+/// The PhysioNet record files under `path`, tensorised.
+fn physionet_sequences(path: &Path, resolution_minutes: u32, lenient: bool) -> Result<Vec<Sequence>> {
+    let mut seqs = Vec::new();
+    for file in record_files(path)? {
         let text = std::fs::read_to_string(&file).with_context(|| format!("cannot read {}", file.display()))?;
         let (rec, issues) = parse_record_text(&file.display().to_string(), &text, lenient)?;
         if !issues.is_empty() {
             eprintln!("{}: skipped {} malformed line(s)", file.display(), issues.count());
         }
-        seqs.push(sequence_from_record(&rec, card.config.data.resolution_minutes));
+        seqs.push(sequence_from_record(&rec, resolution_minutes));
     }
-    let names = if card.config.data.card.is_some() { card.channels.clone() } else { channel_names() };
+    Ok(seqs)
+}
+
+/// Per-record probabilities (record id, K probabilities) for the files under `path`.
+pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
+    let model = load_exported(model_path, &Device::Cpu)?;
+    let card = &model.card;
+    let (seqs, names) = match load_card(&card.config)? {
+        // A model trained on a dataset card reads an observations table in the card's format.
+        Some(dataset) => {
+            let (seqs, skipped) =
+                long_format::read_unlabelled(&dataset, path, &card.channels, card.config.data.resolution_minutes, lenient)?;
+            if skipped > 0 {
+                eprintln!("{}: skipped {skipped} malformed row(s)", path.display());
+            }
+            (seqs, card.channels.clone())
+        }
+        None => (physionet_sequences(path, card.config.data.resolution_minutes, lenient)?, channel_names()),
+    };
     let view = card_view(card, &names)?;
     let refs: Vec<&Sequence> = seqs.iter().collect();
     let k = card.dims.tasks;

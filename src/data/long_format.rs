@@ -180,7 +180,7 @@ struct ReadRows {
     ids: HashSet<u32>,
 }
 
-fn utf8<'a>(field: &'a [u8]) -> std::result::Result<&'a str, String> {
+fn utf8(field: &[u8]) -> std::result::Result<&str, String> {
     std::str::from_utf8(field).map_err(|_| "not UTF-8 text".to_string())
 }
 
@@ -264,7 +264,7 @@ fn read_observations(card: &LoadedCard, path: &Path, table: &mut VariableTable, 
 }
 
 fn in_range(v: &CardVariable, x: f32) -> bool {
-    v.range.map_or(true, |[lo, hi]| x >= lo && x <= hi)
+    v.range.is_none_or(|[lo, hi]| x >= lo && x <= hi)
 }
 
 /// Reads the wide statics table into time-0 rows.
