@@ -371,3 +371,29 @@ fn a_card_config_needs_problem_card_and_the_cards_resolution() {
     let e = format!("{:#}", odegrud::train::session::load_card(&c).unwrap_err());
     assert!(e.contains("resolution_minutes: 60") && e.contains("30"), "{e}");
 }
+
+#[test]
+fn the_card_can_drop_rows_outside_the_window_and_other_variables() {
+    let tmp = tempfile::tempdir().unwrap();
+    let obs = format!("{}2,49,HR,97\n2,1,SpO2,97\n", good_obs());
+    let strict = tiny(tmp.path(), &obs, OUTCOMES, VARS);
+    assert!(prep(&strict, false).is_err());
+    let card = tiny(tmp.path(), &obs, OUTCOMES, &format!("drop_outside_window: true\ndrop_other_variables: true\n{VARS}"));
+    let d = prep(&card, false).unwrap();
+    let plain = prep(&tiny(tmp.path(), &good_obs(), OUTCOMES, VARS), false).unwrap();
+    assert_eq!(d.sequences, plain.sequences);
+    assert_eq!(d.report.lines_skipped, 0);
+}
+
+#[test]
+fn a_record_whose_values_are_all_implausible_is_kept_with_nothing_observed() {
+    let tmp = tempfile::tempdir().unwrap();
+    let mut obs = good_obs().lines().filter(|l| !l.starts_with("3,")).collect::<Vec<_>>().join("\n");
+    obs += "\n3,1,HR,999\n";
+    let d = prep(&tiny(tmp.path(), &obs, OUTCOMES, VARS), false).unwrap();
+    assert_eq!(d.len(), 6);
+    assert_eq!(d.sequences[2].record_id, 3);
+    assert_eq!(d.sequences[2].m, [0.0, 0.0]);
+    assert_eq!(d.report.records_with_nothing_observed, 1);
+    assert_eq!(d.report.channels[0].implausible_dropped, 1);
+}

@@ -131,6 +131,14 @@ pub struct DatasetCard {
     pub time_unit: TimeUnit,
     /// Observations at times in `[0, window_hours]` are used; a time outside is bad input.
     pub window_hours: f64,
+    /// Drop (and count) rows whose time is outside the window instead of treating them as
+    /// bad input: for extracts that run past the window (e.g. whole ICU stays, first 48 h used).
+    #[serde(default)]
+    pub drop_outside_window: bool,
+    /// Drop (and count) rows of variables not in `variables` instead of treating them as bad
+    /// input: for extracts with more items than the model should see.
+    #[serde(default)]
+    pub drop_other_variables: bool,
     /// The resolution this dataset is meant for; the config's `data.resolution_minutes` must agree.
     #[serde(default)]
     pub resolution_minutes: Option<u32>,

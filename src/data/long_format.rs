@@ -169,6 +169,32 @@ fn parse_value(cell: &str) -> std::result::Result<f32, String> {
     cell.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| format!("non-numeric value {cell:?}"))
 }
 
+/// What a well-formed observation row turned into.
+enum Parsed {
+    Row(Row),
+    /// Dropped by the card's choice (the id still names a record).
+    Dropped(u32, Drop),
+}
+
+/// Why a well-formed row was dropped.
+enum Drop {
+    /// Its time is outside the window and the card says `drop_outside_window: true`.
+    OutsideWindow,
+    /// Its variable is not in the card and the card says `drop_other_variables: true`.
+    OtherVariable,
+    /// Its variable is not one of a trained model's inputs.
+    NotAnInput,
+}
+
+/// Ids met and rows dropped by the card's choice, while reading.
+#[derive(Default)]
+struct Counts {
+    /// Every id with a well-formed row (observations or statics), even if all were dropped.
+    ids: HashSet<u32>,
+    outside_window: u64,
+    other_variables: u64,
+}
+
 /// Everything read from the observation and statics tables.
 struct ReadRows {
     rows: Vec<Row>,
@@ -176,8 +202,7 @@ struct ReadRows {
     /// Per variable index: values dropped as outside the range.
     implausible: Vec<u64>,
     issues: Vec<LineIssues>,
-    /// Every id with a row (observations or statics).
-    ids: HashSet<u32>,
+    counts: Counts,
 }
 
 fn utf8(field: &[u8]) -> std::result::Result<&str, String> {
@@ -185,7 +210,14 @@ fn utf8(field: &[u8]) -> std::result::Result<&str, String> {
 }
 
 /// Reads the observation table into rows (window, variables, ranges checked).
-fn read_observations(card: &LoadedCard, path: &Path, table: &mut VariableTable, lenient: bool, implausible: &mut Vec<u64>) -> Result<(Vec<Row>, LineIssues)> {
+fn read_observations(
+    card: &LoadedCard,
+    path: &Path,
+    table: &mut VariableTable,
+    lenient: bool,
+    implausible: &mut Vec<u64>,
+    counts: &mut Counts,
+) -> Result<(Vec<Row>, LineIssues)> {
     let file = path.display().to_string();
     let (bytes, _) = read_table(path, "observations")?;
     let c = &card.card.columns;
@@ -215,7 +247,7 @@ fn read_observations(card: &LoadedCard, path: &Path, table: &mut VariableTable, 
             problems.report(line, None, reason, row_text(&rec))?;
             continue;
         }
-        let parsed = (|| -> std::result::Result<Option<Row>, (String, String)> {
+        let parsed = (|| -> std::result::Result<Parsed, (String, String)> {
             let at = |col: &String| {
                 let col = col.clone();
                 move |reason: String| (col, reason)
@@ -224,6 +256,9 @@ fn read_observations(card: &LoadedCard, path: &Path, table: &mut VariableTable, 
             let tcell = utf8(&rec[ct]).map_err(at(&c.time))?;
             let t = unit.minutes(tcell).map_err(at(&c.time))?;
             if t < -1e-9 || t > window + 1e-9 {
+                if card.card.drop_outside_window {
+                    return Ok(Parsed::Dropped(id, Drop::OutsideWindow));
+                }
                 return Err((
                     c.time.clone(),
                     format!(
@@ -234,19 +269,22 @@ fn read_observations(card: &LoadedCard, path: &Path, table: &mut VariableTable, 
                 ));
             }
             let name = utf8(&rec[cv]).map_err(at(&c.variable))?;
-            let var = match table.lookup(name, false).map_err(at(&c.variable))? {
-                Some(v) => v,
-                None => return Ok(None),
+            let var = match table.lookup(name, false) {
+                Ok(Some(v)) => v,
+                Ok(None) => return Ok(Parsed::Dropped(id, Drop::NotAnInput)),
+                Err(_) if card.card.drop_other_variables => return Ok(Parsed::Dropped(id, Drop::OtherVariable)),
+                Err(e) => return Err((c.variable.clone(), e)),
             };
             let value = utf8(&rec[cx]).and_then(parse_value).map_err(at(&c.value))?;
             let minute = (t.max(0.0) + 1e-9).floor() as u16;
             if table.vars[var as usize].is_static && minute != 0 {
                 return Err((c.time.clone(), format!("{name:?} is a static variable, observed at time 0 only")));
             }
-            Ok(Some(Row { id, minute, var, value, time_bits: t.max(0.0).to_bits(), line: line as u32 }))
+            Ok(Parsed::Row(Row { id, minute, var, value, time_bits: t.max(0.0).to_bits(), line: line as u32 }))
         })();
         match parsed {
-            Ok(Some(row)) => {
+            Ok(Parsed::Row(row)) => {
+                counts.ids.insert(row.id);
                 if implausible.len() < table.vars.len() {
                     implausible.resize(table.vars.len(), 0);
                 }
@@ -256,7 +294,14 @@ fn read_observations(card: &LoadedCard, path: &Path, table: &mut VariableTable, 
                     implausible[row.var as usize] += 1;
                 }
             }
-            Ok(None) => {}
+            Ok(Parsed::Dropped(id, why)) => {
+                counts.ids.insert(id);
+                match why {
+                    Drop::OutsideWindow => counts.outside_window += 1,
+                    Drop::OtherVariable => counts.other_variables += 1,
+                    Drop::NotAnInput => {}
+                }
+            }
             Err((col, reason)) => problems.report(line, Some(&col), reason, row_text(&rec))?,
         }
     }
@@ -268,7 +313,14 @@ fn in_range(v: &CardVariable, x: f32) -> bool {
 }
 
 /// Reads the wide statics table into time-0 rows.
-fn read_statics(card: &LoadedCard, path: &Path, table: &mut VariableTable, lenient: bool, implausible: &mut Vec<u64>) -> Result<(Vec<Row>, LineIssues)> {
+fn read_statics(
+    card: &LoadedCard,
+    path: &Path,
+    table: &mut VariableTable,
+    lenient: bool,
+    implausible: &mut Vec<u64>,
+    ids: &mut HashSet<u32>,
+) -> Result<(Vec<Row>, LineIssues)> {
     let file = path.display().to_string();
     let (bytes, _) = read_table(path, "statics")?;
     let mut r = csv_reader(&bytes);
@@ -301,6 +353,7 @@ fn read_statics(card: &LoadedCard, path: &Path, table: &mut VariableTable, lenie
         if let Some(prev) = seen.insert(id, line) {
             bail!("{file} line {line}, column {id_col:?}: id {id} already has a row (line {prev}): one row per id");
         }
+        ids.insert(id);
         let mut row_values = Vec::new();
         let mut bad = None;
         for &(k, var) in &vars {
@@ -336,10 +389,11 @@ fn read_statics(card: &LoadedCard, path: &Path, table: &mut VariableTable, lenie
 fn read_rows(card: &LoadedCard, observations: &Path, statics: Option<&Path>, spec: VariableSpec, lenient: bool) -> Result<ReadRows> {
     let mut table = VariableTable::new(spec);
     let mut implausible = vec![0u64; table.vars.len()];
-    let (mut rows, obs_issues) = read_observations(card, observations, &mut table, lenient, &mut implausible)?;
+    let mut counts = Counts::default();
+    let (mut rows, obs_issues) = read_observations(card, observations, &mut table, lenient, &mut implausible, &mut counts)?;
     let mut issues = vec![obs_issues];
     if let Some(s) = statics {
-        let (srows, s_issues) = read_statics(card, s, &mut table, lenient, &mut implausible)?;
+        let (srows, s_issues) = read_statics(card, s, &mut table, lenient, &mut implausible, &mut counts.ids)?;
         rows.extend(srows);
         issues.push(s_issues);
     }
@@ -349,8 +403,7 @@ fn read_rows(card: &LoadedCard, observations: &Path, statics: Option<&Path>, spe
     let dup_issues = drop_duplicates(&mut rows, &observations.display().to_string(), lenient)?;
     issues.push(dup_issues);
     issues.retain(|i| !i.is_empty());
-    let ids = rows.iter().map(|r| r.id).collect();
-    Ok(ReadRows { rows, table, implausible, issues, ids })
+    Ok(ReadRows { rows, table, implausible, issues, counts })
 }
 
 /// Same id, time, variable and value twice is an extraction error (e.g. a join that
@@ -519,23 +572,33 @@ fn derive_channels(
     Ok(chosen)
 }
 
-/// The records of `rows` tensorised over `channels` (variable indices, in channel order).
-fn sequences(rows: &[Row], channels: &[u32], n_vars: usize, res: u32) -> BTreeMap<u32, (Sequence, Vec<Observation>)> {
+/// The rows of each known id (none for an id whose rows were all dropped), by id.
+fn rows_by_record<'a>(rows: &'a [Row], ids: &HashSet<u32>) -> BTreeMap<u32, &'a [Row]> {
+    let mut by_record: BTreeMap<u32, &[Row]> = ids.iter().map(|&id| (id, &[][..])).collect();
+    for chunk in rows.chunk_by(|a, b| a.id == b.id) {
+        by_record.insert(chunk[0].id, chunk);
+    }
+    by_record
+}
+
+/// One record's rows tensorised over `channels` (variable indices, in channel order); also
+/// returns the observations it was made from. A record with none gets one empty step at t = 0.
+fn tensorise(id: u32, rows: &[Row], channel_of: &[u16], d: usize, res: u32) -> (Sequence, Vec<Observation>) {
+    let obs: Vec<Observation> = rows
+        .iter()
+        .filter(|r| channel_of[r.var as usize] <= u8::MAX as u16)
+        .map(|r| Observation { minute: r.minute, channel: channel_of[r.var as usize] as u8, value: r.value })
+        .collect();
+    (sequence_from_observations(id, &obs, d, res), obs)
+}
+
+/// Variable index -> channel index (above 255: not a channel).
+fn channel_map(channels: &[u32], n_vars: usize) -> Vec<u16> {
     let mut channel_of = vec![u8::MAX as u16 + 1; n_vars];
     for (c, &v) in channels.iter().enumerate() {
         channel_of[v as usize] = c as u16;
     }
-    let mut out = BTreeMap::new();
-    for chunk in rows.chunk_by(|a, b| a.id == b.id) {
-        let obs: Vec<Observation> = chunk
-            .iter()
-            .filter(|r| channel_of[r.var as usize] <= u8::MAX as u16)
-            .map(|r| Observation { minute: r.minute, channel: channel_of[r.var as usize] as u8, value: r.value })
-            .collect();
-        let seq = sequence_from_observations(chunk[0].id, &obs, channels.len(), res);
-        out.insert(chunk[0].id, (seq, obs));
-    }
-    out
+    channel_of
 }
 
 /// The card's variables (or the spec given) as the reader's starting table.
@@ -563,11 +626,9 @@ pub fn prepare_files(
 ) -> Result<PreparedData> {
     check_resolution(settings.resolution_minutes)?;
     let read = read_rows(card, observations, statics, spec, settings.lenient)?;
-    let (outs, outcomes_sha) = read_outcomes(card, outcomes, &read.ids, settings.lenient)?;
-    let mut by_record: BTreeMap<u32, &[Row]> = BTreeMap::new();
-    for chunk in read.rows.chunk_by(|a, b| a.id == b.id) {
-        by_record.insert(chunk[0].id, chunk);
-    }
+    report_dropped(card, &read.counts);
+    let (outs, outcomes_sha) = read_outcomes(card, outcomes, &read.counts.ids, settings.lenient)?;
+    let by_record = rows_by_record(&read.rows, &read.counts.ids);
     let mut labelled: Vec<u32> = Vec::new();
     let mut labels: Vec<Vec<f32>> = Vec::new();
     let mut without_outcome: Vec<u32> = Vec::new();
@@ -588,15 +649,15 @@ pub fn prepare_files(
         VariableSpec::Derived => derive_channels(&read.table, &by_record, &labelled, &strata, settings)?,
         _ => (0..read.table.vars.len() as u32).collect(),
     };
-    let seqs = sequences(&read.rows, &channels, read.table.vars.len(), settings.resolution_minutes);
+    let channel_of = channel_map(&channels, read.table.vars.len());
     let var = |c: usize| &read.table.vars[channels[c] as usize];
     let static_channels: Vec<usize> = (0..channels.len()).filter(|&c| var(c).is_static).collect();
     let mut sequences = Vec::with_capacity(labelled.len());
     let mut static_rows = Vec::with_capacity(labelled.len());
     for id in &labelled {
-        let (seq, obs) = &seqs[id];
-        static_rows.push(static_means(obs, &static_channels));
-        sequences.push(seq.clone());
+        let (seq, obs) = tensorise(*id, by_record[id], &channel_of, channels.len(), settings.resolution_minutes);
+        static_rows.push(static_means(&obs, &static_channels));
+        sequences.push(seq);
     }
     for l in &outs.issues.lines {
         eprintln!("warning: {} line {}: {}, got {:?}; skipped (--lenient)", outs.issues.file, l.line, l.reason, l.content);
@@ -628,6 +689,25 @@ pub fn prepare_files(
     assemble(parts, settings, InputChecksums { records_sha256, outcomes_sha256: outcomes_sha })
 }
 
+/// Says on stderr how many rows the card's `drop_*` choices left out.
+fn report_dropped(card: &LoadedCard, counts: &Counts) {
+    if counts.outside_window > 0 {
+        eprintln!(
+            "note: {} observation row(s) outside the window [0, {} h] dropped (drop_outside_window in {})",
+            counts.outside_window,
+            card.card.window_hours,
+            card.path.display()
+        );
+    }
+    if counts.other_variables > 0 {
+        eprintln!(
+            "note: {} observation row(s) of variables not in the card dropped (drop_other_variables in {})",
+            counts.other_variables,
+            card.path.display()
+        );
+    }
+}
+
 /// Per static channel, the mean of its values in `obs` (NaN if none).
 fn static_means(obs: &[Observation], static_channels: &[usize]) -> Vec<f32> {
     static_channels
@@ -652,10 +732,15 @@ fn static_means(obs: &[Observation], static_channels: &[usize]) -> Vec<f32> {
 pub fn read_unlabelled(card: &LoadedCard, observations: &Path, channels: &[String], resolution_minutes: u32, lenient: bool) -> Result<(Vec<Sequence>, usize)> {
     check_resolution(resolution_minutes)?;
     let read = read_rows(card, observations, None, fixed_spec(card, channels), lenient)?;
-    let idx: Vec<u32> = (0..read.table.vars.len() as u32).collect();
-    let seqs = sequences(&read.rows, &idx, read.table.vars.len(), resolution_minutes);
+    report_dropped(card, &read.counts);
+    let n_vars = read.table.vars.len();
+    let channel_of = channel_map(&(0..n_vars as u32).collect::<Vec<_>>(), n_vars);
+    let seqs = rows_by_record(&read.rows, &read.counts.ids)
+        .into_iter()
+        .map(|(id, rows)| tensorise(id, rows, &channel_of, n_vars, resolution_minutes).0)
+        .collect();
     let skipped = read.issues.iter().map(|i| i.count()).sum();
-    Ok((seqs.into_values().map(|(s, _)| s).collect(), skipped))
+    Ok((seqs, skipped))
 }
 
 /// A trained model's channels as a [`VariableSpec::Fixed`], with the card's ranges and
