@@ -12,7 +12,14 @@ model:
   kind: ext_ode_grud
   hidden: 64
   dropout: 0.3
-  solver: {method: rk4, steps: 1}
+  # Fixed steps of at most max_step model time units (hours here, time_scale 1), per
+  # patient: a gap of d hours takes ceil(d / max_step) steps. Why 1 h: the cell's
+  # velocity z (h_tilde - h) has rate z < 1, and a step h keeps |R(-z h)| < 1 (and h
+  # inside [-1, 1], as the exact flow does) for euler while z h <= 1, for midpoint and
+  # rk4 while z h < 2 and 2.78; one rk4 step across a 10 h gap amplifies instead
+  # (tests/ode_step_policy.rs checks every method on gaps up to 48 h).
+  # The decay-rate ODEs use the same policy over each step's gap.
+  solver: {method: rk4, max_step: 1.0}
   interval: gap
   time_scale: 1.0
 optimizer:

@@ -16,7 +16,12 @@ model:
   poisson: false
   latent_dim: 20
   ode_units: 64
-  solver: {method: rk4, steps: 1}
+  # Fixed steps of at most max_step model time units, per patient (time_scale 48: one
+  # unit is the 48 h window, so 0.25 = 12 h). The tanh-MLP right-hand side's rates
+  # are of order 1 per unit at initialisation; 0.25 keeps rk4 (stable for rate * step
+  # < 2.78) stable up to rates of 11 per unit, and costs one step for every gap of
+  # the hourly grid below 12 h.
+  solver: {method: rk4, max_step: 0.25}
   time_scale: 48.0
   obs_std: 0.5
   ce_weight: 100.0

@@ -14,7 +14,13 @@ model:
   dropout: 0.3
   # The hidden-state solve per step; dopri5 needs rtol and atol, e.g.
   # solver: {method: dopri5, rtol: 1.0e-3, atol: 1.0e-4}
-  solver: {method: rk4, steps: 1}
+  # Fixed steps of at most max_step model time units (hours here, time_scale 1), per
+  # patient: a gap of d hours takes ceil(d / max_step) steps. Why 1 h: the cell's
+  # velocity z (h_tilde - h) has rate z < 1, and a step h keeps |R(-z h)| < 1 (and h
+  # inside [-1, 1], as the exact flow does) for euler while z h <= 1, for midpoint and
+  # rk4 while z h < 2 and 2.78; one rk4 step across a 10 h gap amplifies instead
+  # (tests/ode_step_policy.rs checks every method on gaps up to 48 h).
+  solver: {method: rk4, max_step: 1.0}
   # gap: integrate over the hours since the previous step / time_scale; unit: over [0, 1].
   interval: gap
   time_scale: 1.0
