@@ -17,6 +17,7 @@ pub mod channels;
 pub mod dataset_card;
 pub mod labels;
 pub mod long_format;
+mod long_tables;
 pub mod normalize;
 pub mod outcomes;
 pub mod record;
