@@ -55,7 +55,7 @@ pub fn run(args: PrepareArgs) -> Result<()> {
     };
     let data = match &card {
         Some(card) => {
-            check_resolution(card, resolution_minutes)?;
+            check_resolution(card, resolution_minutes, "--resolution-minutes")?;
             long_format::load_or_prepare_card(card, &args.out, &settings)?
         }
         None => {

@@ -252,13 +252,14 @@ fn first_duplicate<'a>(items: impl Iterator<Item = &'a String>) -> Option<&'a St
     items.into_iter().find(|s| !seen.insert(s.as_str()))
 }
 
-/// Fails unless the config's resolution agrees with the card's (when the card sets one).
-pub fn check_resolution(card: &LoadedCard, config_resolution: u32) -> Result<()> {
+/// Fails unless `resolution` (from `source`, e.g. the config's `data.resolution_minutes`)
+/// agrees with the card's, when the card sets one.
+pub fn check_resolution(card: &LoadedCard, resolution: u32, source: &str) -> Result<()> {
     if let Some(r) = card.card.resolution_minutes {
-        if r != config_resolution {
+        if r != resolution {
             bail!(
-                "dataset card {} sets resolution_minutes: {r}, but the config's data.resolution_minutes is \
-                 {config_resolution} (60 when not given): make them agree",
+                "dataset card {} sets resolution_minutes: {r}, but {source} is {resolution}: make them agree \
+                 (or remove resolution_minutes from the card)",
                 card.path.display()
             );
         }

@@ -9,6 +9,7 @@
 //! - [`batch`]: padded, normalised per-step tensors for the models.
 //! - [`dataset_card`], [`long_format`]: any dataset as a long table `id, time, variable, value`
 //!   described by a YAML card; it joins the same pipeline (folds, z-scores, cache, report).
+//! - `assemble.rs`: that shared tail (folds, training-split z-scores, the report) of both readers.
 
 mod assemble;
 pub mod batch;

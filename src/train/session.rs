@@ -63,7 +63,7 @@ pub fn load_data(cfg: &ExperimentConfig, flags: &DataArgs) -> Result<PreparedDat
 pub fn load_card(cfg: &ExperimentConfig) -> Result<Option<LoadedCard>> {
     let Some(path) = &cfg.data.card else { return Ok(None) };
     let card = LoadedCard::load(path)?;
-    check_resolution(&card, cfg.data.resolution_minutes)?;
+    check_resolution(&card, cfg.data.resolution_minutes, "the config's data.resolution_minutes (60 when not given)")?;
     Ok(Some(card))
 }
 
