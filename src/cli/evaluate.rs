@@ -7,10 +7,11 @@ use anyhow::Result;
 use candle_core::Device;
 
 use super::data_args::DataArgs;
+use crate::data::long_format;
 use crate::data::source::{file_sha256, records_checksum};
 use crate::data::{InputChecksums, PrepSettings, PreparedData};
 use crate::train::evaluate::{evaluate, Evaluation};
-use crate::train::session::{load_data, prep_settings, TrainedModel};
+use crate::train::session::{load_card, load_data, prep_settings, TrainedModel};
 use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
@@ -19,7 +20,8 @@ pub struct EvaluateArgs {
     #[arg(long)]
     pub run: PathBuf,
     /// --records and --outcomes score every record of that set instead of the test fold
-    /// (unless they are the run's own training data: then its test fold);
+    /// (unless they are the run's own training data: then its test fold; for a model trained
+    /// on a dataset card: an observations and an outcomes table in its format);
     /// --data-dir locates the run's own data (else its data.dir, else PHYSIONET_DIR).
     /// The run's test fold is scored only on the data recorded in its model.json.
     #[command(flatten)]
@@ -65,7 +67,14 @@ fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
                 return own_test_fold(args, &model, &data, records.display().to_string());
             }
             let settings = PrepSettings { resolution_minutes: cfg.data.resolution_minutes, lenient: cfg.data.lenient, ..PrepSettings::default() };
-            let data = PreparedData::prepare(records, outcomes, &settings)?;
+            let data = match load_card(cfg)? {
+                // A long-format model scores files in its card's format, over the model's channels.
+                Some(card) => {
+                    let spec = long_format::fixed_spec(&card, &model.card.channels);
+                    long_format::prepare_files(&card, records, None, outcomes, spec, &settings)?
+                }
+                None => PreparedData::prepare(records, outcomes, &settings)?,
+            };
             let all: Vec<usize> = (0..data.sequences.len()).collect();
             evaluate(&model, &data, &all, format!("all {} records of {}", all.len(), records.display()), args.bootstrap)
         }

@@ -8,7 +8,9 @@ use candle_core::Device;
 use crate::data::channels::channel_names;
 use crate::data::{parse_record_bytes, read_records, sequence_from_record, ParsedRecord, RecordFile, Sequence};
 use crate::train::evaluate::card_view;
+use crate::data::long_format;
 use crate::train::export::load_exported;
+use crate::train::session::load_card;
 use crate::train::inference::predict;
 use crate::util::stack::with_big_stack;
 
@@ -17,7 +19,9 @@ pub struct PredictArgs {
     /// Model file written by `odegrud export`.
     #[arg(long)]
     pub model: PathBuf,
-    /// A record file (<RecordID>.txt), a folder of them, or a .tar.gz / .tar archive of them.
+    /// A record file (<RecordID>.txt), a folder of them, or a .tar.gz / .tar archive of
+    /// them; for a model trained on a dataset card, an observations table in the card's
+    /// format (the card is read from the model's config).
     #[arg(long)]
     pub record: PathBuf,
     /// Skip malformed lines and unreadable files (counted on stderr) instead of failing.
@@ -68,11 +72,9 @@ fn read_inputs(path: &Path, lenient: bool) -> Result<Vec<ParsedRecord>> {
     Ok(set.records)
 }
 
-/// Per-record probabilities (record id, K probabilities) for the files under `path`.
-pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
-    let model = load_exported(model_path, &Device::Cpu)?;
-    let card = &model.card;
-    let mut seqs: Vec<Sequence> = Vec::new();
+/// The PhysioNet records under `path` (see [`read_inputs`]), tensorised.
+fn physionet_sequences(path: &Path, resolution_minutes: u32, lenient: bool) -> Result<Vec<Sequence>> {
+    let mut seqs = Vec::new();
     for rec in read_inputs(path, lenient)? {
         if !rec.has_series() {
             eprintln!(
@@ -80,9 +82,28 @@ pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(V
                 rec.name, rec.record_id
             );
         }
-        seqs.push(sequence_from_record(&rec, card.config.data.resolution_minutes));
+        seqs.push(sequence_from_record(&rec, resolution_minutes));
     }
-    let view = card_view(card, &channel_names())?;
+    Ok(seqs)
+}
+
+/// Per-record probabilities (record id, K probabilities) for the files under `path`.
+pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
+    let model = load_exported(model_path, &Device::Cpu)?;
+    let card = &model.card;
+    let (seqs, names) = match load_card(&card.config)? {
+        // A model trained on a dataset card reads an observations table in the card's format.
+        Some(dataset) => {
+            let (seqs, skipped) =
+                long_format::read_unlabelled(&dataset, path, &card.channels, card.config.data.resolution_minutes, lenient)?;
+            if skipped > 0 {
+                eprintln!("{}: skipped {skipped} malformed row(s)", path.display());
+            }
+            (seqs, card.channels.clone())
+        }
+        None => (physionet_sequences(path, card.config.data.resolution_minutes, lenient)?, channel_names()),
+    };
+    let view = card_view(card, &names)?;
     let refs: Vec<&Sequence> = seqs.iter().collect();
     let k = card.dims.tasks;
     let probs = predict(model.instance.model.as_ref(), &refs, k, &view, card.config.training.eval_batch_size, &Device::Cpu)?;

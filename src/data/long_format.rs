@@ -1,0 +1,288 @@
+//! Preparing a long-format dataset described by a [`dataset_card`](super::dataset_card):
+//! the rows read by `long_tables.rs` become the same [`PreparedData`] the
+//! PhysioNet reader makes (same tensoriser, folds, z-scores, cache, report).
+//!
+//! Bad input (a missing column, a non-numeric id, time or value, a time outside the window,
+//! a variable not in the card, a static variable after time 0, a duplicate observation, an
+//! unknown id in outcomes) is an error naming the file, line and column; with `lenient` the
+//! row is skipped and counted in the report instead. Values outside a variable's range are
+//! dropped and counted, as for PhysioNet.
+
+use super::assemble::{assemble, Parts};
+use super::dataset_card::{CardVariable, LoadedCard};
+use super::long_tables::{hex, read_outcomes, read_rows, Counts, Row, VariableTable};
+pub use super::long_tables::VariableSpec;
+use super::record::Observation;
+use super::tensorize::{check_resolution, sequence_from_observations};
+use super::{cache, split, InputChecksums, PrepSettings, PreparedData, Sequence};
+use anyhow::{bail, Context, Result};
+use sha2::{Digest, Sha256};
+use std::collections::{BTreeMap, HashMap, HashSet};
+use std::path::{Path, PathBuf};
+
+/// sha256 over the card's bytes and its observation and statics files: what decides the
+/// prepared data besides the outcomes (stored in the cache as `records_sha256`).
+pub fn card_checksums(card: &LoadedCard) -> Result<InputChecksums> {
+    let mut files = vec![card.observations()];
+    files.extend(card.statics());
+    let outcomes = card.outcomes();
+    let o = std::fs::read(&outcomes).with_context(|| format!("cannot read {}", outcomes.display()))?;
+    Ok(InputChecksums { records_sha256: files_checksum(&card.bytes, &files)?, outcomes_sha256: hex(Sha256::digest(&o)) })
+}
+
+/// sha256 over a tag, the card's bytes and each file's length and bytes.
+fn files_checksum(card_bytes: &[u8], files: &[PathBuf]) -> Result<String> {
+    let mut h = Sha256::new();
+    h.update(b"odegrud-dataset-card\0");
+    h.update((card_bytes.len() as u64).to_le_bytes());
+    h.update(card_bytes);
+    for f in files {
+        let bytes = std::fs::read(f).with_context(|| format!("cannot read {}", f.display()))?;
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(&bytes);
+    }
+    Ok(hex(h.finalize()))
+}
+
+/// The variables of a [`VariableSpec::Derived`] card: those observed in the training split
+/// of every fold (the folds depend on the labels only, so they are known before the channels).
+fn derive_channels(
+    table: &VariableTable,
+    by_record: &BTreeMap<u32, &[Row]>,
+    labelled: &[u32],
+    strata: &[bool],
+    settings: &PrepSettings,
+) -> Result<Vec<u32>> {
+    let folds = split::stratified_folds(strata, settings.n_folds, settings.val_fraction_denominator, settings.seed)?;
+    let mut keep: Vec<bool> = vec![true; table.vars.len()];
+    for f in &folds {
+        let mut seen = vec![false; table.vars.len()];
+        for &i in &f.train {
+            for r in by_record[&labelled[i]].iter() {
+                seen[r.var as usize] = true;
+            }
+        }
+        for (k, s) in keep.iter_mut().zip(seen) {
+            *k &= s;
+        }
+    }
+    let mut chosen: Vec<u32> = (0..table.vars.len() as u32).filter(|&v| keep[v as usize]).collect();
+    let left_out: Vec<&str> = (0..table.vars.len()).filter(|&v| !keep[v]).map(|v| table.vars[v].name.as_str()).collect();
+    if !left_out.is_empty() {
+        eprintln!(
+            "note: {} variable(s) are not observed in the training split of every fold and are left out: {}",
+            left_out.len(),
+            left_out.join(", ")
+        );
+    }
+    chosen.sort_by(|&a, &b| table.vars[a as usize].name.cmp(&table.vars[b as usize].name));
+    if chosen.len() > super::dataset_card::MAX_VARIABLES {
+        bail!("{} variables occur in the data; at most {} are supported: list the ones to use under variables:", chosen.len(), super::dataset_card::MAX_VARIABLES);
+    }
+    Ok(chosen)
+}
+
+/// The rows of each known id (none for an id whose rows were all dropped), by id.
+fn rows_by_record<'a>(rows: &'a [Row], ids: &HashSet<u32>) -> BTreeMap<u32, &'a [Row]> {
+    let mut by_record: BTreeMap<u32, &[Row]> = ids.iter().map(|&id| (id, &[][..])).collect();
+    for chunk in rows.chunk_by(|a, b| a.id == b.id) {
+        by_record.insert(chunk[0].id, chunk);
+    }
+    by_record
+}
+
+/// One record's rows tensorised over `channels` (variable indices, in channel order); also
+/// returns the observations it was made from. A record with none gets one empty step at t = 0.
+fn tensorise(id: u32, rows: &[Row], channel_of: &[u16], d: usize, res: u32) -> (Sequence, Vec<Observation>) {
+    let obs: Vec<Observation> = rows
+        .iter()
+        .filter(|r| channel_of[r.var as usize] <= u8::MAX as u16)
+        .map(|r| Observation { minute: r.minute, channel: channel_of[r.var as usize] as u8, value: r.value })
+        .collect();
+    (sequence_from_observations(id, &obs, d, res), obs)
+}
+
+/// Variable index -> channel index (above 255: not a channel).
+fn channel_map(channels: &[u32], n_vars: usize) -> Vec<u16> {
+    let mut channel_of = vec![u8::MAX as u16 + 1; n_vars];
+    for (c, &v) in channels.iter().enumerate() {
+        channel_of[v as usize] = c as u16;
+    }
+    channel_of
+}
+
+/// The card's variables (or the spec given) as the reader's starting table.
+fn spec_of(card: &LoadedCard) -> VariableSpec {
+    match &card.card.variables {
+        Some(v) => VariableSpec::Listed(v.clone()),
+        None => VariableSpec::Derived,
+    }
+}
+
+/// Reads a dataset card's files and prepares them (no cache).
+pub fn prepare_card(card: &LoadedCard, settings: &PrepSettings) -> Result<PreparedData> {
+    prepare_files(card, &card.observations(), card.statics().as_deref(), &card.outcomes(), spec_of(card), settings)
+}
+
+/// As [`prepare_card`] for other files in the card's format (e.g. a new cohort scored by
+/// `evaluate --records`), with the channels given by `spec`.
+pub fn prepare_files(
+    card: &LoadedCard,
+    observations: &Path,
+    statics: Option<&Path>,
+    outcomes: &Path,
+    spec: VariableSpec,
+    settings: &PrepSettings,
+) -> Result<PreparedData> {
+    check_resolution(settings.resolution_minutes)?;
+    let read = read_rows(card, observations, statics, spec, settings.lenient)?;
+    report_dropped(card, &read.counts);
+    let (outs, outcomes_sha) = read_outcomes(card, outcomes, &read.counts.ids, settings.lenient)?;
+    let by_record = rows_by_record(&read.rows, &read.counts.ids);
+    let mut labelled: Vec<u32> = Vec::new();
+    let mut labels: Vec<Vec<f32>> = Vec::new();
+    let mut without_outcome: Vec<u32> = Vec::new();
+    for &id in by_record.keys() {
+        match outs.labels.get(&id) {
+            Some(Some(l)) => {
+                labelled.push(id);
+                labels.push(l.clone());
+            }
+            _ => without_outcome.push(id),
+        }
+    }
+    if labelled.is_empty() {
+        bail!("no record in {} has all of the labels {:?} in {}", observations.display(), card.card.labels, outcomes.display());
+    }
+    let strata: Vec<bool> = labels.iter().map(|l| l[0] > 0.5).collect();
+    let channels: Vec<u32> = match read.table.spec {
+        VariableSpec::Derived => derive_channels(&read.table, &by_record, &labelled, &strata, settings)?,
+        _ => (0..read.table.vars.len() as u32).collect(),
+    };
+    let channel_of = channel_map(&channels, read.table.vars.len());
+    let var = |c: usize| &read.table.vars[channels[c] as usize];
+    let static_channels: Vec<usize> = (0..channels.len()).filter(|&c| var(c).is_static).collect();
+    let mut sequences = Vec::with_capacity(labelled.len());
+    let mut static_rows = Vec::with_capacity(labelled.len());
+    for id in &labelled {
+        let (seq, obs) = tensorise(*id, by_record[id], &channel_of, channels.len(), settings.resolution_minutes);
+        static_rows.push(static_means(&obs, &static_channels));
+        sequences.push(seq);
+    }
+    for l in &outs.issues.lines {
+        eprintln!("warning: {} line {}: {}, got {:?}; skipped (--lenient)", outs.issues.file, l.line, l.reason, l.content);
+    }
+    let mut files = vec![observations.to_path_buf()];
+    files.extend(statics.map(Path::to_path_buf));
+    let records_sha256 = files_checksum(&card.bytes, &files)?;
+    let parts = Parts {
+        channels: (0..channels.len()).map(|c| var(c).name.clone()).collect(),
+        is_static: (0..channels.len()).map(|c| var(c).is_static).collect(),
+        sequences,
+        labels,
+        label_names: card.card.labels.clone(),
+        statics: static_rows,
+        static_names: static_channels.iter().map(|&c| var(c).name.clone()).collect(),
+        outcomes: Vec::new(),
+        implausible: channels.iter().map(|&v| read.implausible[v as usize]).collect(),
+        missing: vec![0; channels.len()],
+        records_path: observations.display().to_string(),
+        outcomes_path: outcomes.display().to_string(),
+        record_files: by_record.len(),
+        outcome_rows: outs.rows,
+        without_outcome,
+        without_record: outs.unknown_ids,
+        length_of_stay_unknown: 0,
+        issues: read.issues,
+        skipped_files: Vec::new(),
+        outcome_lines_skipped: outs.issues.count(),
+    };
+    assemble(parts, settings, InputChecksums { records_sha256, outcomes_sha256: outcomes_sha })
+}
+
+/// Says on stderr how many rows the card's `drop_*` choices left out.
+fn report_dropped(card: &LoadedCard, counts: &Counts) {
+    if counts.outside_window > 0 {
+        eprintln!(
+            "note: {} observation row(s) outside the window [0, {} h] dropped (drop_outside_window in {})",
+            counts.outside_window,
+            card.card.window_hours,
+            card.path.display()
+        );
+    }
+    if counts.other_variables > 0 {
+        eprintln!(
+            "note: {} observation row(s) of variables not in the card dropped (drop_other_variables in {})",
+            counts.other_variables,
+            card.path.display()
+        );
+    }
+}
+
+/// Per static channel, the mean of its values in `obs` (NaN if none).
+fn static_means(obs: &[Observation], static_channels: &[usize]) -> Vec<f32> {
+    static_channels
+        .iter()
+        .map(|&c| {
+            let (mut sum, mut n) = (0f64, 0u32);
+            for o in obs.iter().filter(|o| o.channel as usize == c) {
+                sum += o.value as f64;
+                n += 1;
+            }
+            if n > 0 {
+                (sum / n as f64) as f32
+            } else {
+                f32::NAN
+            }
+        })
+        .collect()
+}
+
+/// Tensorised records of an observation file (no outcomes): for `predict`. Channels are
+/// `channels` (a model's inputs, by name); rows of other variables are dropped.
+pub fn read_unlabelled(card: &LoadedCard, observations: &Path, channels: &[String], resolution_minutes: u32, lenient: bool) -> Result<(Vec<Sequence>, usize)> {
+    check_resolution(resolution_minutes)?;
+    let read = read_rows(card, observations, None, fixed_spec(card, channels), lenient)?;
+    report_dropped(card, &read.counts);
+    let n_vars = read.table.vars.len();
+    let channel_of = channel_map(&(0..n_vars as u32).collect::<Vec<_>>(), n_vars);
+    let seqs = rows_by_record(&read.rows, &read.counts.ids)
+        .into_iter()
+        .map(|(id, rows)| tensorise(id, rows, &channel_of, n_vars, resolution_minutes).0)
+        .collect();
+    let skipped = read.issues.iter().map(|i| i.count()).sum();
+    Ok((seqs, skipped))
+}
+
+/// A trained model's channels as a [`VariableSpec::Fixed`], with the card's ranges and
+/// static flags where it lists the variable.
+pub fn fixed_spec(card: &LoadedCard, channels: &[String]) -> VariableSpec {
+    let listed: HashMap<&str, &CardVariable> =
+        card.card.variables.iter().flatten().map(|v| (v.name.as_str(), v)).collect();
+    VariableSpec::Fixed(
+        channels
+            .iter()
+            .map(|n| listed.get(n.as_str()).map(|v| (*v).clone()).unwrap_or(CardVariable { name: n.clone(), range: None, is_static: false }))
+            .collect(),
+    )
+}
+
+/// Uses the HDF5 cache at `cache` if it was built from the same card, files and settings;
+/// otherwise prepares and (re)writes it, saying why on stderr.
+pub fn load_or_prepare_card(card: &LoadedCard, cache_path: &Path, settings: &PrepSettings) -> Result<PreparedData> {
+    check_resolution(settings.resolution_minutes)?;
+    if cache_path.exists() {
+        let want = card_checksums(card)?;
+        match cache::read_header(cache_path) {
+            Ok((s, c)) if s == *settings && c == want => match cache::load(cache_path) {
+                Ok(d) => return Ok(d),
+                Err(e) => eprintln!("cache {} is unreadable ({e:#}); rebuilding", cache_path.display()),
+            },
+            Ok(_) => eprintln!("cache {} was built from other inputs/settings; rebuilding", cache_path.display()),
+            Err(e) => eprintln!("cache {} is unreadable ({e:#}); rebuilding", cache_path.display()),
+        }
+    }
+    let data = prepare_card(card, settings)?;
+    cache::save(&data, cache_path).with_context(|| format!("writing cache {}", cache_path.display()))?;
+    Ok(data)
+}
