@@ -17,7 +17,7 @@
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
 use crate::models::layers::fast_math::{sigmoid, softplus};
-use crate::models::layers::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, SavedForward};
+use crate::models::layers::fused_host::{f32_operand, host_f32, tensor_f32, SavedForward};
 
 const OP: &str = "fused-decay-rate";
 
@@ -38,22 +38,33 @@ struct DecayRateOp {
 }
 
 impl DecayRateOp {
-    fn elapsed(&self, data: &[f32], i: usize) -> f32 {
-        let n = self.batch * self.width;
-        data[i] + self.tau[i / self.width] * data[n + i]
+    /// Row `row`'s slice of a (B, W) array.
+    fn row<'a>(&self, values: &'a [f32], row: usize) -> &'a [f32] {
+        &values[row * self.width..(row + 1) * self.width]
     }
 
     fn forward(&self, a: &[f32], params: &[f32], data: &[f32]) -> (Vec<f32>, Saved) {
         let (w, n) = (self.width, self.batch * self.width);
         let (w_a, rest) = params.split_at(w);
-        let (w_s, b) = rest.split_at(w);
-        let dur = &data[n..];
+        let (w_s, bias) = rest.split_at(w);
+        let (s0, dur) = data.split_at(n);
         let mut p = vec![0f32; n];
         let mut out = vec![0f32; n];
-        for i in 0..n {
-            let j = i % w;
-            p[i] = w_a[j] * a[i] + w_s[j] * self.elapsed(data, i) + b[j];
-            out[i] = softplus(p[i]) * dur[i] * self.factor[i / w];
+        for row in 0..self.batch {
+            let (tau, factor) = (self.tau[row], self.factor[row]);
+            // A finished row (factor 0) has zero derivative; skip its arithmetic.
+            if factor == 0.0 {
+                continue;
+            }
+            let (a_r, s0_r, dur_r) = (self.row(a, row), self.row(s0, row), self.row(dur, row));
+            let p_r = &mut p[row * w..(row + 1) * w];
+            for j in 0..w {
+                p_r[j] = w_a[j] * a_r[j] + w_s[j] * (s0_r[j] + tau * dur_r[j]) + bias[j];
+            }
+            let out_r = &mut out[row * w..(row + 1) * w];
+            for j in 0..w {
+                out_r[j] = softplus(p_r[j]) * dur_r[j] * factor;
+            }
         }
         (out, Saved { a: a.to_vec(), p })
     }
@@ -62,23 +73,30 @@ impl DecayRateOp {
     fn backward(&self, saved: &Saved, params: &[f32], data: &[f32], grad: &[f32]) -> (Vec<f32>, Vec<f32>) {
         let (w, n) = (self.width, self.batch * self.width);
         let w_a = &params[..w];
-        let dur = &data[n..];
+        let (s0, dur) = data.split_at(n);
         let mut d_a = vec![0f32; n];
-        let mut d_p = vec![0f32; n];
-        let (mut by_a, mut by_s) = (vec![0f32; n], vec![0f32; n]);
-        for i in 0..n {
-            let g = grad[i] * dur[i] * self.factor[i / w] * sigmoid(saved.p[i]);
-            d_p[i] = g;
-            d_a[i] = g * w_a[i % w];
-            by_a[i] = g * saved.a[i];
-            by_s[i] = g * self.elapsed(data, i);
-        }
         let mut d_params = vec![0f32; 3 * w];
-        let (d_wa, rest) = d_params.split_at_mut(w);
-        let (d_ws, d_b) = rest.split_at_mut(w);
-        add_column_sums(d_wa, &by_a);
-        add_column_sums(d_ws, &by_s);
-        add_column_sums(d_b, &d_p);
+        let mut g = vec![0f32; w];
+        for row in 0..self.batch {
+            let (tau, factor) = (self.tau[row], self.factor[row]);
+            if factor == 0.0 {
+                continue;
+            }
+            let (a_r, s0_r, dur_r, p_r, grad_r) =
+                (self.row(&saved.a, row), self.row(s0, row), self.row(dur, row), self.row(&saved.p, row), self.row(grad, row));
+            for j in 0..w {
+                g[j] = grad_r[j] * dur_r[j] * factor * sigmoid(p_r[j]);
+            }
+            let d_a_r = &mut d_a[row * w..(row + 1) * w];
+            let (d_wa, rest) = d_params.split_at_mut(w);
+            let (d_ws, d_b) = rest.split_at_mut(w);
+            for j in 0..w {
+                d_a_r[j] = g[j] * w_a[j];
+                d_wa[j] += g[j] * a_r[j];
+                d_ws[j] += g[j] * (s0_r[j] + tau * dur_r[j]);
+                d_b[j] += g[j];
+            }
+        }
         (d_a, d_params)
     }
 }

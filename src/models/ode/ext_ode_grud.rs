@@ -34,6 +34,7 @@ use crate::models::config::{
     check_hidden_and_dropout, check_positive, check_solver, default_dropout, default_fused, default_hidden, default_solver,
 };
 use crate::models::grud::grud::decayed_step_inputs;
+use crate::models::grud::grud_front_fused::{fused_rate_front, pack_rate_front, FrontDims, FrontStep};
 use crate::models::layers::decay::decay_from_rate;
 use crate::models::layers::filter_linear::FilterLinear;
 use crate::models::layers::fused_host::fused_ops_supported;
@@ -198,23 +199,38 @@ impl DecayOde {
         })
     }
 
-    /// The rates (B, 2D) at step `t`, from the previous step's `rates` (None at step 0).
-    fn advance_rates(&self, batch: &Batch, t: usize, rates: Option<&Tensor>, solver: &SolverConfig, run: &RunOptions, stats: &mut SolveStats) -> Result<Tensor> {
+    /// The FilterLinear's parameters as the fused op takes them, (3, 2D) = [w_a; w_s; b],
+    /// when the fused ops run on tensors like `like`; once per forward pass.
+    fn fused_params(&self, run: &RunOptions, like: &Tensor) -> Result<Option<Tensor>> {
+        if run.fused && fused_ops_supported(like.dtype(), like.device()) {
+            Ok(Some(Tensor::stack(&[&self.rate_fl.weight_a, &self.rate_fl.weight_s, &self.rate_fl.bias], 0)?))
+        } else {
+            Ok(None)
+        }
+    }
+
+    /// The rates (B, 2D) at step `t`, from the previous step's `rates` (None at step 0);
+    /// `params` from [`Self::fused_params`] selects the fused right-hand side.
+    #[allow(clippy::too_many_arguments)]
+    fn advance_rates(
+        &self,
+        batch: &Batch,
+        t: usize,
+        rates: Option<&Tensor>,
+        params: Option<&Tensor>,
+        solver: &SolverConfig,
+        run: &RunOptions,
+        stats: &mut SolveStats,
+    ) -> Result<Tensor> {
         let plan = RateSchedule::at(batch, t)?;
         let a0 = self.rate_init.unsqueeze(0)?.broadcast_as(plan.restart.shape())?;
         let start = match rates {
             None => a0.contiguous()?,
             Some(prev) => plan.restart.where_cond(&a0, prev)?,
         };
-        let fused = run.fused && fused_ops_supported(start.dtype(), start.device());
-        let params = if fused {
-            Some(Tensor::stack(&[&self.rate_fl.weight_a, &self.rate_fl.weight_s, &self.rate_fl.bias], 0)?)
-        } else {
-            None
-        };
         let (s0, dur) = (plan.data.get(0)?, plan.data.get(1)?);
         let column = |v: &[f64]| Tensor::from_vec(v.to_vec(), (v.len(), 1), start.device())?.to_dtype(start.dtype());
-        let rhs = |tau: &[f64], factor: &[f64], a: &Tensor| match &params {
+        let rhs = |tau: &[f64], factor: &[f64], a: &Tensor| match params {
             Some(p) => fused_decay_rate(a, p, &plan.data, tau, factor),
             None => {
                 let s = (&s0 + dur.broadcast_mul(&column(tau)?)?)?;
@@ -279,8 +295,9 @@ impl ExtOdeGruD {
         let mut stats = SolveStats::default();
         let mut rates: Option<Tensor> = None;
         let mut path = Vec::with_capacity(batch.steps());
+        let params = self.decay.fused_params(&self.run, &batch.x[0])?;
         for t in 0..batch.steps() {
-            let next = self.decay.advance_rates(batch, t, rates.as_ref(), &self.solver, &self.run, &mut stats)?;
+            let next = self.decay.advance_rates(batch, t, rates.as_ref(), params.as_ref(), &self.solver, &self.run, &mut stats)?;
             let kept = match &rates {
                 Some(prev) => advance(batch, t, prev, next)?,
                 None => next,
@@ -303,11 +320,30 @@ impl ExtOdeGruD {
         let mut stats = SolveStats::default();
         let width = 2 * self.decay.channels;
         let velocity = CellVelocity::new(&self.cell, self.run.fused, &batch.x[0])?;
+        let params = self.decay.fused_params(&self.run, &batch.x[0])?;
+        let front = match &params {
+            Some(_) => {
+                let [w_i, b_i, _, _] = self.cell.params();
+                let map = &self.decay.hidden_map;
+                let bias = map.bias().expect("hidden_map has a bias");
+                Some(pack_rate_front([map.weight(), bias, w_i, b_i])?)
+            }
+            None => None,
+        };
+        let dims = FrontDims { batch: batch.size(), channels: self.decay.channels, hidden: self.hidden };
         let h = scan_steps_with(batch, &[self.hidden, width], |t, state| {
             let (h, rates) = (&state[0], &state[1]);
-            let rates = self.decay.advance_rates(batch, t, (t > 0).then_some(rates), &self.solver, &self.run, &mut stats)?;
-            let (gamma_x, gamma_h) = self.decay.gammas(&rates)?;
-            let (h_hat, inp) = decayed_step_inputs(&self.cell, batch, t, h, &gamma_x, &gamma_h)?;
+            let rates = self.decay.advance_rates(batch, t, (t > 0).then_some(rates), params.as_ref(), &self.solver, &self.run, &mut stats)?;
+            let (h_hat, inp) = match &front {
+                Some(packed) => {
+                    let out = fused_rate_front(h, &rates, packed, std::sync::Arc::new(FrontStep::of(batch, t)?), dims)?;
+                    (out.narrow(1, 0, self.hidden)?, self.cell.input_part_from(out.narrow(1, self.hidden, 3 * self.hidden)?)?)
+                }
+                None => {
+                    let (gamma_x, gamma_h) = self.decay.gammas(&rates)?;
+                    decayed_step_inputs(&self.cell, batch, t, h, &gamma_x, &gamma_h)?
+                }
+            };
             let durations = step_durations(batch, t, self.interval, self.run.time_scale)?;
             let h = solve_hidden(&velocity, &self.solver, &inp, &h_hat, &durations, &mut stats)?;
             Ok(vec![h, rates])
