@@ -13,6 +13,7 @@ use candle_core::{DType, Device, Tensor, Var};
 use odegrud::models::layers::fused_host::RowScale;
 use odegrud::models::layers::gru_velocity_fused::fused_gru_velocity;
 use odegrud::models::layers::mlp_fused::{fused_tanh_mlp, pack_mlp, MlpDims};
+use odegrud::models::layers::softplus_linear_fused::{fused_softplus_linear, pack_linear};
 use odegrud::models::ode::decay_rate_fused::fused_decay_rate;
 use odegrud::models::{
     Dims, EncoderKind, ExtOdeGrudConfig, Instance, IntervalMode, LatentOdeConfig, ModelConfig, OdeGrudConfig, OdeRnnConfig,
@@ -116,6 +117,24 @@ fn tanh_mlp_matches_two_linear_layers() {
     let rows = RowScale::new(scale.iter().map(|&s| s as f32).collect());
     let f_out = fused_tanh_mlp(f_vars[0].as_tensor(), &packed, dims, rows).unwrap();
     compare("tanh mlp", (&f_out, &f_vars), (&r_out, &r_vars), &random(&mut rng, &[b, dims.output], 1.0));
+}
+
+#[test]
+fn softplus_linear_matches_the_taped_intensity() {
+    let (b, l, o) = (7, 5, 4);
+    let mut rng = Rng::new(4);
+    let (z, w, bias) = (random(&mut rng, &[b, l], 0.8), random(&mut rng, &[o, l], 0.6), random(&mut rng, &[o], 0.5));
+    let scale = ragged_scale(b);
+    let make = |dtype| [var(&z, &[b, l], dtype), var(&w, &[o, l], dtype), var(&bias, &[o], dtype)];
+    let r = make(DType::F64);
+    let pre = r[0].as_tensor().matmul(&r[1].as_tensor().t().unwrap()).unwrap().broadcast_add(r[2].as_tensor()).unwrap();
+    let softplus = (pre.exp().unwrap() + 1.0).unwrap().log().unwrap();
+    let r_out = softplus.broadcast_mul(&Tensor::from_vec(scale.clone(), (b, 1), &Device::Cpu).unwrap()).unwrap();
+    let f = make(DType::F32);
+    let packed = pack_linear(f[1].as_tensor(), f[2].as_tensor()).unwrap();
+    let rows = RowScale::new(scale.iter().map(|&s| s as f32).collect());
+    let f_out = fused_softplus_linear(f[0].as_tensor(), &packed, o, rows).unwrap();
+    compare("softplus linear", (&f_out, &f), (&r_out, &r), &random(&mut rng, &[b, o], 1.0));
 }
 
 #[test]

@@ -14,3 +14,4 @@ pub mod head;
 pub mod init;
 pub mod mlp;
 pub mod mlp_fused;
+pub mod softplus_linear_fused;

@@ -26,6 +26,7 @@ use crate::models::config::{
     check_hidden_and_dropout, check_ode_units, check_positive, check_solver, default_fused, default_hidden, default_solver,
 };
 use crate::models::layers::fused_host::RowScale;
+use crate::models::layers::softplus_linear_fused::{fused_softplus_linear, pack_linear};
 use crate::models::layers::gru_cell::{scan_steps, CellVelocity, GruCell};
 use crate::models::layers::mlp::{MlpRhs, TanhMlp};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
@@ -273,13 +274,17 @@ impl LatentOde {
         };
         let mut path = Vec::with_capacity(batch.steps());
         let dynamics = MlpRhs::new(&self.dynamics, self.fused, z0)?;
+        let fused_intensity = match &self.intensity {
+            Some(int) if dynamics.is_fused() => Some(pack_linear(int.weight(), int.bias().expect("the intensity layer has a bias"))?),
+            _ => None,
+        };
         for t in 0..batch.steps() {
             // Step 0 starts at time 0: its duration is s_0 itself.
             let hours = if t == 0 { (&batch.time[0] * batch.valid[0].squeeze(1)?)? } else { batch.gap[t].clone() };
             let durations = hours.affine(1.0 / self.time_scale, 0.0)?;
             state = match &self.intensity {
                 None => evolve_with(&dynamics, &self.solver, &state, &durations, stats)?,
-                Some(int) => self.evolve_poisson(&dynamics, int, &state, &durations, stats)?,
+                Some(int) => self.evolve_poisson(&dynamics, int, fused_intensity.as_ref(), &state, &durations, stats)?,
             };
             path.push(state.narrow(1, 0, self.latent)?);
         }
@@ -293,15 +298,25 @@ impl LatentOde {
 
     /// Evolves [z; Lambda] (B, latent + D) under d[z; Lambda]/dt = [g(z); lambda(z)]
     /// over per-sample durations (B,) in model time units.
-    fn evolve_poisson(&self, dynamics: &MlpRhs, int: &Linear, y: &Tensor, durations: &Tensor, stats: &mut SolveStats) -> Result<Tensor> {
+    /// `fused_intensity` is the intensity layer packed for the fused op (with a fused
+    /// `dynamics`), else the taped layers run.
+    fn evolve_poisson(
+        &self,
+        dynamics: &MlpRhs,
+        int: &Linear,
+        fused_intensity: Option<&Tensor>,
+        y: &Tensor,
+        durations: &Tensor,
+        stats: &mut SolveStats,
+    ) -> Result<Tensor> {
         let intensity = |z: &Tensor| softplus(&int.forward(z)?);
-        let sol = if dynamics.is_fused() {
+        let sol = if let Some(packed) = fused_intensity {
             let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+            let d = int.weight().dim(0)?;
             let f = |_tau: &[f64], factor: &[f64], y: &Tensor| {
                 let z = y.narrow(1, 0, self.latent)?;
                 let scale = RowScale::product(&host, factor);
-                let column = Tensor::from_vec(scale.values(z.dim(0)?), (z.dim(0)?, 1), z.device())?;
-                Tensor::cat(&[&dynamics.eval(&z, scale)?, &intensity(&z)?.broadcast_mul(&column)?], 1)
+                Tensor::cat(&[&dynamics.eval(&z, scale.clone())?, &fused_softplus_linear(&z, packed, d, scale)?], 1)
             };
             solve_rows(&self.solver, &f, y, &host)
         } else {
