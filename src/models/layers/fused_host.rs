@@ -123,10 +123,11 @@ impl ActiveRows {
         self.rows.as_ref().map_or(self.total, Vec::len)
     }
 
-    /// The active rows of `values` ((total, width) row-major), compacted.
-    pub fn gather(&self, values: &[f32], width: usize) -> Vec<f32> {
+    /// The active rows of `values` ((total, width) row-major), compacted; borrowed
+    /// when every row is active.
+    pub fn gather<'a>(&self, values: &'a [f32], width: usize) -> std::borrow::Cow<'a, [f32]> {
         match &self.rows {
-            None => values.to_vec(),
+            None => std::borrow::Cow::Borrowed(values),
             Some(rows) => rows.iter().flat_map(|&r| values[r * width..(r + 1) * width].iter().copied()).collect(),
         }
     }

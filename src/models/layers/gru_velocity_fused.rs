@@ -58,7 +58,7 @@ impl GruVelocityOp {
         let (b, hd) = (active.count(), self.hidden);
         let scale = active.compact_scale(&self.scale);
         let (h, pre) = (active.gather(h, hd), active.gather(pre, 3 * hd));
-        let (h, pre) = (h.as_slice(), pre.as_slice());
+        let (h, pre) = (&*h, &*pre);
         let (u_rz, u_n) = u.split_at(2 * hd * hd);
         // [r, z] pre-activations: pre_rz + h U_rz^T.
         let mut rz = Vec::with_capacity(b * 2 * hd);

@@ -74,7 +74,7 @@ impl TanhMlpOp {
         let b = active.count();
         let scale = active.compact_scale(&self.scale);
         let x = active.gather(x, input);
-        let x = x.as_slice();
+        let x = &*x;
         let [w0, b0, w1, b1] = self.dims.split(packed);
         let mut t: Vec<f32> = b0.iter().copied().cycle().take(b * units).collect();
         matmul(&mut t, units, true, MatRef::new(x, b, input), MatRef::transpose_of(w0, input, units), 1);
@@ -98,7 +98,7 @@ impl TanhMlpOp {
         let b = active.count();
         let scale = active.compact_scale(&self.scale);
         let [w0, _, w1, _] = self.dims.split(packed);
-        let mut g = active.gather(grad, output);
+        let mut g = active.gather(grad, output).into_owned();
         for (row, gr) in g.chunks_exact_mut(output).enumerate() {
             let s = scale.get(row);
             gr.iter_mut().for_each(|v| *v *= s);

@@ -48,7 +48,7 @@ impl SoftplusLinearOp {
                 out[row * o + j] = s * softplus(p[row * o + j]);
             }
         }
-        (active.scatter(out, o), Saved { active, z, p })
+        (active.scatter(out, o), Saved { active, z: z.into_owned(), p })
     }
 
     fn backward(&self, saved: &Saved, packed: &[f32], grad: &[f32]) -> (Vec<f32>, Vec<f32>) {
