@@ -1,24 +1,16 @@
 //! The pipeline on the real PhysioNet 2012 set-a. Finds the data through PHYSIONET_DIR or
 //! `../shared/data/physionet2012` (relative to the crate); FAILS if it is absent.
 
+mod common;
+
+use common::seta::data_dir;
+
 use odegrud::data::channels::{self, AGE, HEIGHT};
 use odegrud::data::{DataPaths, PrepSettings, PreparedData};
 use std::collections::BTreeSet;
 use std::io::Read;
-use std::path::PathBuf;
 use std::sync::OnceLock;
 
-fn data_dir() -> PathBuf {
-    let dir = std::env::var_os("PHYSIONET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/physionet2012"));
-    assert!(
-        dir.join("Outcomes-a.txt").is_file() && (dir.join("set-a.tar.gz").is_file() || dir.join("set-a").is_dir()),
-        "PhysioNet 2012 set-a not found in {} (set PHYSIONET_DIR, or fetch it with scripts/fetch_physionet.sh DIR)",
-        dir.display()
-    );
-    dir
-}
 
 fn paths() -> DataPaths {
     DataPaths::resolve(Some(&data_dir()), None, None, None, "a").unwrap()

@@ -4,6 +4,10 @@
 //! Needs PhysioNet 2012 set-a (PHYSIONET_DIR or `../shared/data/physionet2012`) and python3;
 //! FAILS if either is absent.
 
+mod common;
+
+use common::seta::data_dir;
+
 use odegrud::data::dataset_card::LoadedCard;
 use odegrud::data::long_format::prepare_card;
 use odegrud::data::{DataPaths, PrepSettings, PreparedData};
@@ -13,17 +17,6 @@ use odegrud::train::trainer::{train, TrainOptions};
 use odegrud::util::stack::with_big_stack;
 use std::path::{Path, PathBuf};
 
-fn data_dir() -> PathBuf {
-    let dir = std::env::var_os("PHYSIONET_DIR")
-        .map(PathBuf::from)
-        .unwrap_or_else(|| PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../shared/data/physionet2012"));
-    assert!(
-        dir.join("Outcomes-a.txt").is_file() && (dir.join("set-a.tar.gz").is_file() || dir.join("set-a").is_dir()),
-        "PhysioNet 2012 set-a not found in {} (set PHYSIONET_DIR, or fetch it with scripts/fetch_physionet.sh DIR)",
-        dir.display()
-    );
-    dir
-}
 
 /// Runs the converter into `out`; returns the card it wrote.
 fn convert(paths: &DataPaths, out: &Path) -> PathBuf {
