@@ -6,11 +6,14 @@
 //! - [`ode`]: Butcher tableaux and the explicit Runge-Kutta solvers on the candle tape.
 //! - [`models`]: GRU-D, the GRU baselines and the neural-ODE models.
 //! - [`train`]: configs, trainer, metrics, checkpoints.
+//! - [`plots`]: SVG pictures (ROC, PR, calibration, decays, forest plot, training curves).
+//! - [`report`]: the self-contained HTML report of a folder of runs.
 //! - [`cli`]: the thin command-line front end.
 
 pub mod cli;
 pub mod data;
 pub mod models;
 pub mod ode;
+pub mod plots;
 pub mod train;
 pub mod util;

@@ -1,0 +1,75 @@
+//! SVG pictures of runs, drawn with `plotters` (SVG backend only: text stays SVG
+//! `<text>`, so no font files are needed and the pictures stay crisp and searchable).
+//!
+//! - [`curves`]: the numbers behind the pictures (ROC and PR points, calibration bins);
+//! - [`classification`]: ROC, precision-recall and calibration diagrams;
+//! - [`training`]: loss and validation curves with the best epoch and the test score;
+//! - [`forest`]: AUROC per model over folds beside the published numbers;
+//! - [`decay`] and [`decay_source`]: GRU-D's learned decays against hours since the last
+//!   observation, per variable.
+//!
+//! Every picture uses the Okabe-Ito palette (distinct under the common colour-vision
+//! deficiencies) and a title naming model, problem, fold and seed where they apply.
+
+pub mod classification;
+pub mod curves;
+pub mod decay;
+pub mod decay_source;
+pub mod forest;
+pub mod training;
+
+use plotters::prelude::*;
+
+/// Okabe & Ito (2008), in the order series are given colours; yellow (#F0E442) is left
+/// out because it is nearly invisible on white.
+pub const PALETTE: [RGBColor; 7] = [
+    RGBColor(0x00, 0x72, 0xB2), // blue
+    RGBColor(0xE6, 0x9F, 0x00), // orange
+    RGBColor(0x00, 0x9E, 0x73), // bluish green
+    RGBColor(0xD5, 0x5E, 0x00), // vermillion
+    RGBColor(0xCC, 0x79, 0xA7), // reddish purple
+    RGBColor(0x56, 0xB4, 0xE9), // sky blue
+    RGBColor(0x00, 0x00, 0x00), // black
+];
+
+/// Grey for reference lines (chance, perfect calibration, prevalence) and per-fold curves.
+pub const GREY: RGBColor = RGBColor(0x99, 0x99, 0x99);
+
+/// The colour of the `i`-th series.
+pub fn colour(i: usize) -> RGBColor {
+    PALETTE[i % PALETTE.len()]
+}
+
+/// The font every picture uses (the browser picks its sans-serif face).
+pub const FONT: &str = "sans-serif";
+
+/// Renders a picture of `width` x `height` pixels into an SVG string.
+pub fn svg_string(
+    width: u32,
+    height: u32,
+    draw: impl FnOnce(&DrawingArea<SVGBackend, plotters::coord::Shift>) -> anyhow::Result<()>,
+) -> anyhow::Result<String> {
+    let mut out = String::new();
+    {
+        let root = SVGBackend::with_string(&mut out, (width, height)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_error)?;
+        draw(&root)?;
+        root.present().map_err(plot_error)?;
+    }
+    Ok(out)
+}
+
+/// plotters' errors as anyhow errors (they are not `Send + Sync` for every backend).
+pub fn plot_error(e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("drawing failed: {e}")
+}
+
+/// "model · problem · fold k · seed s": what a picture of one run shows.
+pub fn run_title(model: &str, problem: &str, fold: usize, seed: u64) -> String {
+    format!("{model} · {problem} · fold {fold} · seed {seed}")
+}
+
+/// Writes `svg` to `path` atomically, so a browser refreshing mid-run never sees half a picture.
+pub fn write_svg_file(path: &std::path::Path, svg: &str) -> anyhow::Result<()> {
+    crate::util::atomic::write_atomic(path, svg.as_bytes())
+}
