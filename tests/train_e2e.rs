@@ -151,7 +151,7 @@ fn export_then_predict_gives_the_probabilities_evaluate_computes() {
         std::fs::copy(tmp.path().join("set-x").join(&name), dir.join(&name)).unwrap();
     }
     let (names, rows) = odegrud::cli::predict::predict_files(&file, &dir, false).unwrap();
-    assert_eq!(names, vec!["mortality".to_string()]);
+    assert_eq!(names, vec!["in_hospital_death".to_string()], "the label has the data's name");
     assert_eq!(rows.len(), seqs.len());
     for (i, (id, p)) in rows.iter().enumerate() {
         assert_eq!(*id, seqs[i].record_id);

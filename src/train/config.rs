@@ -28,11 +28,10 @@ impl Problem {
         }
     }
 
+    /// The task (label) names, as the HDF5 cache and `prepare`'s report name them
+    /// ([`crate::data::labels::TASKS`]): one name per label everywhere.
     pub fn task_names(&self) -> &'static [&'static str] {
-        match self {
-            Problem::Mortality => &["mortality"],
-            Problem::Multitask => &["mortality", "los_lt_3", "cardiac", "surgery"],
-        }
+        &crate::data::labels::TASKS[..self.tasks()]
     }
 
     pub fn name(&self) -> &'static str {
@@ -93,7 +92,8 @@ pub struct DataConfig {
     pub dir: Option<PathBuf>,
     #[serde(default = "default_set")]
     pub set: String,
-    /// HDF5 cache of the prepared tensors; default `checkpoints/cache/set-<set>-<res>min-seed<seed>.h5`.
+    /// HDF5 cache of the prepared tensors; default `<output.dir>/cache/set-<set>-<res>min-split<seed>.h5`
+    /// (beside the run folders, so `train --out DIR` keeps its cache in `DIR/cache/`).
     #[serde(default)]
     pub cache: Option<PathBuf>,
     pub problem: Problem,

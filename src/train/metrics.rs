@@ -184,7 +184,9 @@ pub fn binary_metrics(probs: &[f64], labels: &[f64]) -> Result<BinaryMetrics, Me
 /// Metrics of several binary tasks, in the order the tasks were given.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct TaskMetrics {
-    /// (task name, metrics); a Vec rather than a map to keep the task order.
+    /// (task name, metrics) in task order; stored as a JSON object keyed by task name
+    /// (as `evaluate --json` prints it), and read from the list of pairs older runs wrote.
+    #[serde(with = "task_map")]
     pub tasks: Vec<(String, BinaryMetrics)>,
     pub mean_auroc: f64,
     pub mean_auprc: f64,
@@ -194,6 +196,52 @@ impl TaskMetrics {
     /// The metrics of the task called `name`, if present.
     pub fn get(&self, name: &str) -> Option<&BinaryMetrics> {
         self.tasks.iter().find(|(n, _)| n == name).map(|(_, m)| m)
+    }
+}
+
+/// Serde of the task list as an ordered JSON object `{"task": metrics, ...}`.
+mod task_map {
+    use super::BinaryMetrics;
+    use serde::de::{MapAccess, SeqAccess, Visitor};
+    use serde::ser::SerializeMap;
+    use serde::{Deserializer, Serializer};
+
+    pub fn serialize<S: Serializer>(tasks: &[(String, BinaryMetrics)], s: S) -> Result<S::Ok, S::Error> {
+        let mut map = s.serialize_map(Some(tasks.len()))?;
+        for (name, m) in tasks {
+            map.serialize_entry(name, m)?;
+        }
+        map.end()
+    }
+
+    struct Tasks;
+
+    impl<'de> Visitor<'de> for Tasks {
+        type Value = Vec<(String, BinaryMetrics)>;
+
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an object of task name to metrics (or a list of [name, metrics] pairs)")
+        }
+
+        fn visit_map<A: MapAccess<'de>>(self, mut map: A) -> Result<Self::Value, A::Error> {
+            let mut out = Vec::new();
+            while let Some(entry) = map.next_entry()? {
+                out.push(entry);
+            }
+            Ok(out)
+        }
+
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Self::Value, A::Error> {
+            let mut out = Vec::new();
+            while let Some(pair) = seq.next_element()? {
+                out.push(pair);
+            }
+            Ok(out)
+        }
+    }
+
+    pub fn deserialize<'de, D: Deserializer<'de>>(d: D) -> Result<Vec<(String, BinaryMetrics)>, D::Error> {
+        d.deserialize_any(Tasks)
     }
 }
 
@@ -454,7 +502,21 @@ mod tests {
         ));
         assert_eq!(task_metrics(&[], &[], &[]).unwrap_err(), MetricError::Empty);
         let json = serde_json::to_string(&t).unwrap();
-        assert!(json.contains("\"mortality\""), "{json}");
+        // Tasks are an object keyed by name, in task order, like `evaluate --json`.
+        assert!(json.starts_with("{\"tasks\":{\"mortality\":{\"auroc\""), "{json}");
+        assert!(json.find("\"mortality\"") < json.find("\"los3\""), "{json}");
+        // Names, order and counts come back; floats to the last bit or so (serde_json's
+        // default float parsing is not exact).
+        let same = |back: &TaskMetrics| {
+            back.tasks.len() == 2
+                && back.tasks.iter().zip(&t.tasks).all(|(a, b)| a.0 == b.0 && a.1.n == b.1.n && (a.1.brier - b.1.brier).abs() < 1e-15)
+        };
+        let back: TaskMetrics = serde_json::from_str(&json).unwrap();
+        assert!(same(&back), "{back:?}");
+        // The list of pairs that older summary.json files hold still reads.
+        let old = json.replace("{\"mortality\":", "[[\"mortality\",").replace(",\"los3\":", "],[\"los3\",").replace("}},\"mean_auroc", "}]],\"mean_auroc");
+        let back: TaskMetrics = serde_json::from_str(&old).unwrap_or_else(|e| panic!("{e}: {old}"));
+        assert!(same(&back), "{back:?}");
     }
 
     /// Synthetic scores that separate the classes partially (AUROC near 0.76).

@@ -12,11 +12,13 @@ use crate::cli::data_args::DataArgs;
 use crate::data::{PrepSettings, PreparedData};
 use crate::models::Instance;
 
-/// The cache file a config uses: `data.cache`, or one named by its settings.
+/// The cache file a config uses: `data.cache`, or one named by its settings in
+/// `<output.dir>/cache/`, beside the run folders (so `train --out DIR` writes nothing
+/// into the current folder).
 pub fn cache_path(cfg: &ExperimentConfig) -> PathBuf {
     cfg.data.cache.clone().unwrap_or_else(|| {
-        PathBuf::from(format!(
-            "checkpoints/cache/set-{}-{}min-split{}.h5",
+        cfg.output.dir.join("cache").join(format!(
+            "set-{}-{}min-split{}.h5",
             cfg.data.set, cfg.data.resolution_minutes, cfg.data.split_seed
         ))
     })
@@ -67,5 +69,21 @@ impl TrainedModel {
         let instance = Instance::new(&card.config.model, &card.dims, 0, device)?;
         instance.load_weights(weights)?;
         Ok(Self { card, instance })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_cache_follows_the_output_folder_unless_set() {
+        let yaml = "data:\n  set: a\n  problem: mortality\nmodel:\n  kind: grud\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n";
+        let cfg = ExperimentConfig::from_yaml(yaml, "test", &["output.dir=/tmp/runs-x".into()]).unwrap();
+        assert_eq!(cache_path(&cfg), PathBuf::from("/tmp/runs-x/cache/set-a-60min-split0.h5"));
+        let cfg = ExperimentConfig::from_yaml(yaml, "test", &[]).unwrap();
+        assert_eq!(cache_path(&cfg), PathBuf::from("checkpoints/cache/set-a-60min-split0.h5"));
+        let cfg = ExperimentConfig::from_yaml(yaml, "test", &["data.cache=/elsewhere/c.h5".into()]).unwrap();
+        assert_eq!(cache_path(&cfg), PathBuf::from("/elsewhere/c.h5"));
     }
 }

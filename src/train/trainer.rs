@@ -6,6 +6,7 @@
 //! the numbers an uninterrupted run draws, and ends with the same result.
 
 use std::collections::HashMap;
+use std::io::IsTerminal;
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -19,7 +20,10 @@ use super::inference::predict;
 use super::loss::bce_with_logits;
 use super::metrics::{task_metrics, TaskMetrics};
 use super::optim::Adam;
-use super::plot::{write_svg, Panel, Series};
+use super::predictions::{run_predictions_path, Predictions};
+use super::provenance::Provenance;
+use crate::plots::training::{curves_svg, CurveMarks};
+use crate::plots::{run_title, write_svg_file};
 use crate::data::batch::{Batch, ChannelView};
 use crate::data::{PreparedData, Sequence};
 use crate::models::{Dims, ForwardCtx, Instance};
@@ -60,6 +64,9 @@ pub struct RunSummary {
     pub peak_rss_mib: f64,
     /// Mean right-hand-side evaluations per training epoch (forward passes).
     pub mean_epoch_nfe: f64,
+    /// The odegrud version and git commit that trained the run (absent in older runs).
+    #[serde(flatten)]
+    pub provenance: Option<Provenance>,
 }
 
 /// The data a run sees: channel view, labels and the fold's index sets.
@@ -170,10 +177,10 @@ pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, opts: Tr
         }
         state.finished = state.epochs_since_best >= cfg.training.patience || state.epochs_done == cfg.training.epochs;
         save_checkpoint(&run.last(), &inst.snapshot()?, Some(&adam.state_tensors()?), &state)?;
-        bar.println(epoch_line(cfg, &record, &state));
+        log_epoch(&bar, epoch_line(cfg, &record, &state));
         history.push(record);
         write_history(run, &history)?;
-        write_curves(run, &history)?;
+        write_curves(cfg, run, &history, CurveMarks { best_epoch: state.best_epoch, test_auroc: None })?;
     }
     bar.finish_and_clear();
     finish(cfg, run, &rd, &inst, &state, &history, best_weights, &device).map(Some)
@@ -323,12 +330,31 @@ fn run_epoch(
 
 /// Metrics and mean BCE of the model on an index set.
 pub fn score(cfg: &ExperimentConfig, rd: &RunData, inst: &Instance, idx: &[usize], device: &Device) -> Result<(TaskMetrics, f64)> {
+    score_with_predictions(cfg, rd, inst, idx, device).map(|(m, loss, _)| (m, loss))
+}
+
+/// [`score`] and the predictions it scored ((N, K) probabilities and labels).
+fn score_with_predictions(
+    cfg: &ExperimentConfig,
+    rd: &RunData,
+    inst: &Instance,
+    idx: &[usize],
+    device: &Device,
+) -> Result<(TaskMetrics, f64, Predictions)> {
     let k = rd.card.dims.tasks;
     let probs = predict(inst.model.as_ref(), &rd.seqs(idx), k, &rd.view, cfg.training.eval_batch_size, device)?;
     let labels: Vec<f64> = rd.labels(idx).into_iter().flatten().map(|v| v as f64).collect();
     let names: Vec<&str> = rd.card.task_names.iter().map(|s| s.as_str()).collect();
     let metrics = task_metrics(&probs, &labels, &names).map_err(|e| anyhow::anyhow!("scoring: {e}"))?;
-    Ok((metrics, mean_bce(&probs, &labels)))
+    let loss = mean_bce(&probs, &labels);
+    let predictions = Predictions {
+        tasks: rd.card.task_names.clone(),
+        record_ids: idx.iter().map(|&i| rd.data.sequences[i].record_id).collect(),
+        folds: vec![Some(cfg.training.fold); idx.len()],
+        labels,
+        probs,
+    };
+    Ok((metrics, loss, predictions))
 }
 
 fn mean_bce(probs: &[f64], labels: &[f64]) -> f64 {
@@ -351,9 +377,23 @@ fn progress_bar(total: usize) -> ProgressBar {
     bar
 }
 
+/// Prints a per-epoch line above the progress bar, or as a plain line on stderr when
+/// stderr is not a terminal (nohup, batch schedulers, `scripts/reproduce.sh` logs), where
+/// the bar is hidden and would swallow it.
+fn log_epoch(bar: &ProgressBar, line: String) {
+    if std::io::stderr().is_terminal() {
+        bar.println(line);
+    } else {
+        eprintln!("{line}");
+    }
+}
+
+/// One line per epoch. Epochs are numbered as in `metrics.jsonl` and `summary.json`
+/// (0-based); `done/total` counts the epochs run.
 fn epoch_line(cfg: &ExperimentConfig, r: &EpochRecord, s: &TrainerState) -> String {
     format!(
-        "epoch {:>3}/{} train loss {:.4}  val loss {:.4}  val AUROC {:.4}  AUPRC {:.4}  (best {:.4} @ {})  {:.1}s  {:.0} samples/s",
+        "epoch {:>3} ({}/{}) train loss {:.4}  val loss {:.4}  val AUROC {:.4}  AUPRC {:.4}  (best {:.4} @ {})  {:.1}s  {:.0} samples/s",
+        r.epoch,
         r.epoch + 1,
         cfg.training.epochs,
         r.train_loss,
@@ -361,7 +401,7 @@ fn epoch_line(cfg: &ExperimentConfig, r: &EpochRecord, s: &TrainerState) -> Stri
         r.val_auroc,
         r.val_auprc,
         s.best_val_auroc,
-        s.best_epoch.map_or(0, |e| e + 1),
+        s.best_epoch.unwrap_or(0),
         r.seconds,
         r.train_samples_per_sec
     )
@@ -392,24 +432,11 @@ fn write_history(run: &RunDir, history: &[EpochRecord]) -> Result<()> {
     write_atomic(&run.metrics(), text.as_bytes())
 }
 
-fn write_curves(run: &RunDir, history: &[EpochRecord]) -> Result<()> {
-    let series = |name: &str, f: fn(&EpochRecord) -> f64| Series {
-        name: name.into(),
-        points: history.iter().map(|r| ((r.epoch + 1) as f64, f(r))).collect(),
-    };
-    let panels = [
-        Panel {
-            title: "loss".into(),
-            y_label: "BCE".into(),
-            series: vec![series("train", |r| r.train_loss), series("validation", |r| r.val_loss)],
-        },
-        Panel {
-            title: "validation".into(),
-            y_label: "score".into(),
-            series: vec![series("AUROC", |r| r.val_auroc), series("AUPRC", |r| r.val_auprc)],
-        },
-    ];
-    write_svg(&run.curves(), &panels).with_context(|| format!("cannot write {}", run.curves().display()))
+/// Writes `curves.svg`: every epoch so far, the best epoch and (once known) the test AUROC.
+fn write_curves(cfg: &ExperimentConfig, run: &RunDir, history: &[EpochRecord], marks: CurveMarks) -> Result<()> {
+    let title = run_title(&cfg.model.label(), cfg.data.problem.name(), cfg.training.fold, cfg.training.seed);
+    let svg = curves_svg(&title, history, &marks)?;
+    write_svg_file(&run.curves(), &svg).with_context(|| format!("cannot write {}", run.curves().display()))
 }
 
 #[allow(clippy::too_many_arguments)]
@@ -428,7 +455,10 @@ fn finish(
         None => load_checkpoint(&run.best(), device)?.weights,
     };
     inst.load_weights(&best)?;
-    let (test, _) = score(cfg, rd, inst, &rd.test, device)?;
+    let (test, _, predictions) = score_with_predictions(cfg, rd, inst, &rd.test, device)?;
+    predictions.write(&run_predictions_path(&run.root))?;
+    let marks = CurveMarks { best_epoch: state.best_epoch, test_auroc: Some(test.mean_auroc) };
+    write_curves(cfg, run, history, marks)?;
     let n = history.len().max(1) as f64;
     let summary = RunSummary {
         run: cfg.run_name(),
@@ -444,6 +474,7 @@ fn finish(
         train_samples_per_sec: history.iter().map(|r| r.train_samples_per_sec).sum::<f64>() / n,
         peak_rss_mib: history.iter().map(|r| r.peak_rss_mib).fold(0.0, f64::max),
         mean_epoch_nfe: history.iter().map(|r| r.solver.nfe as f64).sum::<f64>() / n,
+        provenance: Some(Provenance::current()),
     };
     write_atomic(&run.summary(), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(summary)
