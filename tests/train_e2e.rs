@@ -13,7 +13,8 @@ use odegrud::data::{PrepSettings, PreparedData, Sequence};
 use odegrud::train::checkpoint::{load_checkpoint, RunDir};
 use odegrud::train::config::ExperimentConfig;
 use odegrud::train::evaluate::{card_view, evaluate};
-use odegrud::train::export::{export_run, load_exported};
+use odegrud::train::export::{export_run, load_exported, read_export_record};
+use odegrud::train::predictions::Predictions;
 use odegrud::train::inference::predict;
 use odegrud::train::session::TrainedModel;
 use odegrud::train::trainer::{train, RunSummary, TrainOptions};
@@ -129,10 +130,18 @@ fn export_then_predict_gives_the_probabilities_evaluate_computes() {
     let tmp = tempfile::tempdir().unwrap();
     let data = data(tmp.path());
     let cfg = config("ext_ode_grud", &tmp.path().join("r"), &["training.epochs=2"]);
-    run_train(&cfg, &data, TrainOptions::default()).unwrap().unwrap();
+    let summary = run_train(&cfg, &data, TrainOptions::default()).unwrap().unwrap();
     let run = cfg.output.dir.join(cfg.run_name());
     let file = tmp.path().join("model.safetensors");
     export_run(&run, &file).unwrap();
+    // The file's card says which code made it and how the run scored.
+    let record = read_export_record(&file).unwrap();
+    assert_eq!(record.odegrud_version, env!("CARGO_PKG_VERSION"));
+    assert!(!record.git_commit.is_empty());
+    assert_eq!(record.trained_with, summary.provenance);
+    assert!(summary.provenance.is_some());
+    assert_eq!(record.run.as_deref(), Some(cfg.run_name().as_str()));
+    assert_eq!(record.test_metrics.unwrap().mean_auroc, summary.test.mean_auroc);
 
     // The evaluation path: the run's best model on its test fold.
     let trained = TrainedModel::from_run(&run, &Device::Cpu).unwrap();
@@ -142,6 +151,20 @@ fn export_then_predict_gives_the_probabilities_evaluate_computes() {
     let want = predict(trained.instance.model.as_ref(), &seqs, 1, &view, 7, &Device::Cpu).unwrap();
     let eval = evaluate(&trained, &data, test, "test".into(), 50).unwrap();
     assert_eq!(eval.n, test.len());
+    // `evaluate --predictions` writes what was scored; the trainer wrote the same
+    // test-fold predictions into the run folder.
+    // (Batched differently from `want`, so equal to float rounding.)
+    assert_eq!(eval.predictions.probs.len(), want.len());
+    for (a, b) in eval.predictions.probs.iter().zip(&want) {
+        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+    }
+    let written = Predictions::read(&run.join("predictions.csv")).unwrap();
+    assert_eq!(written.record_ids, eval.predictions.record_ids);
+    assert_eq!(written.folds, vec![Some(0); test.len()]);
+    assert_eq!(written.labels, eval.predictions.labels);
+    for (a, b) in written.probs.iter().zip(&want) {
+        assert!((a - b).abs() < 1e-6, "{a} vs {b}");
+    }
 
     // The predict path: the exported file on the raw record files of the test fold.
     let dir = tmp.path().join("test-records");

@@ -27,11 +27,20 @@ pub struct EvaluateArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Also write the per-record predictions scored to this CSV file:
+    /// record_id,fold,label_<task>...,prob_<task>... (fold empty for another set).
+    #[arg(long, value_name = "FILE.csv")]
+    pub predictions: Option<PathBuf>,
 }
 
 pub fn run(args: EvaluateArgs) -> Result<()> {
+    let predictions_path = args.predictions.clone();
     let report = with_big_stack(move || score(&args).map(|r| (r, args.json)))?;
     let (eval, json) = report;
+    if let Some(path) = &predictions_path {
+        eval.predictions.write(path)?;
+        eprintln!("wrote {} predictions to {}", eval.predictions.record_ids.len(), path.display());
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&eval)?);
     } else {
@@ -64,7 +73,9 @@ fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
             let data = load_data(cfg, &args.data)?;
             let fold = cfg.training.fold;
             let test = data.folds[fold].test.clone();
-            evaluate(&model, &data, &test, format!("test fold {fold} of set {}", cfg.data.set), args.bootstrap)
+            let mut eval = evaluate(&model, &data, &test, format!("test fold {fold} of set {}", cfg.data.set), args.bootstrap)?;
+            eval.predictions.folds = vec![Some(fold); test.len()];
+            Ok(eval)
         }
         _ => anyhow::bail!("--records and --outcomes go together: give both to score another set, or neither for the test fold"),
     }

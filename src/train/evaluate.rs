@@ -10,6 +10,7 @@ use serde::Serialize;
 use super::checkpoint::ModelCard;
 use super::inference::predict;
 use super::metrics::{auprc, auroc, bootstrap_interval, task_metrics, BinaryMetrics, Interval};
+use super::predictions::Predictions;
 use super::session::TrainedModel;
 use super::trainer::task_labels;
 use crate::data::batch::ChannelView;
@@ -35,6 +36,9 @@ pub struct Evaluation {
     pub tasks: BTreeMap<String, TaskEvaluation>,
     /// What was scored (e.g. "test fold 0 of set a").
     pub scored: String,
+    /// The per-record predictions scored (`fold` left empty: the caller knows it).
+    #[serde(skip)]
+    pub predictions: Predictions,
 }
 
 /// The card's channels located in the data's channel list, with the card's normalisation.
@@ -82,5 +86,12 @@ pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored
         positives: tm.tasks[0].1.positives,
         tasks,
         scored,
+        predictions: Predictions {
+            tasks: card.task_names.clone(),
+            record_ids: idx.iter().map(|&i| data.sequences[i].record_id).collect(),
+            folds: vec![None; idx.len()],
+            labels,
+            probs,
+        },
     })
 }

@@ -1,6 +1,9 @@
 //! A self-contained model file: the best weights of a run plus its [`ModelCard`]
 //! (config, channel names, normalisation) in the safetensors metadata, readable by
 //! `odegrud predict` and by Python's `safetensors` (`safe_open(...).metadata()`).
+//! The card in the file also records where the model came from ([`ExportRecord`]):
+//! the odegrud version and git commit that exported it and that trained it, and the
+//! run's test metrics.
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -8,7 +11,12 @@ use std::path::Path;
 use anyhow::{bail, Context, Result};
 use candle_core::Device;
 
-use super::checkpoint::{safetensors_bytes, ModelCard};
+use serde::{Deserialize, Serialize};
+
+use super::checkpoint::{safetensors_bytes, ModelCard, RunDir};
+use super::metrics::TaskMetrics;
+use super::provenance::Provenance;
+use super::report::read_summary;
 use super::session::TrainedModel;
 use crate::util::atomic::write_atomic;
 
@@ -19,12 +27,60 @@ pub const FORMAT_KEY: &str = "odegrud.format";
 /// Current format tag.
 pub const FORMAT: &str = "odegrud-model-v1";
 
+/// What the exported card adds to the run's [`ModelCard`] (extra keys of its JSON,
+/// which the loader ignores).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct ExportRecord {
+    /// odegrud version and git commit of the binary that exported the file.
+    pub odegrud_version: String,
+    pub git_commit: String,
+    /// The same for the binary that trained the run (absent for runs from before it was recorded).
+    pub trained_with: Option<Provenance>,
+    /// The run folder name and its test metrics (from `summary.json`).
+    pub run: Option<String>,
+    pub test_metrics: Option<TaskMetrics>,
+}
+
+impl ExportRecord {
+    /// The record of exporting the run in `run` now.
+    pub fn of_run(run: &Path) -> Result<Self> {
+        let summary_path = RunDir::new(run).summary();
+        let summary = if summary_path.exists() { Some(read_summary(&summary_path)?) } else { None };
+        let here = Provenance::current();
+        Ok(Self {
+            odegrud_version: here.odegrud_version,
+            git_commit: here.git_commit,
+            trained_with: summary.as_ref().and_then(|s| s.provenance.clone()),
+            run: summary.as_ref().map(|s| s.run.clone()),
+            test_metrics: summary.map(|s| s.test),
+        })
+    }
+}
+
+/// The card JSON of an exported file: the [`ModelCard`] fields plus the [`ExportRecord`] fields.
+pub fn card_json(card: &ModelCard, record: &ExportRecord) -> Result<String> {
+    let mut value = serde_json::to_value(card)?;
+    let extra = serde_json::to_value(record)?;
+    if let (Some(obj), Some(extra)) = (value.as_object_mut(), extra.as_object()) {
+        obj.extend(extra.clone());
+    }
+    Ok(serde_json::to_string(&value)?)
+}
+
+/// The [`ExportRecord`] stored in a model file written by [`export_run`].
+pub fn read_export_record(path: &Path) -> Result<ExportRecord> {
+    let bytes = std::fs::read(path).with_context(|| format!("cannot read model file {}", path.display()))?;
+    let (_, meta) = safetensors::SafeTensors::read_metadata(&bytes).with_context(|| format!("{} is not a safetensors file", path.display()))?;
+    let card = meta.metadata().as_ref().and_then(|m| m.get(CARD_KEY)).with_context(|| format!("{} has no model card", path.display()))?;
+    serde_json::from_str(card).with_context(|| format!("{}: the model card has no export record (exported by an older odegrud?)", path.display()))
+}
+
 /// Writes the run's best model to `out` (atomically).
 pub fn export_run(run: &Path, out: &Path) -> Result<()> {
     let model = TrainedModel::from_run(run, &Device::Cpu)?;
     let weights = model.instance.snapshot()?;
     let mut meta = HashMap::new();
-    meta.insert(CARD_KEY.to_string(), serde_json::to_string(&model.card)?);
+    meta.insert(CARD_KEY.to_string(), card_json(&model.card, &ExportRecord::of_run(run)?)?);
     meta.insert(FORMAT_KEY.to_string(), FORMAT.to_string());
     write_atomic(out, &safetensors_bytes(&weights, Some(meta))?)
 }
