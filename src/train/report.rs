@@ -53,7 +53,11 @@ pub struct ModelRow {
     /// The entry name (config file stem).
     pub name: String,
     pub model: String,
+    /// The fold of each run summarised (repeated when several seeds ran).
     pub folds: Vec<usize>,
+    /// The seed of each run (absent in tables written before seeds were recorded).
+    #[serde(default)]
+    pub seeds: Vec<u64>,
     pub auroc: Vec<f64>,
     pub auprc: Vec<f64>,
     pub auroc_mean: f64,
@@ -75,7 +79,8 @@ pub struct ModelRow {
 }
 
 impl ModelRow {
-    /// Aggregates the summaries of one entry's fold runs.
+    /// Aggregates the summaries of one entry's runs (every fold and seed given): means
+    /// and standard deviations are over all of them.
     pub fn from_summaries(name: &str, problem: &str, runs: &[RunSummary], made_by: &str) -> Self {
         let auroc: Vec<f64> = runs.iter().map(|r| r.test.mean_auroc).collect();
         let auprc: Vec<f64> = runs.iter().map(|r| r.test.mean_auprc).collect();
@@ -97,6 +102,7 @@ impl ModelRow {
             published: published(problem, &model),
             model,
             folds: runs.iter().map(|r| r.fold).collect(),
+            seeds: runs.iter().map(|r| r.seed).collect(),
             auroc,
             auprc,
             auroc_mean,
@@ -111,6 +117,27 @@ impl ModelRow {
             made_by: made_by.into(),
         }
     }
+}
+
+/// "5", or "5 × 3 seeds" when the row pools several seeds: the table's `folds` cell.
+fn runs_cell(r: &ModelRow) -> String {
+    let distinct = |v: Vec<u64>| {
+        let mut v = v;
+        v.sort();
+        v.dedup();
+        v.len()
+    };
+    let folds = distinct(r.folds.iter().map(|&f| f as u64).collect());
+    match distinct(r.seeds.clone()) {
+        0 | 1 => folds.to_string(),
+        seeds => format!("{folds} × {seeds} seeds"),
+    }
+}
+
+/// The run folder name of one run: `<problem>-<entry>-fold<k>-seed<s>` (train's default
+/// `output.run_name`, with the config stem as the entry).
+pub fn run_folder_name(problem: &str, entry: &str, fold: usize, seed: u64) -> String {
+    format!("{problem}-{entry}-fold{fold}-seed{seed}")
 }
 
 /// Reads `summary.json` files; the error names the missing run.
@@ -183,7 +210,7 @@ pub fn markdown(problem: &str, rows: &[ModelRow]) -> String {
         out.push_str(&format!(
             "| {} | {} | {:.4} ± {:.4} | {:.4} ± {:.4} | {} | {:.1} | {:.0} | {:.0} | {} |\n",
             r.name,
-            r.folds.len(),
+            runs_cell(r),
             r.auroc_mean,
             r.auroc_std,
             r.auprc_mean,
@@ -223,6 +250,7 @@ mod tests {
             auprc_mean: 0.5,
             auprc_std: 0.0,
             tasks: vec![("mortality".into(), auroc, 0.0)],
+            seeds: vec![0, 0],
             mean_epoch_seconds: 1.0,
             mean_epoch_nfe: 0.0,
             peak_rss_mib: 200.0,
@@ -242,6 +270,11 @@ mod tests {
         assert_eq!(names, vec![("grud", 0.83), ("gru_mean", 0.81), ("ode_rnn", 0.82)]);
         let md = markdown("mortality", &merged);
         assert!(md.contains("- gru_mean: `scripts/reproduce.sh mortality gru_mean`"), "{md}");
+        assert!(md.contains("| grud | 2 | 0.8300"), "{md}");
+        let mut seeded = merged[0].clone();
+        seeded.folds = vec![0, 1, 0, 1];
+        seeded.seeds = vec![0, 0, 1, 1];
+        assert!(markdown("mortality", &[seeded]).contains("| grud | 2 × 2 seeds |"));
         let single = markdown("mortality", &merged[..1]);
         assert!(single.contains("Made by `scripts/reproduce.sh mortality grud`.\n"), "{single}");
     }
