@@ -15,5 +15,6 @@ pub mod data;
 pub mod models;
 pub mod ode;
 pub mod plots;
+pub mod report;
 pub mod train;
 pub mod util;

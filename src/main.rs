@@ -26,6 +26,8 @@ enum Command {
     BenchTrain(cli::bench_train::BenchTrainArgs),
     /// Results table (mean and std over folds) of finished runs.
     Summarize(cli::summarize::SummarizeArgs),
+    /// One self-contained HTML report (tables and pictures) of a folder of runs or one run.
+    Report(cli::report::ReportArgs),
 }
 
 fn main() {
@@ -38,6 +40,7 @@ fn main() {
         Command::Predict(args) => cli::predict::run(args),
         Command::BenchTrain(args) => cli::bench_train::run(args),
         Command::Summarize(args) => cli::summarize::run(args),
+        Command::Report(args) => cli::report::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -6,5 +6,6 @@ pub mod evaluate;
 pub mod export;
 pub mod predict;
 pub mod prepare;
+pub mod report;
 pub mod summarize;
 pub mod train;
