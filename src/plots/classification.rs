@@ -32,7 +32,7 @@ pub struct ScoredFigure<'a> {
 /// A chart with f64 axes on both sides.
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
 
-const WIDTH: u32 = 460;
+const WIDTH: u32 = 520;
 const HEIGHT: u32 = 420;
 
 fn interval(s: &Scored, metric: fn(&[f64], &[f64]) -> Result<f64, crate::train::metrics::MetricError>, n: usize) -> Option<Interval> {
@@ -101,7 +101,7 @@ pub fn roc_svg(fig: &ScoredFigure) -> Result<String> {
     let label = metric_label(fig, "AUROC", auroc)?;
     svg_string(WIDTH, HEIGHT, |root| {
         let mut chart = ChartBuilder::on(root)
-            .caption(format!("ROC · {}", fig.title), (FONT, 14))
+            .caption(format!("ROC · {}", fig.title), (FONT, 13))
             .margin(10)
             .x_label_area_size(40)
             .y_label_area_size(50)
@@ -125,7 +125,7 @@ pub fn pr_svg(fig: &ScoredFigure) -> Result<String> {
     let prevalence = fig.main.labels.iter().sum::<f64>() / fig.main.labels.len().max(1) as f64;
     svg_string(WIDTH, HEIGHT, |root| {
         let mut chart = ChartBuilder::on(root)
-            .caption(format!("Precision-recall · {}", fig.title), (FONT, 14))
+            .caption(format!("Precision-recall · {}", fig.title), (FONT, 13))
             .margin(10)
             .x_label_area_size(40)
             .y_label_area_size(50)
@@ -153,7 +153,7 @@ pub fn calibration_svg(fig: &ScoredFigure) -> Result<String> {
     svg_string(WIDTH, HEIGHT + 120, |root| {
         let (upper, lower) = root.split_vertically(HEIGHT);
         let mut chart = ChartBuilder::on(&upper)
-            .caption(format!("Calibration · {}", fig.title), (FONT, 14))
+            .caption(format!("Calibration · {}", fig.title), (FONT, 13))
             .margin(10)
             .x_label_area_size(30)
             .y_label_area_size(50)

@@ -16,6 +16,7 @@ use crate::plots::decay::decay_svg;
 use crate::plots::decay_source::{decay_curves, has_decays, hour_grid, DecayCurves};
 use crate::plots::forest::{forest_svg, mean_interval, ForestRow};
 use crate::plots::training::{curves_svg, CurveMarks};
+use crate::models::ModelKind;
 use crate::train::checkpoint::{load_checkpoint, RunDir};
 use crate::train::metrics::brier;
 use crate::train::provenance::Provenance;
@@ -149,7 +150,15 @@ fn decays(problem: &str, entries: &[Entry]) -> String {
     let mut curves: Vec<DecayCurves> = Vec::new();
     let mut notes = String::new();
     let mut shown_runs = Vec::new();
-    for e in entries {
+    // GRU-D first, then ODE-GRU-D, then Extended ODE-GRU-D: GRU-D orders the variables.
+    let rank = |e: &&Entry| match e.runs[0].card.config.model.kind {
+        ModelKind::Grud => 0,
+        ModelKind::OdeGrud => 1,
+        _ => 2,
+    };
+    let mut with_decays: Vec<&Entry> = entries.iter().filter(|e| has_decays(e.runs[0].card.config.model.kind)).collect();
+    with_decays.sort_by_key(rank);
+    for e in with_decays {
         let Some(run) = e.runs.iter().find(|r| has_decays(r.card.config.model.kind)) else { continue };
         let loaded = load_checkpoint(&RunDir::new(&run.root).best(), &Device::Cpu).and_then(|ckpt| {
             decay_curves(&run.card.config.model, &run.card.dims, &run.card.channels, &ckpt.weights, &hour_grid(DECAY_HOURS))
@@ -194,13 +203,15 @@ fn pooled(problem: &str, entry: &Entry, tasks: &[String], bootstrap: usize) -> S
             probs: folds.iter().flat_map(|f| f.probs.clone()).collect(),
             labels: folds.iter().flat_map(|f| f.labels.clone()).collect(),
         };
-        let seeds: Vec<String> = {
-            let mut s: Vec<u64> = entry.runs.iter().map(|r| r.seed()).collect();
-            s.sort();
-            s.dedup();
-            s.iter().map(|s| s.to_string()).collect()
+        let distinct = |mut v: Vec<u64>| {
+            v.sort();
+            v.dedup();
+            v.iter().map(|x| x.to_string()).collect::<Vec<_>>().join(",")
         };
-        let title = format!("{} · {problem} · {task} · {} folds · seed {}", entry.name, folds.len(), seeds.join(","));
+        let with_predictions: Vec<&&RunRecord> = entry.runs.iter().filter(|r| r.predictions.is_some()).collect();
+        let fold_list = distinct(with_predictions.iter().map(|r| r.fold() as u64).collect());
+        let seed_list = distinct(with_predictions.iter().map(|r| r.seed()).collect());
+        let title = format!("{} · {problem} · {task} · fold {fold_list} · seed {seed_list}", entry.name);
         let fig = ScoredFigure { title: &title, main: &main, folds: if folds.len() > 1 { &folds } else { &[] }, bootstrap };
         out.push_str(&classification_pictures(&format!("{problem}-{}-{task}-pooled", entry.name), &fig));
     }
