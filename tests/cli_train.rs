@@ -1,0 +1,54 @@
+//! The `odegrud` binary as a batch job sees it: with stderr not a terminal (a pipe, as
+//! under nohup or `scripts/reproduce.sh`), `train` logs one plain line per epoch, and
+//! `train --out DIR` keeps its cache in `DIR/cache/`, writing nothing into the current folder.
+
+mod common;
+
+use std::process::Command;
+
+use common::write_synthetic_set;
+
+#[test]
+fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (records, outcomes) = write_synthetic_set(tmp.path(), 80, 2);
+    let config = tmp.path().join("grud.yaml");
+    std::fs::write(
+        &config,
+        "data:\n  set: x\n  problem: mortality\nmodel:\n  kind: grud\n  hidden: 8\noptimizer:\n  lr: 0.01\n\
+         training:\n  epochs: 3\n  batch_size: 16\n  patience: 10\n",
+    )
+    .unwrap();
+    let cwd = tmp.path().join("cwd");
+    let out = tmp.path().join("runs");
+    std::fs::create_dir_all(&cwd).unwrap();
+    let result = Command::new(env!("CARGO_BIN_EXE_odegrud"))
+        .current_dir(&cwd)
+        .args(["train", "--config"])
+        .arg(&config)
+        .arg("--records")
+        .arg(&records)
+        .arg("--outcomes")
+        .arg(&outcomes)
+        .arg("--out")
+        .arg(&out)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&result.stderr);
+    assert!(result.status.success(), "{stderr}");
+    let epochs: Vec<&str> = stderr.lines().filter(|l| l.starts_with("epoch ")).collect();
+    assert_eq!(epochs.len(), 3, "one plain line per epoch on a piped stderr:\n{stderr}");
+    assert!(epochs[0].starts_with("epoch   0 (1/3) train loss"), "{}", epochs[0]);
+    assert!(out.join("cache/set-x-60min-split0.h5").exists(), "the cache sits beside the runs");
+    assert_eq!(std::fs::read_dir(&cwd).unwrap().count(), 0, "nothing written into the current folder");
+    let run = out.join("mortality-grud-fold0-seed0");
+    for f in ["summary.json", "predictions.csv", "curves.svg"] {
+        assert!(run.join(f).exists(), "{f}");
+    }
+    let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+    assert!(summary["test"]["tasks"]["in_hospital_death"]["auroc"].is_number(), "{summary}");
+    assert!(summary["git_commit"].is_string() && summary["odegrud_version"].is_string(), "{summary}");
+    let best = summary["best_epoch"].as_u64().unwrap();
+    let curves = std::fs::read_to_string(run.join("curves.svg")).unwrap();
+    assert!(curves.contains(&format!("best epoch {best}")), "the picture marks summary.json's best epoch");
+}
