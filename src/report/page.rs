@@ -42,6 +42,11 @@ struct Entry<'a> {
     runs: Vec<&'a RunRecord>,
 }
 
+/// Model labels in the order of the results tables (`scripts/make_tables.sh`).
+const TABLE_ORDER: [&str; 10] =
+    ["grud", "gru_mean", "gru_forward", "gru_simple", "ode_grud", "ext_ode_grud", "ode_rnn", "latent_ode_rnn", "latent_ode_ode", "latent_ode_poisson"];
+
+/// The runs grouped by entry, entries in table order (by model, then name).
 fn entries<'a>(runs: &[&'a RunRecord]) -> Vec<Entry<'a>> {
     let mut out: Vec<Entry> = Vec::new();
     for &r in runs {
@@ -50,6 +55,8 @@ fn entries<'a>(runs: &[&'a RunRecord]) -> Vec<Entry<'a>> {
             None => out.push(Entry { name: r.entry.clone(), runs: vec![r] }),
         }
     }
+    let rank = |e: &Entry| TABLE_ORDER.iter().position(|&m| m == e.runs[0].card.config.model.label()).unwrap_or(TABLE_ORDER.len());
+    out.sort_by(|a, b| rank(a).cmp(&rank(b)).then_with(|| a.name.cmp(&b.name)));
     out
 }
 
@@ -98,7 +105,7 @@ fn task_names(runs: &[&RunRecord]) -> Vec<String> {
 }
 
 /// The results table and forest plot of one problem.
-fn comparison(problem: &str, entries: &[Entry]) -> String {
+fn comparison(problem: &str, entries: &[Entry], first_task: &str) -> String {
     let mut rows = Vec::new();
     let mut forest = Vec::new();
     for e in entries {
@@ -131,7 +138,7 @@ fn comparison(problem: &str, entries: &[Entry]) -> String {
         }
     }
     let mut out = table(
-        &["model", "finished runs", "test AUROC (mean ± sd)", "mean [95% interval]", "test AUPRC (mean ± sd)", "pooled Brier", "published AUROC"],
+        &["model", "finished runs", "test AUROC (mean ± sd)", "mean [95% interval]", "test AUPRC (mean ± sd)", &format!("pooled Brier ({first_task})"), "published AUROC"],
         &rows,
     );
     if forest.is_empty() {
@@ -271,7 +278,6 @@ pub fn build_report(runs: &[RunRecord], opts: &ReportOptions) -> Result<String> 
         opts.bootstrap
     );
     let mut problems: Vec<&str> = runs.iter().map(|r| r.problem()).collect();
-    problems.dedup();
     problems.sort();
     problems.dedup();
     body.push_str("<nav>");
@@ -284,7 +290,7 @@ pub fn build_report(runs: &[RunRecord], opts: &ReportOptions) -> Result<String> 
         let entries = entries(&these);
         let tasks = task_names(&these);
         let _ = writeln!(body, "<h2 id=\"{problem}\">{problem}</h2>\n<p>tasks: {}</p>", escape(&tasks.join(", ")));
-        body.push_str(&comparison(problem, &entries));
+        body.push_str(&comparison(problem, &entries, tasks.first().map_or("", |t| t.as_str())));
         body.push_str(&decays(problem, &entries));
         for e in &entries {
             body.push_str(&pooled(problem, e, &tasks, opts.bootstrap));
