@@ -38,41 +38,50 @@ pub fn mean_interval(values: &[f64]) -> (f64, f64, f64) {
     (m, m - half, m + half)
 }
 
+/// Rows below the last model kept free for the legend.
+const LEGEND_ROWS: i32 = 3;
+
+/// The x range: every run and published value (not the intervals, which with two or
+/// three runs can span most of [0, 1]; they are clipped to it and printed in full).
+fn x_range(rows: &[ForestRow]) -> (f64, f64) {
+    let values = rows.iter().flat_map(|r| r.values.iter().copied().chain(r.published.map(|p| p.0)));
+    let (lo, hi) = values.filter(|v| v.is_finite()).fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| (a.min(v), b.max(v)));
+    if !lo.is_finite() {
+        return (0.5, 1.0);
+    }
+    let pad = ((hi - lo) * 0.15).max(0.01);
+    ((lo - pad).max(0.0), (hi + pad).min(1.0))
+}
+
+/// "grud  0.8321 [0.8102, 0.8540], 5 runs": a row's label.
+fn row_label(r: &ForestRow) -> String {
+    let (m, a, b) = mean_interval(&r.values);
+    match r.values.len() {
+        1 => format!("{}  {m:.4}, 1 run", r.name),
+        n => format!("{}  {m:.4} [{a:.4}, {b:.4}], {n} runs", r.name),
+    }
+}
+
 /// The forest plot of `rows` (top to bottom in the given order).
 pub fn forest_svg(title: &str, rows: &[ForestRow]) -> Result<String> {
     let n = rows.len() as i32;
-    let mut lo = f64::INFINITY;
-    let mut hi = f64::NEG_INFINITY;
-    for r in rows {
-        let (_, a, b) = mean_interval(&r.values);
-        let published = r.published.map(|p| p.0);
-        for v in r.values.iter().copied().chain([a, b]).chain(published) {
-            if v.is_finite() {
-                lo = lo.min(v);
-                hi = hi.max(v);
-            }
-        }
-    }
-    if !lo.is_finite() {
-        (lo, hi) = (0.5, 1.0);
-    }
-    let pad = ((hi - lo) * 0.08).max(0.005);
-    let (lo, hi) = (lo - pad, hi + pad);
-    let names: Vec<String> = rows.iter().map(|r| r.name.clone()).collect();
-    svg_string(760, 90 + 34 * rows.len().max(1) as u32, |root| {
+    let (lo, hi) = x_range(rows);
+    let names: Vec<String> = rows.iter().map(row_label).collect();
+    svg_string(900, 90 + 30 * (rows.len() as u32 + LEGEND_ROWS as u32), |root| {
         let mut chart = ChartBuilder::on(root)
             .caption(title, (FONT, 15))
             .margin(10)
             .x_label_area_size(40)
-            .y_label_area_size(150)
-            .build_cartesian_2d(lo..hi, -1i32..n)
+            .y_label_area_size(330)
+            .build_cartesian_2d(lo..hi, -LEGEND_ROWS..n)
             .map_err(plot_error)?;
         // Row i is drawn at y = n - 1 - i so the first row is on top.
         let row_y = |i: usize| n - 1 - i as i32;
         chart
             .configure_mesh()
             .x_desc("test AUROC (dots: runs; bar: mean and 95% interval over runs)")
-            .y_labels((n + 2) as usize)
+            .y_labels((n + LEGEND_ROWS + 1) as usize)
+            .y_label_style((FONT, 13))
             .y_label_formatter(&|y| {
                 let i = n - 1 - *y;
                 if (0..n).contains(&i) { names[i as usize].clone() } else { String::new() }
@@ -84,19 +93,17 @@ pub fn forest_svg(title: &str, rows: &[ForestRow]) -> Result<String> {
         for (i, r) in rows.iter().enumerate() {
             let y = row_y(i);
             let (m, a, b) = mean_interval(&r.values);
-            chart.draw_series(r.values.iter().map(|&v| Circle::new((v, y), 3, c_run.mix(0.7).filled()))).map_err(plot_error)?;
+            let (a, b) = (a.max(lo), b.min(hi));
+            chart.draw_series(r.values.iter().map(|&v| Circle::new((v, y), 4, c_run.mix(0.8).filled()))).map_err(plot_error)?;
             chart.draw_series(std::iter::once(PathElement::new(vec![(a, y), (b, y)], c_mean.stroke_width(3)))).map_err(plot_error)?;
-            chart.draw_series(std::iter::once(Rectangle::new([(m - 0.0008, y), (m + 0.0008, y)], c_mean.stroke_width(8)))).map_err(plot_error)?;
-            chart
-                .draw_series(std::iter::once(Text::new(format!("{m:.4} [{a:.4}, {b:.4}] n={}", r.values.len()), (hi, y), (FONT, 10).into_font().color(&BLACK).pos(plotters::style::text_anchor::Pos::new(plotters::style::text_anchor::HPos::Right, plotters::style::text_anchor::VPos::Bottom)))))
-                .map_err(plot_error)?;
+            chart.draw_series(std::iter::once(Cross::new((m, y), 6, c_mean.stroke_width(3)))).map_err(plot_error)?;
             if let Some((p, _)) = r.published {
                 chart.draw_series(std::iter::once(TriangleMarker::new((p, y), 6, c_pub.filled()))).map_err(plot_error)?;
             }
         }
         // Legend entries drawn once, as empty series.
         chart.draw_series(std::iter::empty::<Circle<(f64, i32), i32>>()).map_err(plot_error)?.label("run").legend(move |(x, y)| Circle::new((x + 10, y), 3, c_run.filled()));
-        chart.draw_series(std::iter::empty::<Circle<(f64, i32), i32>>()).map_err(plot_error)?.label("mean, 95% interval").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c_mean.stroke_width(3)));
+        chart.draw_series(std::iter::empty::<Circle<(f64, i32), i32>>()).map_err(plot_error)?.label("mean (×) and 95% t interval over runs").legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], c_mean.stroke_width(3)));
         chart.draw_series(std::iter::empty::<Circle<(f64, i32), i32>>()).map_err(plot_error)?.label("published").legend(move |(x, y)| TriangleMarker::new((x + 10, y), 5, c_pub.filled()));
         chart
             .configure_series_labels()
@@ -130,8 +137,9 @@ mod tests {
         ];
         let svg = forest_svg("mortality: test AUROC", &rows).unwrap();
         // plotters writes each label on its own line inside <text>.
-        assert!(svg.contains("\ngrud\n") && svg.contains("\next_ode_grud\n"), "{svg}");
-        assert!(svg.contains("0.8400 [") && svg.contains("n=3") && svg.contains("published"));
+        assert!(svg.contains("\ngrud  ") && svg.contains("\next_ode_grud  "), "{svg}");
+        assert!(svg.contains("grud  0.8400 [0.8152, 0.8648], 3 runs") && svg.contains("ext_ode_grud  0.8400, 1 run"), "{svg}");
+        assert!(svg.contains("published"));
         // One published marker: a triangle is a polygon.
         assert_eq!(svg.matches("<polygon").count(), 2, "one marker and its legend sample");
     }
