@@ -6,13 +6,13 @@ mod common;
 use candle_core::{DType, Device, Tensor};
 use candle_nn::VarMap;
 use common::*;
-use odegrud::models::ext_ode_grud::ExtOdeGruD;
-use odegrud::models::gru::Imputation;
-use odegrud::models::gru_forward::ForwardImputation;
-use odegrud::models::gru_mean::MeanImputation;
-use odegrud::models::gru_simple::{SimpleImputation, DELTA_SCALE_HOURS};
-use odegrud::models::init::SeededInit;
-use odegrud::models::{Dims, Instance, IntervalMode, ModelConfig, ModelKind};
+use odegrud::models::ode::ext_ode_grud::ExtOdeGruD;
+use odegrud::models::grud::gru::Imputation;
+use odegrud::models::grud::gru_forward::ForwardImputation;
+use odegrud::models::grud::gru_mean::MeanImputation;
+use odegrud::models::grud::gru_simple::{SimpleImputation, DELTA_SCALE_HOURS};
+use odegrud::models::layers::init::SeededInit;
+use odegrud::models::{Dims, ExtOdeGrudConfig, Instance, IntervalMode, ModelConfig, ModelKind, OdeGrudConfig};
 use odegrud::ode::SolverConfig;
 
 fn sigmoid(x: f64) -> f64 {
@@ -88,7 +88,11 @@ fn each_baseline_imputes_by_its_rule() {
 }
 
 fn ode_cfg(kind: ModelKind, hidden: usize, solver: SolverConfig, interval: IntervalMode) -> ModelConfig {
-    ModelConfig { solver: Some(solver), interval: Some(interval), ..ModelConfig::plain(kind, hidden) }
+    match kind {
+        ModelKind::OdeGrud => ModelConfig::OdeGrud(OdeGrudConfig { hidden, dropout: 0.0, solver, interval, ..Default::default() }),
+        ModelKind::ExtOdeGrud => ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { hidden, dropout: 0.0, solver, interval, ..Default::default() }),
+        other => panic!("{other:?} has no solver"),
+    }
 }
 
 #[test]
@@ -127,7 +131,7 @@ fn extended_ode_grud_with_zero_filter_weights_has_grud_decays() {
     let seqs = tiny_sequences();
     let batch = batch_of(&seqs, 1, DType::F64);
     let dims = Dims { channels: d, tasks: 1 };
-    let cfg = ode_cfg(ModelKind::ExtOdeGrud, h, SolverConfig::rk4(1), IntervalMode::Unit);
+    let cfg = ExtOdeGrudConfig { hidden: h, dropout: 0.0, solver: SolverConfig::rk4(1), interval: IntervalMode::Unit, ..Default::default() };
     let varmap = VarMap::new();
     let ext = ExtOdeGruD::new(&cfg, &dims, SeededInit::var_builder(&varmap, 3, DType::F64, &Device::Cpu)).unwrap();
     let inst = Instance { varmap, model: Box::new(ext.clone()) };
@@ -148,6 +152,10 @@ fn extended_ode_grud_with_zero_filter_weights_has_grud_decays() {
         let (gx, gh) = ext.decays(&batch, t).unwrap();
         let (gx, gh) = (gx.to_vec2::<f64>().unwrap(), gh.to_vec2::<f64>().unwrap());
         for (row, drow) in delta.iter().enumerate() {
+            // Padded steps keep the last real step's decays (the model never uses them).
+            if t >= batch.lengths[row] {
+                continue;
+            }
             for j in 0..d {
                 let want = (-(softplus(beta[j]) * drow[j] + b_x[j]).max(0.0)).exp();
                 assert!((gx[row][j] - want).abs() < 1e-5, "gamma_x[{row}][{j}] {} vs {want}", gx[row][j]);
@@ -184,7 +192,7 @@ fn check_gradients(cfg: ModelConfig) {
     let batch = batch_of(&seqs, 1, DType::F64);
     let inst = Instance::with_dtype(&cfg, &Dims { channels: 2, tasks: 1 }, 4, DType::F64, &Device::Cpu).unwrap();
     let worst = gradient_check(&inst, &batch, 1e-6, 3);
-    assert!(worst < 1e-4, "{:?}: worst relative gradient error {worst:e}", cfg.kind);
+    assert!(worst < 1e-4, "{:?}: worst relative gradient error {worst:e}", cfg.kind());
 }
 
 #[test]

@@ -14,8 +14,8 @@ use candle_core::{DType, Device, Tensor};
 use candle_nn::VarBuilder;
 
 use crate::data::batch::Batch;
-use crate::models::ext_ode_grud::ExtOdeGruD;
-use crate::models::grud::GrudFront;
+use crate::models::grud::grud::GrudFront;
+use crate::models::ode::ext_ode_grud::ExtOdeGruD;
 use crate::models::{Dims, ModelConfig, ModelKind};
 
 /// Decay curves of one trained model.
@@ -78,16 +78,17 @@ fn delta_batch(delta: Tensor, tasks: usize) -> candle_core::Result<Batch> {
 /// (gamma_x (R, D), gamma_h (R, H)) of the model at the given deltas (R, D).
 fn gammas(cfg: &ModelConfig, dims: &Dims, weights: &HashMap<String, Tensor>, delta: Tensor) -> Result<(Tensor, Tensor)> {
     let vb = VarBuilder::from_tensors(weights.clone(), DType::F32, &Device::Cpu);
-    Ok(match cfg.kind {
-        ModelKind::Grud | ModelKind::OdeGrud => {
-            let front = GrudFront::new(dims, cfg.hidden, &vb.pp("front"))?;
+    Ok(match cfg {
+        ModelConfig::Grud(_) | ModelConfig::OdeGrud(_) => {
+            let front = GrudFront::new(dims, cfg.hidden(), &vb.pp("front"))?;
             (front.decay_x.gamma(&delta)?, front.decay_h.gamma(&delta)?)
         }
-        ModelKind::ExtOdeGrud => {
-            let model = ExtOdeGruD::new(cfg, dims, vb)?;
+        ModelConfig::ExtOdeGrud(c) => {
+            // Step 0 of a one-step batch: a solve from a0 over [0, delta] per row.
+            let model = ExtOdeGruD::new(c, dims, vb)?;
             model.decays(&delta_batch(delta, dims.tasks)?, 0)?
         }
-        other => anyhow::bail!("model kind {} has no learned decays", other.name()),
+        other => anyhow::bail!("model kind {} has no learned decays", other.kind().name()),
     })
 }
 
@@ -99,7 +100,7 @@ pub fn decay_curves(
     weights: &HashMap<String, Tensor>,
     hours: &[f64],
 ) -> Result<Option<DecayCurves>> {
-    if !has_decays(cfg.kind) {
+    if !has_decays(cfg.kind()) {
         return Ok(None);
     }
     let (g, d) = (hours.len(), dims.channels);

@@ -158,15 +158,15 @@ fn decays(problem: &str, entries: &[Entry]) -> String {
     let mut notes = String::new();
     let mut shown_runs = Vec::new();
     // GRU-D first, then ODE-GRU-D, then Extended ODE-GRU-D: GRU-D orders the variables.
-    let rank = |e: &&Entry| match e.runs[0].card.config.model.kind {
+    let rank = |e: &&Entry| match e.runs[0].card.config.model.kind() {
         ModelKind::Grud => 0,
         ModelKind::OdeGrud => 1,
         _ => 2,
     };
-    let mut with_decays: Vec<&Entry> = entries.iter().filter(|e| has_decays(e.runs[0].card.config.model.kind)).collect();
+    let mut with_decays: Vec<&Entry> = entries.iter().filter(|e| has_decays(e.runs[0].card.config.model.kind())).collect();
     with_decays.sort_by_key(rank);
     for e in with_decays {
-        let Some(run) = e.runs.iter().find(|r| has_decays(r.card.config.model.kind)) else { continue };
+        let Some(run) = e.runs.iter().find(|r| has_decays(r.card.config.model.kind())) else { continue };
         let loaded = load_checkpoint(&RunDir::new(&run.root).best(), &Device::Cpu).and_then(|ckpt| {
             decay_curves(&run.card.config.model, &run.card.dims, &run.card.channels, &ckpt.weights, &hour_grid(DECAY_HOURS))
         });

@@ -3,13 +3,44 @@
 
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
+use serde::{Deserialize, Serialize};
 
-use super::decay::{impute_with_decay, HiddenDecay, InputDecay};
-use super::gru_cell::{scan_steps, GruCell, InputPart};
-use super::grud_fused::{fused_grud, fused_supported};
-use super::head::Head;
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
+use crate::models::config::{check_hidden_and_dropout, default_dropout, default_fused, default_hidden};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
+use crate::models::layers::decay::{impute_with_decay, HiddenDecay, InputDecay};
+use crate::models::layers::gru_cell::{scan_steps, GruCell, InputPart};
+use crate::models::layers::head::Head;
+use super::grud_front_fused::{fused_grud_front, pack_front, FrontDims, FrontStep};
+use super::grud_fused::{fused_grud, fused_supported};
+
+/// `model:` of kind `grud`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GrudConfig {
+    /// Hidden size H.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Dropout before the output layer.
+    #[serde(default = "default_dropout")]
+    pub dropout: f64,
+    /// Run the recurrence as one fused op on f32 CPU tensors (default true); false
+    /// records it op by op on candle's tape, the reference it is tested against.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for GrudConfig {
+    fn default() -> Self {
+        Self { hidden: default_hidden(), dropout: default_dropout(), fused: default_fused() }
+    }
+}
+
+impl GrudConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)
+    }
+}
 
 /// The decay-and-impute front of a GRU-D step, shared with ODE-GRU-D.
 ///
@@ -36,6 +67,22 @@ impl GrudFront {
         let gamma_x = self.decay_x.gamma(&batch.delta[t])?;
         let gamma_h = self.decay_h.gamma(&batch.delta[t])?;
         decayed_step_inputs(&self.cell, batch, t, h, &gamma_x, &gamma_h)
+    }
+
+    /// The front's parameters packed for [`Self::prepare_step_fused`] (once per forward pass).
+    pub fn packed(&self) -> Result<Tensor> {
+        let (w_x, b_x) = self.decay_x.params();
+        let (w_h, b_h) = self.decay_h.params();
+        let [w_i, b_i, _, _] = self.cell.params();
+        pack_front([w_x, b_x, w_h, b_h, w_i, b_i])
+    }
+
+    /// [`Self::prepare_step`] as one fused op ([`super::grud_front_fused`]); f32 CPU.
+    pub fn prepare_step_fused(&self, batch: &Batch, t: usize, h: &Tensor, packed: &Tensor) -> Result<(Tensor, InputPart)> {
+        let hidden = self.cell.hidden_size();
+        let dims = FrontDims { batch: batch.size(), channels: batch.channels(), hidden };
+        let out = fused_grud_front(h, packed, std::sync::Arc::new(FrontStep::of(batch, t)?), dims)?;
+        Ok((out.narrow(1, 0, hidden)?, self.cell.input_part_from(out.narrow(1, hidden, 3 * hidden)?)?))
     }
 }
 
@@ -67,12 +114,12 @@ pub struct GruD {
 }
 
 impl GruD {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &GrudConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             front: GrudFront::new(dims, cfg.hidden, &vb.pp("front"))?,
             head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
             hidden: cfg.hidden,
-            fused: cfg.fused.unwrap_or(true),
+            fused: cfg.fused,
         })
     }
 

@@ -21,13 +21,17 @@ use candle_core::{Result, Tensor, D};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 use serde::{Deserialize, Serialize};
 
-use super::ext_ode_grud::softplus;
-use super::gru_cell::{scan_steps, GruCell};
-use super::mlp::TanhMlp;
-use super::ode_rnn::{masked_inputs, OdeRnnEncoder};
-use super::{Classifier, Dims, ForwardCtx, ModelConfig, ModelOutput};
 use crate::data::batch::Batch;
-use crate::ode::{solve_scaled, SolveStats, SolverConfig};
+use crate::models::config::{
+    check_hidden_and_dropout, check_ode_units, check_positive, check_solver, default_fused, default_hidden, default_solver,
+};
+use crate::models::layers::fused_host::RowScale;
+use crate::models::layers::gru_cell::{scan_steps, CellVelocity, GruCell};
+use crate::models::layers::mlp::{MlpRhs, TanhMlp};
+use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
+use crate::ode::{solve_rows, solve_scaled, SolveStats, SolverConfig};
+use super::ext_ode_grud::softplus;
+use super::ode_rnn::{default_time_scale, evolve_with, masked_inputs, OdeRnnEncoder};
 
 /// The Latent ODE's encoder.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -35,6 +39,123 @@ use crate::ode::{solve_scaled, SolveStats, SolverConfig};
 pub enum EncoderKind {
     Rnn,
     Ode,
+}
+
+fn default_encoder() -> EncoderKind {
+    EncoderKind::Rnn
+}
+
+fn default_latent_dim() -> usize {
+    20
+}
+
+/// In z-score units.
+fn default_obs_std() -> f64 {
+    0.5
+}
+
+/// As in Rubanova et al.'s code.
+fn default_ce_weight() -> f64 {
+    100.0
+}
+
+fn default_kl_warmup_epochs() -> usize {
+    10
+}
+
+/// `model:` of kind `latent_ode`. Its variants (run-folder labels): `encoder: rnn`
+/// (`latent_ode_rnn`), `encoder: ode` (`latent_ode_ode`), `poisson: true` (`latent_ode_poisson`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatentOdeConfig {
+    /// Hidden size H of the encoder.
+    #[serde(default = "default_hidden")]
+    pub hidden: usize,
+    /// Must be 0: the Latent ODE has no dropout layer. The key is kept because the
+    /// shipped configs and the run folders of earlier versions carry `dropout: 0.0`.
+    #[serde(default)]
+    pub dropout: f64,
+    /// The encoder's (ODE-RNN) and decoder's solves (default rk4, steps of at most one time unit).
+    #[serde(default = "default_solver")]
+    pub solver: SolverConfig,
+    /// Hours per ODE time unit (default 48).
+    #[serde(default = "default_time_scale")]
+    pub time_scale: f64,
+    /// Hidden units of the dynamics, ODE-RNN and classifier MLPs; `null` (the default): the hidden size.
+    #[serde(default)]
+    pub ode_units: Option<usize>,
+    /// Size of z (default 20).
+    #[serde(default = "default_latent_dim")]
+    pub latent_dim: usize,
+    /// `rnn` or `ode` encoder (default rnn).
+    #[serde(default = "default_encoder")]
+    pub encoder: EncoderKind,
+    /// Add the Poisson process likelihood of the observation times (default false).
+    #[serde(default)]
+    pub poisson: bool,
+    /// Fixed std of the Gaussian likelihood (default 0.5, in z-score units).
+    #[serde(default = "default_obs_std")]
+    pub obs_std: f64,
+    /// Weight of the classification loss against the ELBO (default 100).
+    #[serde(default = "default_ce_weight")]
+    pub ce_weight: f64,
+    /// Epochs over which the KL weight rises linearly from 0 to 1 (default 10).
+    #[serde(default = "default_kl_warmup_epochs")]
+    pub kl_warmup_epochs: usize,
+    /// Evaluate each right-hand side (and GRU jump) as one fused op where it runs
+    /// (f32 on the CPU; default true); false records them op by op on the tape, the
+    /// reference the fused ops are tested against. The solver's stages are taped either way.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
+}
+
+impl Default for LatentOdeConfig {
+    fn default() -> Self {
+        Self {
+            hidden: default_hidden(),
+            dropout: 0.0,
+            solver: default_solver(),
+            time_scale: default_time_scale(),
+            ode_units: None,
+            latent_dim: default_latent_dim(),
+            encoder: default_encoder(),
+            poisson: false,
+            obs_std: default_obs_std(),
+            ce_weight: default_ce_weight(),
+            kl_warmup_epochs: default_kl_warmup_epochs(),
+            fused: default_fused(),
+        }
+    }
+}
+
+impl LatentOdeConfig {
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        check_hidden_and_dropout(self.hidden, self.dropout)?;
+        if self.dropout != 0.0 {
+            return Err(format!(
+                "model.dropout = {} has no effect on kind latent_ode (it has no dropout layer); set it to 0",
+                self.dropout
+            ));
+        }
+        if self.latent_dim == 0 {
+            return Err("model.latent_dim must be at least 1 (try 20)".into());
+        }
+        check_solver(&self.solver)?;
+        check_ode_units(self.ode_units)?;
+        for (key, value) in [("time_scale", self.time_scale), ("obs_std", self.obs_std), ("ce_weight", self.ce_weight)] {
+            check_positive(key, value)?;
+        }
+        Ok(())
+    }
+
+    /// The variant's name for run folders and tables.
+    pub fn variant_label(&self) -> &'static str {
+        match (self.poisson, self.encoder) {
+            (true, _) => "latent_ode_poisson",
+            (false, EncoderKind::Rnn) => "latent_ode_rnn",
+            (false, EncoderKind::Ode) => "latent_ode_ode",
+        }
+    }
 }
 
 /// Weight of the Poisson log-likelihood in the ELBO (as in Rubanova et al.'s code).
@@ -62,6 +183,8 @@ pub struct LatentOde {
     obs_std: f64,
     ce_weight: f64,
     kl_warmup_epochs: usize,
+    /// `model.fused`: fused right-hand sides and GRU jumps where they run (f32 CPU).
+    fused: bool,
 }
 
 /// Closed-form KL(N(mu, sigma^2) || N(0, 1)) per element: (sigma^2 + mu^2 - 1)/2 - log sigma.
@@ -83,20 +206,21 @@ pub fn masked_gaussian_loglik(x: &Tensor, mean: &Tensor, m: &Tensor, std: f64) -
 }
 
 impl LatentOde {
-    pub fn new(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
+    pub fn new(cfg: &LatentOdeConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         let d = dims.channels;
         let hidden = cfg.hidden;
-        let latent = cfg.latent_dim.unwrap_or(20);
+        let latent = cfg.latent_dim;
         let units = cfg.ode_units.unwrap_or(hidden);
-        let solver = cfg.solver_or_default();
-        let time_scale = cfg.time_scale.unwrap_or(48.0);
-        let encoder = match cfg.encoder.unwrap_or(EncoderKind::Rnn) {
+        let solver = cfg.solver.clone();
+        let time_scale = cfg.time_scale;
+        let fused = cfg.fused;
+        let encoder = match cfg.encoder {
             EncoderKind::Rnn => Encoder::Rnn { cell: GruCell::new(2 * d + 1, hidden, vb.pp("encoder").pp("cell"))?, hidden },
             EncoderKind::Ode => {
-                Encoder::Ode(OdeRnnEncoder::new(2 * d, hidden, units, solver.clone(), time_scale, &vb.pp("encoder"))?)
+                Encoder::Ode(OdeRnnEncoder::new(2 * d, hidden, units, solver.clone(), time_scale, fused, &vb.pp("encoder"))?)
             }
         };
-        let intensity = if cfg.poisson.unwrap_or(false) { Some(linear(latent, d, vb.pp("intensity"))?) } else { None };
+        let intensity = if cfg.poisson { Some(linear(latent, d, vb.pp("intensity"))?) } else { None };
         Ok(Self {
             encoder,
             q_mu: linear(hidden, latent, vb.pp("q_mu"))?,
@@ -108,9 +232,10 @@ impl LatentOde {
             latent,
             solver,
             time_scale,
-            obs_std: cfg.obs_std.unwrap_or(0.5),
-            ce_weight: cfg.ce_weight.unwrap_or(100.0),
-            kl_warmup_epochs: cfg.kl_warmup_epochs.unwrap_or(10),
+            obs_std: cfg.obs_std,
+            ce_weight: cfg.ce_weight,
+            kl_warmup_epochs: cfg.kl_warmup_epochs,
+            fused,
         })
     }
 
@@ -119,11 +244,12 @@ impl LatentOde {
         match &self.encoder {
             Encoder::Ode(enc) => enc.run(batch, &masked_inputs(batch)?, true, stats),
             Encoder::Rnn { cell, hidden } => {
+                let jump = CellVelocity::new(cell, self.fused, &batch.x[0])?;
                 scan_steps(batch, *hidden, true, |t, h| {
                     let gap = batch.gap[t].affine(1.0 / self.time_scale, 0.0)?.unsqueeze(1)?;
                     // [x * m; m; gap], where x is already 0 where unobserved.
                     let u = Tensor::cat(&[&batch.x[t], &batch.m[t], &gap], 1)?;
-                    cell.step(&u, h)
+                    jump.jump(&cell.input_part(&u)?, h)
                 })
             }
         }
@@ -146,14 +272,15 @@ impl LatentOde {
             None => z0.clone(),
         };
         let mut path = Vec::with_capacity(batch.steps());
+        let dynamics = MlpRhs::new(&self.dynamics, self.fused, z0)?;
         for t in 0..batch.steps() {
             // Step 0 starts at time 0: its duration is s_0 itself.
             let hours = if t == 0 { (&batch.time[0] * batch.valid[0].squeeze(1)?)? } else { batch.gap[t].clone() };
-            let rhs = |_tau: f64, y: &Tensor| self.augmented_rhs(y);
-            let sol = solve_scaled(&self.solver, &rhs, &state, &hours.affine(1.0 / self.time_scale, 0.0)?)
-                .map_err(candle_core::Error::wrap)?;
-            *stats += sol.stats;
-            state = sol.y;
+            let durations = hours.affine(1.0 / self.time_scale, 0.0)?;
+            state = match &self.intensity {
+                None => evolve_with(&dynamics, &self.solver, &state, &durations, stats)?,
+                Some(int) => self.evolve_poisson(&dynamics, int, &state, &durations, stats)?,
+            };
             path.push(state.narrow(1, 0, self.latent)?);
         }
         let integral = match &self.intensity {
@@ -164,15 +291,29 @@ impl LatentOde {
         Ok((Tensor::stack(&path, 1)?, integral))
     }
 
-    /// d[z; Lambda]/dt = [g(z); lambda(z)] (the second part only with Poisson).
-    fn augmented_rhs(&self, y: &Tensor) -> Result<Tensor> {
-        match &self.intensity {
-            None => self.dynamics.forward(y),
-            Some(int) => {
+    /// Evolves [z; Lambda] (B, latent + D) under d[z; Lambda]/dt = [g(z); lambda(z)]
+    /// over per-sample durations (B,) in model time units.
+    fn evolve_poisson(&self, dynamics: &MlpRhs, int: &Linear, y: &Tensor, durations: &Tensor, stats: &mut SolveStats) -> Result<Tensor> {
+        let intensity = |z: &Tensor| softplus(&int.forward(z)?);
+        let sol = if dynamics.is_fused() {
+            let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+            let f = |_tau: &[f64], factor: &[f64], y: &Tensor| {
                 let z = y.narrow(1, 0, self.latent)?;
-                Tensor::cat(&[&self.dynamics.forward(&z)?, &softplus(&int.forward(&z)?)?], 1)
-            }
-        }
+                let scale = RowScale::product(&host, factor);
+                let column = Tensor::from_vec(scale.values(z.dim(0)?), (z.dim(0)?, 1), z.device())?;
+                Tensor::cat(&[&dynamics.eval(&z, scale)?, &intensity(&z)?.broadcast_mul(&column)?], 1)
+            };
+            solve_rows(&self.solver, &f, y, &host)
+        } else {
+            let f = |_tau: f64, y: &Tensor| {
+                let z = y.narrow(1, 0, self.latent)?;
+                Tensor::cat(&[&dynamics.eval(&z, RowScale::none())?, &intensity(&z)?], 1)
+            };
+            solve_scaled(&self.solver, &f, y, durations)
+        };
+        let sol = sol.map_err(candle_core::Error::wrap)?;
+        *stats += sol.stats;
+        Ok(sol.y)
     }
 
     /// The negative ELBO divided by ce_weight (a scalar), given z0 ~ q.
