@@ -29,18 +29,24 @@ pub struct ScoredFigure<'a> {
     pub bootstrap: usize,
 }
 
+/// A metric of (scores, labels), as in [`crate::train::metrics`].
+type Metric = fn(&[f64], &[f64]) -> Result<f64, crate::train::metrics::MetricError>;
+
+/// The points of a curve of (scores, labels), as in [`super::curves`].
+type CurveOf = fn(&[f64], &[f64]) -> Result<Vec<(f64, f64)>, crate::train::metrics::MetricError>;
+
 /// A chart with f64 axes on both sides.
 type Chart<'a, DB> = ChartContext<'a, DB, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordf64>>;
 
 const WIDTH: u32 = 520;
 const HEIGHT: u32 = 420;
 
-fn interval(s: &Scored, metric: fn(&[f64], &[f64]) -> Result<f64, crate::train::metrics::MetricError>, n: usize) -> Option<Interval> {
+fn interval(s: &Scored, metric: Metric, n: usize) -> Option<Interval> {
     bootstrap_interval(&s.probs, &s.labels, metric, n, 0).ok()
 }
 
 /// "AUROC 0.8412 (95% CI 0.8101-0.8702)", and ", folds 0.8390 ± 0.0120" when folds are given.
-fn metric_label(fig: &ScoredFigure, name: &str, metric: fn(&[f64], &[f64]) -> Result<f64, crate::train::metrics::MetricError>) -> Result<String> {
+fn metric_label(fig: &ScoredFigure, name: &str, metric: Metric) -> Result<String> {
     let value = metric(&fig.main.probs, &fig.main.labels).map_err(|e| anyhow::anyhow!("{}: {e}", fig.title))?;
     let mut label = format!("{name} {value:.4}");
     if let Some(ci) = interval(fig.main, metric, fig.bootstrap) {
@@ -58,7 +64,7 @@ fn metric_label(fig: &ScoredFigure, name: &str, metric: fn(&[f64], &[f64]) -> Re
 fn draw_curves<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
     fig: &ScoredFigure,
-    curve: fn(&[f64], &[f64]) -> Result<Vec<(f64, f64)>, crate::train::metrics::MetricError>,
+    curve: CurveOf,
     label: String,
 ) -> Result<()>
 where

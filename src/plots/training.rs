@@ -38,20 +38,28 @@ fn series(history: &[EpochRecord], f: fn(&EpochRecord) -> f64) -> Vec<(f64, f64)
 
 type Lines = [(&'static str, fn(&EpochRecord) -> f64)];
 
+/// What one panel draws.
+struct PanelSpec<'a> {
+    title: &'a str,
+    y_desc: &'a str,
+    lines: &'a Lines,
+    /// Palette index of the first line.
+    first_colour: usize,
+    /// Whether the test AUROC is marked here (the score panel, not the loss panel).
+    test_mark: bool,
+}
+
 /// One panel: the named per-epoch lines, the best-epoch line and optionally the test mark.
 fn panel<DB: DrawingBackend>(
     area: &DrawingArea<DB, plotters::coord::Shift>,
-    title: &str,
-    y_desc: &str,
+    spec: &PanelSpec,
     history: &[EpochRecord],
-    lines: &Lines,
-    first_colour: usize,
     marks: &CurveMarks,
-    test_mark: bool,
 ) -> Result<()>
 where
     DB::ErrorType: 'static,
 {
+    let PanelSpec { title, y_desc, lines, first_colour, test_mark } = *spec;
     let last = history.iter().map(|r| r.epoch).max().unwrap_or(0) as f64;
     let mut values: Vec<f64> = lines.iter().flat_map(|(_, f)| history.iter().map(*f)).collect();
     if test_mark {
@@ -117,9 +125,11 @@ pub fn curves_svg(title: &str, history: &[EpochRecord], marks: &CurveMarks) -> R
         let body = root.margin(24, 0, 0, 0);
         let (left, right) = body.split_horizontally(PANEL_WIDTH);
         let loss: &Lines = &[("train loss", |r| r.train_loss), ("validation loss", |r| r.val_loss)];
-        panel(&left, "loss (BCE)", "mean binary cross-entropy", history, loss, 0, marks, false)?;
+        let spec = PanelSpec { title: "loss (BCE)", y_desc: "mean binary cross-entropy", lines: loss, first_colour: 0, test_mark: false };
+        panel(&left, &spec, history, marks)?;
         let scores: &Lines = &[("validation AUROC", |r| r.val_auroc), ("validation AUPRC", |r| r.val_auprc)];
-        panel(&right, "validation scores", "score", history, scores, 2, marks, true)
+        let spec = PanelSpec { title: "validation scores", y_desc: "score", lines: scores, first_colour: 2, test_mark: true };
+        panel(&right, &spec, history, marks)
     })
 }
 

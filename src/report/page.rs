@@ -85,7 +85,8 @@ fn scored(run: &RunRecord, t: usize, name: String) -> Option<Scored> {
 /// ROC, PR and calibration pictures of one figure spec, or notes where they fail.
 fn classification_pictures(name: &str, fig: &ScoredFigure) -> String {
     let mut out = String::new();
-    let kinds: [(&str, fn(&ScoredFigure) -> Result<String>, &str); 3] = [
+    type Draw = fn(&ScoredFigure) -> Result<String>;
+    let kinds: [(&str, Draw, &str); 3] = [
         ("roc", roc_svg, "ROC curve; AUROC with its 95% bootstrap interval"),
         ("pr", pr_svg, "Precision-recall curve; AUPRC (average precision), dashed: prevalence"),
         ("calibration", calibration_svg, "Reliability diagram (10 bins) and histogram of predicted risks; Brier score"),
