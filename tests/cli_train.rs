@@ -1,6 +1,7 @@
 //! The `odegrud` binary as a batch job sees it: with stderr not a terminal (a pipe, as
 //! under nohup or `scripts/reproduce.sh`), `train` logs one plain line per epoch, and
-//! `train --out DIR` keeps its cache in `DIR/cache/`, writing nothing into the current folder.
+//! `train --out DIR` keeps its cache in `DIR/cache/`, writing nothing into the current folder;
+//! `report` then makes its page from that folder.
 
 mod common;
 
@@ -51,4 +52,12 @@ fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
     let best = summary["best_epoch"].as_u64().unwrap();
     let curves = std::fs::read_to_string(run.join("curves.svg")).unwrap();
     assert!(curves.contains(&format!("best epoch {best}")), "the picture marks summary.json's best epoch");
+
+    // `odegrud report` on the output folder finds the run and the data report in its cache.
+    let html = tmp.path().join("report.html");
+    let result = Command::new(env!("CARGO_BIN_EXE_odegrud")).current_dir(&cwd).args(["report", "--runs"]).arg(&out).arg("--out").arg(&html).output().unwrap();
+    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(page.starts_with("<!DOCTYPE html>") && page.contains("mortality-grud-fold0-seed0"));
+    assert!(page.contains("label prevalence:"), "the data report comes from the cache beside the runs");
 }
