@@ -18,26 +18,27 @@ pub enum Problem {
     Mortality,
     /// [death, length of stay < 3 days, cardiac condition, surgical recovery] (K = 4).
     Multitask,
+    /// The labels listed by the dataset card (`data.card`), in its order.
+    Card,
 }
 
 impl Problem {
-    pub fn tasks(&self) -> usize {
+    /// Task names: for PhysioNet the label names of the HDF5 cache and `prepare`'s report
+    /// ([`crate::data::labels::TASKS`]), for [`Problem::Card`] the card's (`card_labels`,
+    /// the prepared data's label names): one name per label everywhere.
+    pub fn task_names(&self, card_labels: &[String]) -> Vec<String> {
         match self {
-            Problem::Mortality => 1,
-            Problem::Multitask => 4,
+            Problem::Mortality => vec![crate::data::labels::TASKS[0].into()],
+            Problem::Multitask => crate::data::labels::TASKS.map(String::from).to_vec(),
+            Problem::Card => card_labels.to_vec(),
         }
-    }
-
-    /// The task (label) names, as the HDF5 cache and `prepare`'s report name them
-    /// ([`crate::data::labels::TASKS`]): one name per label everywhere.
-    pub fn task_names(&self) -> &'static [&'static str] {
-        &crate::data::labels::TASKS[..self.tasks()]
     }
 
     pub fn name(&self) -> &'static str {
         match self {
             Problem::Mortality => "mortality",
             Problem::Multitask => "multitask",
+            Problem::Card => "card",
         }
     }
 }
@@ -92,8 +93,13 @@ pub struct DataConfig {
     pub dir: Option<PathBuf>,
     #[serde(default = "default_set")]
     pub set: String,
+    /// A dataset card (YAML, docs/own_data.md) describing a long-format dataset; used
+    /// instead of `dir`/`set`, with `problem: card`. Relative to the working directory.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub card: Option<PathBuf>,
     /// HDF5 cache of the prepared tensors; default `<output.dir>/cache/set-<set>-<res>min-split<seed>.h5`
-    /// (beside the run folders, so `train --out DIR` keeps its cache in `DIR/cache/`).
+    /// (`card-<card stem>-...` with a card), beside the run folders, so `train --out DIR`
+    /// keeps its cache in `DIR/cache/`.
     #[serde(default)]
     pub cache: Option<PathBuf>,
     pub problem: Problem,
@@ -221,6 +227,18 @@ impl ExperimentConfig {
                 "data.resolution_minutes = {} must be between 1 and 60",
                 self.data.resolution_minutes
             ));
+        }
+        match (&self.data.card, self.data.problem) {
+            (Some(_), Problem::Card) | (None, Problem::Mortality | Problem::Multitask) => {}
+            (Some(_), p) => {
+                return Err(format!(
+                    "data.card is set, so data.problem must be `card` (the card's labels form the problem), not `{}`",
+                    p.name()
+                ))
+            }
+            (None, Problem::Card) => {
+                return Err("data.problem = card needs data.card: the path of a dataset card (docs/own_data.md)".into())
+            }
         }
         if self.data.problem == Problem::Multitask && !self.data.exclude_channels.iter().any(|c| c == "ICUType") {
             return Err("data.problem = multitask needs `exclude_channels: [ICUType]`: two of its labels \

@@ -1,0 +1,40 @@
+# ODE-GRU-D (paper section 5.1; MODELS.md 2.3)
+# on the synthetic dataset shipped in datasets/synthetic/ (400 stays, 2 tasks): a quick check
+# that the model trains on a long-format dataset, in seconds.
+# Run: odegrud train --config configs/synthetic/ode_grud.yaml
+data:
+  card: datasets/synthetic/synthetic.card.yaml   # the long-format dataset (docs/own_data.md)
+  problem: card                                   # the card's labels: [death, long_stay]
+  resolution_minutes: 60
+  split_seed: 0
+  exclude_channels: []
+model:
+  kind: ode_grud
+  hidden: 64
+  dropout: 0.3
+  # The hidden-state solve per step; dopri5 needs rtol and atol, e.g.
+  # solver: {method: dopri5, rtol: 1.0e-3, atol: 1.0e-4}
+  # Fixed steps of at most max_step model time units (hours here, time_scale 1), per
+  # patient: a gap of d hours takes ceil(d / max_step) steps. Why 1 h: the cell's
+  # velocity z (h_tilde - h) has rate z < 1, and a step h keeps |R(-z h)| < 1 (and h
+  # inside [-1, 1], as the exact flow does) for euler while z h <= 1, for midpoint and
+  # rk4 while z h < 2 and 2.78; one rk4 step across a 10 h gap amplifies instead
+  # (tests/ode_step_policy.rs checks every method on gaps up to 48 h).
+  solver: {method: rk4, max_step: 1.0}
+  # gap: integrate over the hours since the previous step / time_scale; unit: over [0, 1].
+  interval: gap
+  time_scale: 1.0
+optimizer:
+  lr: 0.001
+  weight_decay: 0.0
+  grad_clip: 1.0
+training:
+  epochs: 5
+  batch_size: 32
+  eval_batch_size: 256
+  patience: 5
+  seed: 0
+  fold: 0
+  threads: 1
+output:
+  dir: checkpoints
