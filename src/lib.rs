@@ -6,11 +6,15 @@
 //! - [`ode`]: Butcher tableaux and the explicit Runge-Kutta solvers on the candle tape.
 //! - [`models`]: the shared layers, the GRU-D family and the neural-ODE family, one typed config per model.
 //! - [`train`]: configs, trainer, metrics, checkpoints.
+//! - [`plots`]: SVG pictures (ROC, PR, calibration, decays, forest plot, training curves).
+//! - [`report`]: the self-contained HTML report of a folder of runs.
 //! - [`cli`]: the thin command-line front end.
 
 pub mod cli;
 pub mod data;
 pub mod models;
 pub mod ode;
+pub mod plots;
+pub mod report;
 pub mod train;
 pub mod util;

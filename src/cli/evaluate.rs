@@ -32,11 +32,20 @@ pub struct EvaluateArgs {
     /// Print JSON instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Also write the per-record predictions scored to this CSV file:
+    /// record_id,fold,label_<task>...,prob_<task>... (fold empty for another set).
+    #[arg(long, value_name = "FILE.csv")]
+    pub predictions: Option<PathBuf>,
 }
 
 pub fn run(args: EvaluateArgs) -> Result<()> {
+    let predictions_path = args.predictions.clone();
     let report = with_big_stack(move || score(&args).map(|r| (r, args.json)))?;
     let (eval, json) = report;
+    if let Some(path) = &predictions_path {
+        eval.predictions.write(path)?;
+        eprintln!("wrote {} predictions to {}", eval.predictions.record_ids.len(), path.display());
+    }
     if json {
         println!("{}", serde_json::to_string_pretty(&eval)?);
     } else {
@@ -101,5 +110,7 @@ fn own_test_fold(args: &EvaluateArgs, model: &TrainedModel, data: &PreparedData,
         Some(f) => f.test.clone(),
         None => anyhow::bail!("the run's fold {fold} is not among the data's {} folds", data.folds.len()),
     };
-    evaluate(model, data, &test, format!("test fold {fold} of {of}"), args.bootstrap)
+    let mut eval = evaluate(model, data, &test, format!("test fold {fold} of {of}"), args.bootstrap)?;
+    eval.predictions.folds = vec![Some(fold); test.len()];
+    Ok(eval)
 }

@@ -23,11 +23,13 @@ pub enum Problem {
 }
 
 impl Problem {
-    /// Task names; `card_labels` (the prepared data's label names) decide for [`Problem::Card`].
+    /// Task names: for PhysioNet the label names of the HDF5 cache and `prepare`'s report
+    /// ([`crate::data::labels::TASKS`]), for [`Problem::Card`] the card's (`card_labels`,
+    /// the prepared data's label names): one name per label everywhere.
     pub fn task_names(&self, card_labels: &[String]) -> Vec<String> {
         match self {
-            Problem::Mortality => vec!["mortality".into()],
-            Problem::Multitask => ["mortality", "los_lt_3", "cardiac", "surgery"].map(String::from).to_vec(),
+            Problem::Mortality => vec![crate::data::labels::TASKS[0].into()],
+            Problem::Multitask => crate::data::labels::TASKS.map(String::from).to_vec(),
             Problem::Card => card_labels.to_vec(),
         }
     }
@@ -95,7 +97,9 @@ pub struct DataConfig {
     /// instead of `dir`/`set`, with `problem: card`. Relative to the working directory.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub card: Option<PathBuf>,
-    /// HDF5 cache of the prepared tensors; default `checkpoints/cache/set-<set>-<res>min-seed<seed>.h5`.
+    /// HDF5 cache of the prepared tensors; default `<output.dir>/cache/set-<set>-<res>min-split<seed>.h5`
+    /// (`card-<card stem>-...` with a card), beside the run folders, so `train --out DIR`
+    /// keeps its cache in `DIR/cache/`.
     #[serde(default)]
     pub cache: Option<PathBuf>,
     pub problem: Problem,
