@@ -274,7 +274,14 @@ pub(crate) fn check_hidden_and_dropout(hidden: usize, dropout: f64) -> Result<()
 
 /// The solver's own checks, under `model.solver`.
 pub(crate) fn check_solver(solver: &SolverConfig) -> Result<(), String> {
-    solver.validate().map_err(|e| format!("model.solver: {e}"))
+    solver.validate().map_err(|e| format!("model.solver: {e}"))?;
+    if solver.adjoint {
+        // The solver core has the adjoint (src/ode/adjoint.rs); the models do not call it yet.
+        return Err("model.solver.adjoint: true is not wired into the models yet (the adjoint exists for \
+                    odegrud::ode::solve_rows_adjoint callers only); remove `adjoint` or set adjoint: false"
+            .into());
+    }
+    Ok(())
 }
 
 /// `model.ode_units`, where set, must be at least 1.

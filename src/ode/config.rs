@@ -107,6 +107,15 @@ pub struct SolverConfig {
     pub max_steps: usize,
     #[serde(default = "default_min_step")]
     pub min_step: f64,
+    /// Gradients by the adjoint method ([`super::adjoint`], default false): the forward
+    /// solve keeps no tape, and the backward pass solves the adjoint system backwards
+    /// in time with the same method (and tolerances). Memory no longer grows with
+    /// the number of steps; each backward pass costs a second solve. Only the entry
+    /// points of [`super::adjoint`] honour it; [`super::solve`] and
+    /// [`super::solve_rows`] always tape. Configs written before the option existed
+    /// read as `adjoint: false`.
+    #[serde(default)]
+    pub adjoint: bool,
 }
 
 impl SolverConfig {
@@ -119,6 +128,7 @@ impl SolverConfig {
             atol: None,
             max_steps: default_max_steps(),
             min_step: default_min_step(),
+            adjoint: false,
         }
     }
 
@@ -254,5 +264,11 @@ mod tests {
         let back: SolverConfig = serde_json::from_str(&serde_json::to_string(&d).unwrap()).unwrap();
         assert_eq!(back, d);
         assert_eq!(serde_json::to_string(&Method::Dopri5).unwrap(), "\"dopri5\"");
+        // `adjoint` defaults to false, is always written, and typos stay errors.
+        assert!(serde_json::to_string(&d).unwrap().contains("\"adjoint\":false"));
+        let a: SolverConfig = serde_json::from_str(r#"{"method": "dopri5", "rtol": 1e-3, "atol": 1e-4, "adjoint": true}"#).unwrap();
+        assert_eq!(a, SolverConfig { adjoint: true, ..d.clone() });
+        assert!(serde_json::to_string(&a).unwrap().contains("\"adjoint\":true"));
+        assert!(serde_json::from_str::<SolverConfig>(r#"{"method": "rk4", "adjoin": true}"#).is_err());
     }
 }

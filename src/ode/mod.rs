@@ -5,10 +5,13 @@
 //! - [`controller`]: error norm, step-size factor and initial step for dopri5.
 //! - [`fixed`] / [`adaptive`]: the fixed-step and adaptive integration loops.
 //! - [`solve()`] / [`solve_scaled()`]: the entry points, with [`SolverConfig`] and [`SolveError`].
+//! - [`adjoint`] / [`adjoint_backward`]: [`solve_rows_adjoint`], gradients by the adjoint method.
 //!
 //! See `docs/ode.md` for usage and measured costs.
 
 pub mod adaptive;
+pub mod adjoint;
+pub mod adjoint_backward;
 pub mod combine;
 pub mod config;
 pub mod controller;
@@ -20,6 +23,7 @@ pub mod solve;
 pub mod step;
 pub mod tableau;
 
+pub use adjoint::{solve_rows_adjoint, AdjointRhs};
 pub use config::{Method, SolverConfig};
 pub use error::{NonFiniteKind, SolveError};
 pub use rows::{solve_rows, RowwiseRhs};

@@ -72,7 +72,7 @@ pub fn solve_rows(cfg: &SolverConfig, f: &dyn RowwiseRhs, y0: &Tensor, lengths: 
 /// The fixed-step iterations of [`solve_rows`].
 fn integrate_rows_fixed(cfg: &SolverConfig, f: &dyn RowwiseRhs, y0: &Tensor, lengths: &[f64]) -> Result<Solution, SolveError> {
     let solver = cfg.method.name();
-    let counts: Vec<usize> = lengths.iter().map(|&l| if l == 0.0 { 0 } else { cfg.fixed_steps(l) }).collect();
+    let counts = row_step_counts(cfg, lengths);
     let iterations = counts.iter().copied().max().unwrap_or(0);
     if iterations > cfg.max_steps {
         return Err(SolveError::TooManySteps { solver, t: 0.0, t0: 0.0, t1: 1.0, max_steps: cfg.max_steps });
@@ -81,13 +81,8 @@ fn integrate_rows_fixed(cfg: &SolverConfig, f: &dyn RowwiseRhs, y0: &Tensor, len
     let mut y = y0.clone();
     let mut stats = SolveStats::default();
     for k in 0..iterations {
-        let factor: Vec<f64> = counts.iter().map(|&n| if k < n { 1.0 / n as f64 } else { 0.0 }).collect();
-        // Iteration k spans [k, k + 1]; a stage at k + c is row b's time (k + c) / n_b.
-        let stage = |kappa: f64, y: &Tensor| {
-            let c = kappa - k as f64;
-            let tau: Vec<f64> = counts.iter().map(|&n| if k < n { (k as f64 + c) / n as f64 } else { 1.0 }).collect();
-            f.eval_rows(&tau, &factor, y)
-        };
+        let factor = iteration_factors(&counts, k);
+        let stage = |kappa: f64, y: &Tensor| f.eval_rows(&iteration_times(&counts, k, kappa), &factor, y);
         let step = rk_step(&tab, &stage, k as f64, &y, 1.0, None)?;
         stats.nfe += step.nfe;
         stats.accepted += 1;
@@ -98,4 +93,22 @@ fn integrate_rows_fixed(cfg: &SolverConfig, f: &dyn RowwiseRhs, y0: &Tensor, len
         y = step.y;
     }
     Ok(Solution { y, stats })
+}
+
+/// Each row's fixed-step count n_b ([`SolverConfig::fixed_steps`] of its length; 0
+/// for a zero length).
+pub(crate) fn row_step_counts(cfg: &SolverConfig, lengths: &[f64]) -> Vec<usize> {
+    lengths.iter().map(|&l| if l == 0.0 { 0 } else { cfg.fixed_steps(l) }).collect()
+}
+
+/// Each row's share of iteration `k`: 1 / n_b while it has steps left, else 0.
+pub(crate) fn iteration_factors(counts: &[usize], k: usize) -> Vec<f64> {
+    counts.iter().map(|&n| if k < n { 1.0 / n as f64 } else { 0.0 }).collect()
+}
+
+/// Each row's own time at iteration time `kappa` in [k, k + 1]: iteration k spans
+/// [k, k + 1] and a stage at k + c is row b's time (k + c) / n_b (1 once finished).
+pub(crate) fn iteration_times(counts: &[usize], k: usize, kappa: f64) -> Vec<f64> {
+    let c = kappa - k as f64;
+    counts.iter().map(|&n| if k < n { (k as f64 + c) / n as f64 } else { 1.0 }).collect()
 }

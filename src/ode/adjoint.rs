@@ -1,0 +1,150 @@
+//! Gradients of a row-wise solve by the adjoint method (Chen et al. 2018,
+//! torchdiffeq's `odeint_adjoint`), as one candle custom op per solve.
+//!
+//! [`solve_rows_adjoint`] runs the forward solve of [`solve_rows`] on detached
+//! tensors, so nothing inside the solve stays on candle's tape, and puts one node on
+//! the tape: a [`CustomOp1`] whose input is the solve's inputs packed into one
+//! vector (`y0` and every parameter tensor, flattened) and whose output is the end
+//! state. When candle's backward reaches that node, the op integrates the adjoint
+//! system backwards in time ([`super::adjoint_backward`]) and returns the packed
+//! gradient, which candle's own `cat`/`reshape` backward hands on to `y0` and to
+//! each parameter; the rest of the model's tape is unchanged.
+//!
+//! Memory: the forward solve keeps only its end state; the backward solve keeps one
+//! right-hand-side evaluation's graph at a time. Cost: the backward solve evaluates
+//! the right-hand side and its vector-Jacobian product at every stage, and
+//! reconstructs y(t) by integrating backwards, which is inexact for stiff or
+//! chaotic dynamics (see `docs/ode.md`).
+
+use std::sync::Arc;
+
+use candle_core::{CpuStorage, CustomOp1, DType, Layout, Shape, Tensor};
+
+use super::adjoint_backward::{integrate_adjoint, AdjointGradients};
+use super::config::SolverConfig;
+use super::error::SolveError;
+use super::rows::solve_rows;
+use super::solve::Solution;
+
+/// A batched, row-wise right-hand side (as [`super::RowwiseRhs`]) written as a
+/// function of explicit parameter tensors, so that the adjoint can differentiate
+/// it with respect to them.
+///
+/// Contract:
+/// * `params` are the tensors given to [`solve_rows_adjoint`], in the same order
+///   and shapes (during the backward pass they are fresh variables of a
+///   one-evaluation graph). `eval_rows` must compute its result from `params` and
+///   `y` only; any other tensor it reads is a constant of the solve (it receives
+///   no gradient), so every tensor on the model's tape that the right-hand side
+///   depends on must be one of `params`.
+/// * `y` is the state (B, ...); row b is at its own time `tau[b]` in [0, 1] and the
+///   result, dy/dtau of shape (B, ...) and `y`'s dtype, is multiplied by
+///   `factor[b]` (0 for rows that have finished), as in [`super::RowwiseRhs`].
+/// * It is `Send + Sync + 'static` because candle keeps the custom op (and so
+///   the right-hand side) on its tape until the backward pass.
+pub trait AdjointRhs: Send + Sync {
+    fn eval_rows(&self, params: &[Tensor], tau: &[f64], factor: &[f64], y: &Tensor) -> candle_core::Result<Tensor>;
+}
+
+/// [`solve_rows`] with adjoint gradients: the same forward values (bit for bit:
+/// the same solve runs on detached copies of `y0` and `params`), and on
+/// backward the gradients of `y0` and of every tensor in `params` computed by
+/// solving the adjoint system backwards with the same method: fixed-step methods
+/// retrace the same per-row iterations in reverse, dopri5 solves adaptively
+/// with the same `rtol`/`atol` (its error norm covers the whole augmented state).
+///
+/// * `y0`: (B, ...), f32 or f64, on the CPU.
+/// * `params`: the tensors `f` depends on, any shapes, `y0`'s dtype and device.
+/// * `lengths[b]`: row b's duration in model time units (sets its fixed-step count).
+///
+/// `cfg.adjoint` is not consulted: calling this function is the choice. The
+/// returned statistics are the forward solve's; the backward solve's are not
+/// reported.
+pub fn solve_rows_adjoint(
+    cfg: &SolverConfig,
+    f: Arc<dyn AdjointRhs>,
+    params: &[Tensor],
+    y0: &Tensor,
+    lengths: &[f64],
+) -> Result<Solution, SolveError> {
+    let solver = cfg.method.name();
+    if let Some((i, p)) = params.iter().enumerate().find(|(_, p)| p.dtype() != y0.dtype() || !p.device().same_device(y0.device())) {
+        return Err(SolveError::InvalidInput {
+            solver,
+            reason: format!(
+                "adjoint parameter {i} is {:?} on {:?}, but y0 is {:?} on {:?}; pass parameters of the state's dtype and device",
+                p.dtype(),
+                p.device().location(),
+                y0.dtype(),
+                y0.device().location()
+            ),
+        });
+    }
+    let detached: Vec<Tensor> = params.iter().map(Tensor::detach).collect();
+    let forward = |tau: &[f64], factor: &[f64], y: &Tensor| f.eval_rows(&detached, tau, factor, y);
+    let sol = solve_rows(cfg, &forward, &y0.detach(), lengths)?;
+    if lengths.iter().all(|x| *x == 0.0) {
+        // solve_rows returned y0 itself: keep it on the tape as the identity.
+        return Ok(Solution { y: y0.clone(), stats: sol.stats });
+    }
+    let packed = pack_inputs(y0, params)?;
+    let op = AdjointSolveOp {
+        cfg: cfg.clone(),
+        f,
+        params: detached,
+        y0_shape: y0.shape().clone(),
+        y1: sol.y.detach(),
+        lengths: lengths.to_vec(),
+    };
+    let y = packed.apply_op1(op)?;
+    Ok(Solution { y, stats: sol.stats })
+}
+
+/// `y0` and every parameter, flattened and concatenated: (N,), on the tape.
+fn pack_inputs(y0: &Tensor, params: &[Tensor]) -> candle_core::Result<Tensor> {
+    let mut parts = vec![y0.flatten_all()?];
+    for p in params {
+        parts.push(p.flatten_all()?);
+    }
+    Tensor::cat(&parts, 0)
+}
+
+/// The tape node of one adjoint solve: its forward returns the precomputed end
+/// state, its backward solves the adjoint system.
+struct AdjointSolveOp {
+    cfg: SolverConfig,
+    f: Arc<dyn AdjointRhs>,
+    /// The parameters' values at the forward solve (detached).
+    params: Vec<Tensor>,
+    y0_shape: Shape,
+    /// The forward solve's end state (detached), shape `y0_shape`.
+    y1: Tensor,
+    lengths: Vec<f64>,
+}
+
+impl CustomOp1 for AdjointSolveOp {
+    fn name(&self) -> &'static str {
+        "ode-adjoint-solve"
+    }
+
+    fn cpu_fwd(&self, _packed: &CpuStorage, _layout: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        let flat = self.y1.flatten_all()?;
+        let storage = match flat.dtype() {
+            DType::F32 => CpuStorage::F32(flat.to_vec1::<f32>()?),
+            DType::F64 => CpuStorage::F64(flat.to_vec1::<f64>()?),
+            other => candle_core::bail!("the adjoint solve supports f32 and f64 states, got {other:?}"),
+        };
+        Ok((storage, self.y0_shape.clone()))
+    }
+
+    fn bwd(&self, _packed: &Tensor, _y1: &Tensor, grad_y1: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        let AdjointGradients { y0, params, .. } =
+            integrate_adjoint(&self.cfg, self.f.as_ref(), &self.params, &self.y1, &grad_y1.detach(), &self.lengths)
+                .map_err(candle_core::Error::wrap)?;
+        let mut parts = vec![y0.flatten_all()?];
+        for g in &params {
+            parts.push(g.flatten_all()?);
+        }
+        Ok(Some(Tensor::cat(&parts, 0)?))
+    }
+}

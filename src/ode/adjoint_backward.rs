@@ -1,0 +1,157 @@
+//! The backward pass of [`super::adjoint`]: the augmented system
+//! [y, a, g] integrated backwards in time from the end of the solve.
+//!
+//! With dy/dtau = F(tau, y; theta) and a loss L(y(1)), the adjoint a(tau) = dL/dy(tau)
+//! and the parameter gradient g(tau) satisfy (Pontryagin; Chen et al. 2018, eq. 4-5)
+//!
+//! ```text
+//! dy/dtau = F,   da/dtau = -(dF/dy)^T a,   dg/dtau = -(dF/dtheta)^T a,
+//! y(1) = y1,     a(1) = dL/dy1,            g(1) = 0,
+//! ```
+//!
+//! solved from tau = 1 down to 0, which gives a(0) = dL/dy0 and g(0) = dL/dtheta.
+//! The vector-Jacobian products come from candle's autograd on a one-evaluation
+//! graph: F(tau, y) rebuilt with y and theta as fresh variables, then backward of
+//! sum(F * a). The three parts travel as one flat vector so that the ordinary
+//! Runge-Kutta step and adaptive loop ([`rk_step`], [`integrate_adaptive`]) solve it.
+
+use candle_core::{Shape, Tensor, Var};
+
+use super::adaptive::{integrate_adaptive, AdaptiveLimits};
+use super::adjoint::AdjointRhs;
+use super::config::{Method, SolverConfig};
+use super::controller::StepController;
+use super::error::SolveError;
+use super::finite::non_finite;
+use super::rows::{iteration_factors, iteration_times, row_step_counts};
+use super::solve::SolveStats;
+use super::step::rk_step;
+
+/// What the backward solve hands back: dL/dy0 (y0's shape), dL/dtheta (one per
+/// parameter, its shape) and the backward solve's work.
+#[derive(Debug)]
+pub struct AdjointGradients {
+    pub y0: Tensor,
+    pub params: Vec<Tensor>,
+    pub stats: SolveStats,
+}
+
+/// Solves the adjoint system of the row-wise solve `f` (see [`super::solve_rows`])
+/// backwards from its end state `y1` (B, ...) with `grad_y1` = dL/dy1 (same shape).
+/// `params` are the parameter values of the forward solve, `lengths` its row
+/// durations; fixed-step methods take each row's forward steps in reverse order,
+/// dopri5 an adaptive solve with the forward solve's tolerances and limits.
+pub fn integrate_adjoint(
+    cfg: &SolverConfig,
+    f: &dyn AdjointRhs,
+    params: &[Tensor],
+    y1: &Tensor,
+    grad_y1: &Tensor,
+    lengths: &[f64],
+) -> Result<AdjointGradients, SolveError> {
+    let system = AugmentedSystem::new(f, params, y1.shape())?;
+    let zeros: Vec<Tensor> = params.iter().map(|p| p.zeros_like()).collect::<candle_core::Result<_>>()?;
+    let state = system.pack(&y1.detach(), &grad_y1.to_dtype(y1.dtype())?, &zeros)?;
+    let (state, stats) = match cfg.method {
+        Method::Dopri5 => backward_adaptive(cfg, &system, &state, y1.dim(0)?)?,
+        Method::Euler | Method::Midpoint | Method::Rk4 => backward_fixed(cfg, &system, &state, lengths)?,
+    };
+    let (_, a0, g0) = system.unpack(&state)?;
+    Ok(AdjointGradients { y0: a0, params: g0, stats })
+}
+
+/// Fixed-step methods: iteration k of the forward solve ran [k, k + 1]; the
+/// backward solve takes the same step from k + 1 to k (h = -1), last iteration first.
+fn backward_fixed(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, lengths: &[f64]) -> Result<(Tensor, SolveStats), SolveError> {
+    let solver = cfg.method.name();
+    let tab = cfg.method.tableau();
+    let counts = row_step_counts(cfg, lengths);
+    let iterations = counts.iter().copied().max().unwrap_or(0);
+    let mut state = state.clone();
+    let mut stats = SolveStats::default();
+    for k in (0..iterations).rev() {
+        let factor = iteration_factors(&counts, k);
+        let stage = |kappa: f64, s: &Tensor| system.eval(&iteration_times(&counts, k, kappa), &factor, s);
+        let step = rk_step(&tab, &stage, (k + 1) as f64, &state, -1.0, None)?;
+        stats.nfe += step.nfe;
+        stats.accepted += 1;
+        if let Some(kind) = non_finite(&step.y)? {
+            return Err(SolveError::NonFinite { solver, t: k as f64 / iterations as f64, what: "adjoint state", kind });
+        }
+        state = step.y;
+    }
+    Ok((state, stats))
+}
+
+/// dopri5: the forward solve shared one step sequence over tau in [0, 1] (factor 1
+/// for every row). Backwards, s = -tau runs from -1 to 0 with dY/ds = -G(-s, Y),
+/// which the forward-only adaptive loop can solve.
+fn backward_adaptive(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, rows: usize) -> Result<(Tensor, SolveStats), SolveError> {
+    let tab = cfg.method.tableau();
+    let (rtol, atol) = (cfg.rtol.unwrap_or(1e-3), cfg.atol.unwrap_or(1e-4));
+    let ctrl = StepController::new(rtol, atol, tab.error_order.expect("dopri5 has an error estimator"));
+    let limits = AdaptiveLimits { max_steps: cfg.max_steps, min_step: cfg.min_step };
+    let ones = vec![1.0; rows];
+    let reversed = |s: f64, y: &Tensor| system.eval(&vec![-s; rows], &ones, y)?.neg();
+    let sol = integrate_adaptive(&tab, &ctrl, limits, &reversed, state, -1.0, 0.0)?;
+    Ok((sol.y, sol.stats))
+}
+
+/// The augmented right-hand side G(tau, [y, a, g]) = [F, -(dF/dy)^T a, -(dF/dtheta)^T a]
+/// on a flat state (y's elements, then a's, then each parameter's).
+struct AugmentedSystem<'a> {
+    f: &'a dyn AdjointRhs,
+    /// The parameters as variables of each one-evaluation graph (made once per backward pass).
+    params: Vec<Var>,
+    y_shape: Shape,
+}
+
+impl<'a> AugmentedSystem<'a> {
+    fn new(f: &'a dyn AdjointRhs, params: &[Tensor], y_shape: &Shape) -> candle_core::Result<Self> {
+        let params = params.iter().map(|p| Var::from_tensor(&p.detach())).collect::<candle_core::Result<_>>()?;
+        Ok(Self { f, params, y_shape: y_shape.clone() })
+    }
+
+    /// [y, a, g_1, ..., g_P] as one vector (N,).
+    fn pack(&self, y: &Tensor, a: &Tensor, g: &[Tensor]) -> candle_core::Result<Tensor> {
+        let mut parts = vec![y.flatten_all()?, a.flatten_all()?];
+        for x in g {
+            parts.push(x.flatten_all()?);
+        }
+        Tensor::cat(&parts, 0)
+    }
+
+    /// The inverse of [`Self::pack`]: y and a in the state's shape, each g in its parameter's.
+    fn unpack(&self, state: &Tensor) -> candle_core::Result<(Tensor, Tensor, Vec<Tensor>)> {
+        let n = self.y_shape.elem_count();
+        let y = state.narrow(0, 0, n)?.reshape(&self.y_shape)?;
+        let a = state.narrow(0, n, n)?.reshape(&self.y_shape)?;
+        let mut offset = 2 * n;
+        let mut g = Vec::with_capacity(self.params.len());
+        for p in &self.params {
+            let len = p.elem_count();
+            g.push(state.narrow(0, offset, len)?.reshape(p.shape())?);
+            offset += len;
+        }
+        Ok((y, a, g))
+    }
+
+    /// G at the rows' times `tau` and factors `factor` (see [`AdjointRhs`]).
+    fn eval(&self, tau: &[f64], factor: &[f64], state: &Tensor) -> candle_core::Result<Tensor> {
+        let (y, a, _) = self.unpack(&state.detach())?;
+        let y = Var::from_tensor(&y)?;
+        let params: Vec<Tensor> = self.params.iter().map(|p| p.as_tensor().clone()).collect();
+        let dy = self.f.eval_rows(&params, tau, factor, y.as_tensor())?;
+        let grads = (&dy * &a)?.sum_all()?.backward()?;
+        let vjp = |x: &Tensor| -> candle_core::Result<Tensor> {
+            match grads.get(x) {
+                Some(g) => g.neg(),
+                // F does not depend on x: its vector-Jacobian product is zero.
+                None => x.zeros_like(),
+            }
+        };
+        let da = vjp(y.as_tensor())?;
+        let dg: Vec<Tensor> = params.iter().map(vjp).collect::<candle_core::Result<_>>()?;
+        self.pack(&dy.detach(), &da, &dg)
+    }
+}
