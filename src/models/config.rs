@@ -272,13 +272,13 @@ pub(crate) fn check_hidden_and_dropout(hidden: usize, dropout: f64) -> Result<()
     Ok(())
 }
 
-/// The solver's own checks, under `model.solver`.
-pub(crate) fn check_solver(solver: &SolverConfig) -> Result<(), String> {
+/// The solver's own checks, under `model.solver`; `adjoint: true` only where the
+/// model's solves call the adjoint (`adjoint_wired`), never silently ignored.
+pub(crate) fn check_solver(solver: &SolverConfig, adjoint_wired: bool) -> Result<(), String> {
     solver.validate().map_err(|e| format!("model.solver: {e}"))?;
-    if solver.adjoint {
-        // The solver core has the adjoint (src/ode/adjoint.rs); the models do not call it yet.
-        return Err("model.solver.adjoint: true is not wired into the models yet (the adjoint exists for \
-                    odegrud::ode::solve_rows_adjoint callers only); remove `adjoint` or set adjoint: false"
+    if solver.adjoint && !adjoint_wired {
+        return Err("model.solver.adjoint: true is not available for this model kind yet (only ode_grud \
+                    uses the adjoint so far); remove `adjoint` or set adjoint: false"
             .into());
     }
     Ok(())

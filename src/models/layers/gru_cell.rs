@@ -12,6 +12,7 @@ use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
 use crate::data::batch::Batch;
 use super::activation::tanh;
 use super::fused_host::{fused_ops_supported, RowScale};
+use super::gru_velocity_adjoint::GruVelocityAdjoint;
 use super::gru_velocity_fused::fused_gru_velocity;
 
 /// GRU cell with input width `input` and hidden width `hidden`.
@@ -140,6 +141,19 @@ impl<'a> CellVelocity<'a> {
         match &self.packed {
             Some(u) => fused_gru_velocity(h, &inp.pre, u, scale),
             None => self.cell.velocity(inp, h),
+        }
+    }
+
+    /// The velocity as an adjoint right-hand side over per-row `durations` (B,) and the
+    /// parameters it reads (see [`GruVelocityAdjoint`]): the fused op's where it runs.
+    pub fn adjoint_rhs(&self, inp: &InputPart, durations: Vec<f64>) -> (GruVelocityAdjoint, Vec<Tensor>) {
+        let hidden = self.cell.hidden;
+        match &self.packed {
+            Some(u) => (GruVelocityAdjoint { hidden, durations, fused: true }, vec![inp.pre.clone(), u.clone()]),
+            None => (
+                GruVelocityAdjoint { hidden, durations, fused: false },
+                vec![inp.pre.clone(), self.cell.hidden_rz.weight().clone(), self.cell.hidden_n.weight().clone()],
+            ),
         }
     }
 

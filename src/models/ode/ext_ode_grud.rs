@@ -96,7 +96,7 @@ impl Default for ExtOdeGrudConfig {
 impl ExtOdeGrudConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_hidden_and_dropout(self.hidden, self.dropout)?;
-        check_solver(&self.solver)?;
+        check_solver(&self.solver, false)?;
         check_positive("time_scale", self.time_scale)
     }
 }

@@ -22,7 +22,7 @@ use crate::models::layers::fused_host::RowScale;
 use crate::models::layers::gru_cell::{scan_steps, CellVelocity, InputPart};
 use crate::models::layers::head::Head;
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
-use crate::ode::{solve_rows, solve_scaled, SolveStats, SolverConfig};
+use crate::ode::{solve_rows, solve_rows_adjoint, solve_scaled, SolveStats, SolverConfig};
 
 /// How long each step's hidden-state solve runs.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -87,7 +87,7 @@ impl Default for OdeGrudConfig {
 impl OdeGrudConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_hidden_and_dropout(self.hidden, self.dropout)?;
-        check_solver(&self.solver)?;
+        check_solver(&self.solver, true)?;
         check_positive("time_scale", self.time_scale)
     }
 }
@@ -104,7 +104,9 @@ pub fn step_durations(batch: &Batch, t: usize, mode: IntervalMode, time_scale: f
 
 /// The hidden-state ODE of 2.3: starts at h_hat and follows the GRU-D cell's
 /// `velocity` (fused or taped, [`CellVelocity`]) for each sample's duration (B,) in
-/// model time units.
+/// model time units. With `solver.adjoint` the solve is one adjoint op on the tape
+/// ([`crate::ode::solve_rows_adjoint`]) whose parameters are the input part and the
+/// recurrent weights.
 pub fn solve_hidden(
     velocity: &CellVelocity,
     solver: &SolverConfig,
@@ -113,7 +115,11 @@ pub fn solve_hidden(
     durations: &Tensor,
     stats: &mut SolveStats,
 ) -> Result<Tensor> {
-    let sol = if velocity.is_fused() {
+    let sol = if solver.adjoint {
+        let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+        let (rhs, params) = velocity.adjoint_rhs(inp, host.clone());
+        solve_rows_adjoint(solver, rhs.shared(), &params, h_hat, &host)
+    } else if velocity.is_fused() {
         let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
         let rhs = |_tau: &[f64], factor: &[f64], h: &Tensor| velocity.eval(inp, h, RowScale::product(&host, factor));
         solve_rows(solver, &rhs, h_hat, &host)
