@@ -10,7 +10,7 @@
 mod common;
 
 use candle_core::{DType, Device, Tensor};
-use odegrud::models::{Dims, Instance, IntervalMode, ModelConfig, OdeGrudConfig};
+use odegrud::models::{Dims, EncoderKind, ExtOdeGrudConfig, Instance, IntervalMode, LatentOdeConfig, ModelConfig, OdeGrudConfig, OdeRnnConfig};
 use odegrud::ode::{Method, SolverConfig};
 
 fn host(t: &Tensor) -> Vec<f64> {
@@ -28,6 +28,9 @@ fn with_adjoint(cfg: &ModelConfig, on: bool) -> ModelConfig {
     let mut c = cfg.clone();
     match &mut c {
         ModelConfig::OdeGrud(x) => x.solver.adjoint = on,
+        ModelConfig::OdeRnn(x) => x.solver.adjoint = on,
+        ModelConfig::LatentOde(x) => x.solver.adjoint = on,
+        ModelConfig::ExtOdeGrud(x) => x.solver.adjoint = on,
         other => panic!("{} has no adjoint", other.label()),
     }
     c
@@ -55,23 +58,54 @@ fn adjoint_vs_tape(cfg: &ModelConfig, batch: &odegrud::data::batch::Batch, dims:
     worst
 }
 
-/// Measured 1.3e-3 to 1.4e-3 (rk4 and dopri5 1e-4/1e-5, fused and taped).
+/// Measured 1.3e-3 to 1.4e-3 for ODE-GRU-D, 3e-7 to 1.4e-6 for ODE-RNN and the Latent
+/// ODEs (rk4 and dopri5 1e-4/1e-5, fused and taped).
 const TOL: f64 = 5e-3;
 
+/// The ODE models that take `adjoint: true`, with `solver`, hidden 16, no dropout,
+/// fused or taped right-hand sides.
+fn adjoint_models(solver: &SolverConfig, fused: bool) -> Vec<ModelConfig> {
+    let (hidden, solver) = (16, solver.clone());
+    let latent = |encoder: EncoderKind| {
+        ModelConfig::LatentOde(LatentOdeConfig { hidden, solver: solver.clone(), encoder, latent_dim: 6, ode_units: Some(12), fused, ..Default::default() })
+    };
+    vec![
+        ModelConfig::OdeGrud(OdeGrudConfig { hidden, dropout: 0.0, solver: solver.clone(), interval: IntervalMode::Gap, fused, ..Default::default() }),
+        ModelConfig::OdeRnn(OdeRnnConfig { hidden, dropout: 0.0, solver: solver.clone(), ode_units: Some(12), fused, ..Default::default() }),
+        latent(EncoderKind::Rnn),
+        latent(EncoderKind::Ode),
+    ]
+}
+
 #[test]
-fn ode_grud_adjoint_gradients_match_the_tape_on_seta() {
+fn adjoint_gradients_match_the_tape_on_seta() {
     let data = common::seta::prepared(60);
     let batch = common::seta::batch(&data, 12, DType::F32);
     assert!(batch.lengths.iter().any(|&l| l < batch.steps()), "the batch should be ragged");
     let dims = Dims { channels: batch.channels(), tasks: 1 };
     for solver in [SolverConfig::bounded(Method::Rk4, 1.0), SolverConfig::dopri5(1e-4, 1e-5)] {
         for fused in [true, false] {
-            let cfg = ModelConfig::OdeGrud(OdeGrudConfig { hidden: 16, dropout: 0.0, solver: solver.clone(), interval: IntervalMode::Gap, fused, ..Default::default() });
-            let worst = adjoint_vs_tape(&cfg, &batch, &dims);
-            eprintln!("ode_grud {} fused={fused}: worst gradient difference {worst:.2e}", solver.method);
-            assert!(worst < TOL, "ode_grud {} fused={fused}: {worst:e}", solver.method);
+            for cfg in adjoint_models(&solver, fused) {
+                let worst = adjoint_vs_tape(&cfg, &batch, &dims);
+                eprintln!("{} {} fused={fused}: worst gradient difference {worst:.2e}", cfg.label(), solver.method);
+                assert!(worst < TOL, "{} {} fused={fused}: {worst:e}", cfg.label(), solver.method);
+            }
         }
     }
+}
+
+/// Models whose solves do not call the adjoint yet refuse it, naming the key.
+#[test]
+fn models_without_the_adjoint_refuse_it() {
+    let solver = SolverConfig { adjoint: true, ..SolverConfig::dopri5(1e-3, 1e-4) };
+    let ext = ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { solver: solver.clone(), ..Default::default() });
+    let poisson = ModelConfig::LatentOde(LatentOdeConfig { solver: solver.clone(), poisson: true, ..Default::default() });
+    for cfg in [ext, poisson] {
+        let err = cfg.validate().unwrap_err();
+        assert!(err.contains("model.solver.adjoint"), "{}: {err}", cfg.label());
+    }
+    let ok = ModelConfig::OdeGrud(OdeGrudConfig { solver, ..Default::default() });
+    assert_eq!(ok.validate(), Ok(()));
 }
 
 /// The adjoint-tape difference shrinks with the tolerance: both are within O(rtol)

@@ -277,8 +277,8 @@ pub(crate) fn check_hidden_and_dropout(hidden: usize, dropout: f64) -> Result<()
 pub(crate) fn check_solver(solver: &SolverConfig, adjoint_wired: bool) -> Result<(), String> {
     solver.validate().map_err(|e| format!("model.solver: {e}"))?;
     if solver.adjoint && !adjoint_wired {
-        return Err("model.solver.adjoint: true is not available for this model kind yet (only ode_grud \
-                    uses the adjoint so far); remove `adjoint` or set adjoint: false"
+        return Err("model.solver.adjoint: true is not available for this model kind yet (ode_grud, ode_rnn \
+                    and latent_ode without poisson use it so far); remove `adjoint` or set adjoint: false"
             .into());
     }
     Ok(())

@@ -6,6 +6,7 @@ use candle_nn::{linear, Linear, Module, VarBuilder};
 
 use super::activation::tanh;
 use super::fused_host::{fused_ops_supported, RowScale};
+use super::mlp_adjoint::MlpAdjoint;
 use super::mlp_fused::{fused_tanh_mlp, pack_mlp, MlpDims};
 
 /// in -> units -> out with tanh between. Parameters: `l0.*`, `l1.*`.
@@ -76,5 +77,17 @@ impl<'a> MlpRhs<'a> {
             Some((packed, dims)) => fused_tanh_mlp(x, packed, *dims, scale),
             None => self.mlp.forward(x),
         }
+    }
+
+    /// The MLP as an adjoint right-hand side over per-row `durations` (B,) and the
+    /// parameters it reads (see [`MlpAdjoint`]): the fused op's where it runs.
+    pub fn adjoint_rhs(&self, durations: Vec<f64>) -> Result<(MlpAdjoint, Vec<Tensor>)> {
+        Ok(match &self.packed {
+            Some((packed, dims)) => (MlpAdjoint { dims: *dims, durations, fused: true }, vec![packed.clone()]),
+            None => (
+                MlpAdjoint { dims: self.mlp.dims()?, durations, fused: false },
+                self.mlp.params().iter().map(|p| (*p).clone()).collect(),
+            ),
+        })
     }
 }

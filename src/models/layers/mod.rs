@@ -14,5 +14,6 @@ pub mod gru_velocity_fused;
 pub mod head;
 pub mod init;
 pub mod mlp;
+pub mod mlp_adjoint;
 pub mod mlp_fused;
 pub mod softplus_linear_fused;

@@ -141,7 +141,7 @@ impl LatentOdeConfig {
         if self.latent_dim == 0 {
             return Err("model.latent_dim must be at least 1 (try 20)".into());
         }
-        check_solver(&self.solver, false)?;
+        check_solver(&self.solver, !self.poisson)?;
         check_ode_units(self.ode_units)?;
         for (key, value) in [("time_scale", self.time_scale), ("obs_std", self.obs_std), ("ce_weight", self.ce_weight)] {
             check_positive(key, value)?;

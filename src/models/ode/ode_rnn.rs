@@ -15,7 +15,7 @@ use crate::models::layers::gru_cell::{scan_steps, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
 use crate::models::layers::mlp::{MlpRhs, TanhMlp};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
-use crate::ode::{solve_rows, solve_scaled, SolveStats, SolverConfig};
+use crate::ode::{solve_rows, solve_rows_adjoint, solve_scaled, SolveStats, SolverConfig};
 
 /// ODE-RNN and the Latent ODE measure time in units of the 48-hour window, as
 /// Rubanova et al.'s PhysioNet code does.
@@ -65,7 +65,7 @@ impl Default for OdeRnnConfig {
 impl OdeRnnConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_hidden_and_dropout(self.hidden, self.dropout)?;
-        check_solver(&self.solver, false)?;
+        check_solver(&self.solver, true)?;
         check_ode_units(self.ode_units)?;
         check_positive("time_scale", self.time_scale)
     }
@@ -84,9 +84,14 @@ pub struct OdeRnnEncoder {
 }
 
 /// Evolves `y` (B, W) under the right-hand side `f` over per-sample durations in
-/// model time units (B,): fused (the duration folded into the op) or taped.
+/// model time units (B,): fused (the duration folded into the op) or taped; with
+/// `solver.adjoint`, one adjoint op whose parameters are the MLP's weights.
 pub fn evolve_with(rhs: &MlpRhs, solver: &SolverConfig, y: &Tensor, durations: &Tensor, stats: &mut SolveStats) -> Result<Tensor> {
-    let sol = if rhs.is_fused() {
+    let sol = if solver.adjoint {
+        let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+        let (adjoint, params) = rhs.adjoint_rhs(host.clone())?;
+        solve_rows_adjoint(solver, adjoint.shared(), &params, y, &host)
+    } else if rhs.is_fused() {
         let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
         let f = |_tau: &[f64], factor: &[f64], y: &Tensor| rhs.eval(y, RowScale::product(&host, factor));
         solve_rows(solver, &f, y, &host)
