@@ -58,9 +58,9 @@ fn adjoint_vs_tape(cfg: &ModelConfig, batch: &odegrud::data::batch::Batch, dims:
     worst
 }
 
-/// Measured 1.3e-3 to 1.4e-3 for ODE-GRU-D, 3e-7 to 1.4e-6 for ODE-RNN and the Latent
-/// ODEs (rk4 and dopri5 1e-4/1e-5, fused and taped).
-const TOL: f64 = 5e-3;
+/// Measured 1.3e-3 to 1.4e-3 for ODE-GRU-D, 2.6e-3 to 3.3e-3 for Extended, 3e-7 to
+/// 1.4e-6 for ODE-RNN and the Latent ODEs (rk4 and dopri5 1e-4/1e-5, fused and taped).
+const TOL: f64 = 1e-2;
 
 /// The ODE models that take `adjoint: true`, with `solver`, hidden 16, no dropout,
 /// fused or taped right-hand sides.
@@ -71,9 +71,20 @@ fn adjoint_models(solver: &SolverConfig, fused: bool) -> Vec<ModelConfig> {
     };
     vec![
         ModelConfig::OdeGrud(OdeGrudConfig { hidden, dropout: 0.0, solver: solver.clone(), interval: IntervalMode::Gap, fused, ..Default::default() }),
+        ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { hidden, dropout: 0.0, solver: solver.clone(), interval: IntervalMode::Gap, fused, ..Default::default() }),
         ModelConfig::OdeRnn(OdeRnnConfig { hidden, dropout: 0.0, solver: solver.clone(), ode_units: Some(12), fused, ..Default::default() }),
         latent(EncoderKind::Rnn),
         latent(EncoderKind::Ode),
+        ModelConfig::LatentOde(LatentOdeConfig {
+            hidden,
+            solver: solver.clone(),
+            encoder: EncoderKind::Ode,
+            poisson: true,
+            latent_dim: 6,
+            ode_units: Some(12),
+            fused,
+            ..Default::default()
+        }),
     ]
 }
 
@@ -92,20 +103,6 @@ fn adjoint_gradients_match_the_tape_on_seta() {
             }
         }
     }
-}
-
-/// Models whose solves do not call the adjoint yet refuse it, naming the key.
-#[test]
-fn models_without_the_adjoint_refuse_it() {
-    let solver = SolverConfig { adjoint: true, ..SolverConfig::dopri5(1e-3, 1e-4) };
-    let ext = ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { solver: solver.clone(), ..Default::default() });
-    let poisson = ModelConfig::LatentOde(LatentOdeConfig { solver: solver.clone(), poisson: true, ..Default::default() });
-    for cfg in [ext, poisson] {
-        let err = cfg.validate().unwrap_err();
-        assert!(err.contains("model.solver.adjoint"), "{}: {err}", cfg.label());
-    }
-    let ok = ModelConfig::OdeGrud(OdeGrudConfig { solver, ..Default::default() });
-    assert_eq!(ok.validate(), Ok(()));
 }
 
 /// The adjoint-tape difference shrinks with the tolerance: both are within O(rtol)

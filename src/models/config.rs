@@ -272,16 +272,9 @@ pub(crate) fn check_hidden_and_dropout(hidden: usize, dropout: f64) -> Result<()
     Ok(())
 }
 
-/// The solver's own checks, under `model.solver`; `adjoint: true` only where the
-/// model's solves call the adjoint (`adjoint_wired`), never silently ignored.
-pub(crate) fn check_solver(solver: &SolverConfig, adjoint_wired: bool) -> Result<(), String> {
-    solver.validate().map_err(|e| format!("model.solver: {e}"))?;
-    if solver.adjoint && !adjoint_wired {
-        return Err("model.solver.adjoint: true is not available for this model kind yet (ode_grud, ode_rnn \
-                    and latent_ode without poisson use it so far); remove `adjoint` or set adjoint: false"
-            .into());
-    }
-    Ok(())
+/// The solver's own checks, under `model.solver`.
+pub(crate) fn check_solver(solver: &SolverConfig) -> Result<(), String> {
+    solver.validate().map_err(|e| format!("model.solver: {e}"))
 }
 
 /// `model.ode_units`, where set, must be at least 1.

@@ -41,7 +41,8 @@ use crate::models::layers::fused_host::fused_ops_supported;
 use crate::models::layers::gru_cell::{advance, scan_steps_with, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
-use crate::ode::{solve_rows, SolveStats, SolverConfig};
+use crate::ode::{solve_rows, solve_rows_adjoint, SolveStats, SolverConfig};
+use super::decay_rate_adjoint::DecayRateAdjoint;
 use super::decay_rate_fused::fused_decay_rate;
 use super::ode_grud::{solve_hidden, step_durations, IntervalMode};
 
@@ -96,7 +97,7 @@ impl Default for ExtOdeGrudConfig {
 impl ExtOdeGrudConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_hidden_and_dropout(self.hidden, self.dropout)?;
-        check_solver(&self.solver, false)?;
+        check_solver(&self.solver)?;
         check_positive("time_scale", self.time_scale)
     }
 }
@@ -238,7 +239,17 @@ impl DecayOde {
             }
         };
         let lengths: Vec<f64> = plan.longest.iter().map(|l| l / run.time_scale).collect();
-        let sol = solve_rows(solver, &rhs, &start, &lengths).map_err(candle_core::Error::wrap)?;
+        let sol = if solver.adjoint {
+            let (fused, params) = match params {
+                Some(p) => (true, vec![p.clone()]),
+                None => (false, vec![self.rate_fl.weight_a.clone(), self.rate_fl.weight_s.clone(), self.rate_fl.bias.clone()]),
+            };
+            let adjoint = DecayRateAdjoint { data: plan.data.clone(), fused };
+            solve_rows_adjoint(solver, adjoint.shared(), &params, &start, &lengths)
+        } else {
+            solve_rows(solver, &rhs, &start, &lengths)
+        };
+        let sol = sol.map_err(candle_core::Error::wrap)?;
         *stats += sol.stats;
         Ok(sol.y)
     }

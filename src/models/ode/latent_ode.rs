@@ -30,8 +30,9 @@ use crate::models::layers::softplus_linear_fused::{fused_softplus_linear, pack_l
 use crate::models::layers::gru_cell::{scan_steps, CellVelocity, GruCell};
 use crate::models::layers::mlp::{MlpRhs, TanhMlp};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
-use crate::ode::{solve_rows, solve_scaled, SolveStats, SolverConfig};
+use crate::ode::{solve_rows, solve_rows_adjoint, solve_scaled, SolveStats, SolverConfig};
 use super::ext_ode_grud::softplus;
+use super::poisson_adjoint::PoissonAdjoint;
 use super::ode_rnn::{default_time_scale, evolve_with, masked_inputs, OdeRnnEncoder};
 
 /// The Latent ODE's encoder.
@@ -141,7 +142,7 @@ impl LatentOdeConfig {
         if self.latent_dim == 0 {
             return Err("model.latent_dim must be at least 1 (try 20)".into());
         }
-        check_solver(&self.solver, !self.poisson)?;
+        check_solver(&self.solver)?;
         check_ode_units(self.ode_units)?;
         for (key, value) in [("time_scale", self.time_scale), ("obs_std", self.obs_std), ("ce_weight", self.ce_weight)] {
             check_positive(key, value)?;
@@ -310,7 +311,16 @@ impl LatentOde {
         stats: &mut SolveStats,
     ) -> Result<Tensor> {
         let intensity = |z: &Tensor| softplus(&int.forward(z)?);
-        let sol = if let Some(packed) = fused_intensity {
+        let sol = if self.solver.adjoint {
+            let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
+            let (mlp, mut params) = dynamics.adjoint_rhs(host.clone())?;
+            match fused_intensity {
+                Some(packed) => params.push(packed.clone()),
+                None => params.extend([int.weight().clone(), int.bias().expect("the intensity layer has a bias").clone()]),
+            }
+            let rhs = PoissonAdjoint { dynamics: mlp, latent: self.latent, channels: int.weight().dim(0)? };
+            solve_rows_adjoint(&self.solver, rhs.shared(), &params, y, &host)
+        } else if let Some(packed) = fused_intensity {
             let host = durations.to_dtype(candle_core::DType::F64)?.to_vec1::<f64>()?;
             let d = int.weight().dim(0)?;
             let f = |_tau: &[f64], factor: &[f64], y: &Tensor| {

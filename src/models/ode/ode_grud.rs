@@ -87,7 +87,7 @@ impl Default for OdeGrudConfig {
 impl OdeGrudConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_hidden_and_dropout(self.hidden, self.dropout)?;
-        check_solver(&self.solver, true)?;
+        check_solver(&self.solver)?;
         check_positive("time_scale", self.time_scale)
     }
 }

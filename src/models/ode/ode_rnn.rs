@@ -65,7 +65,7 @@ impl Default for OdeRnnConfig {
 impl OdeRnnConfig {
     pub fn validate(&self) -> std::result::Result<(), String> {
         check_hidden_and_dropout(self.hidden, self.dropout)?;
-        check_solver(&self.solver, true)?;
+        check_solver(&self.solver)?;
         check_ode_units(self.ode_units)?;
         check_positive("time_scale", self.time_scale)
     }
