@@ -140,7 +140,13 @@ impl CustomOp1 for AdjointSolveOp {
     fn bwd(&self, _packed: &Tensor, _y1: &Tensor, grad_y1: &Tensor) -> candle_core::Result<Option<Tensor>> {
         let AdjointGradients { y0, params, .. } =
             integrate_adjoint(&self.cfg, self.f.as_ref(), &self.params, &self.y1, &grad_y1.detach(), &self.lengths)
-                .map_err(candle_core::Error::wrap)?;
+                .map_err(|e| {
+                    candle_core::Error::Msg(format!(
+                        "the adjoint's backward solve failed: {e}. The adjoint reconstructs y(t) by solving \
+                         backwards, which diverges when the dynamics contract strongly over a solve (long gaps, \
+                         stiff right-hand sides); set model.solver.adjoint: false (see docs/ode.md)"
+                    ))
+                })?;
         let mut parts = vec![y0.flatten_all()?];
         for g in &params {
             parts.push(g.flatten_all()?);
