@@ -12,7 +12,7 @@ use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
 use crate::data::batch::Batch;
 use super::activation::tanh;
 use super::fused_host::{fused_ops_supported, RowScale};
-use super::gru_velocity_fused::fused_gru_velocity;
+use super::gru_velocity_fused::{fused_gru_step, fused_gru_velocity, pack_gru_step};
 
 /// GRU cell with input width `input` and hidden width `hidden`.
 ///
@@ -117,6 +117,8 @@ pub struct CellVelocity<'a> {
     cell: &'a GruCell,
     /// [U_rz; U_n] (3H, H), packed once per forward pass, when fused.
     packed: Option<Tensor>,
+    /// [W_i; b_i; U_rz; U_n] for [`Self::step`], packed on first use.
+    step_packed: std::cell::OnceCell<Tensor>,
 }
 
 impl<'a> CellVelocity<'a> {
@@ -127,7 +129,7 @@ impl<'a> CellVelocity<'a> {
         } else {
             None
         };
-        Ok(Self { cell, packed })
+        Ok(Self { cell, packed, step_packed: std::cell::OnceCell::new() })
     }
 
     pub fn is_fused(&self) -> bool {
@@ -141,6 +143,23 @@ impl<'a> CellVelocity<'a> {
             Some(u) => fused_gru_velocity(h, &inp.pre, u, scale),
             None => self.cell.velocity(inp, h),
         }
+    }
+
+    /// The discrete GRU update for a data input `u` (B, input) that needs no gradient:
+    /// one fused op (input projection and update) or the taped cell.
+    pub fn step(&self, u: &Tensor, h: &Tensor) -> Result<Tensor> {
+        let Some(recurrent) = &self.packed else {
+            return self.cell.step(u, h);
+        };
+        let packed = match self.step_packed.get() {
+            Some(p) => p,
+            None => {
+                let [w_i, b_i, _, _] = self.cell.params();
+                let p = pack_gru_step(w_i, b_i, recurrent)?;
+                self.step_packed.get_or_init(|| p)
+            }
+        };
+        fused_gru_step(h, u, packed)
     }
 
     /// The discrete GRU update h + z (h_tilde - h).

@@ -186,3 +186,103 @@ pub fn fused_gru_velocity(h: &Tensor, pre: &Tensor, u: &Tensor, scale: RowScale)
     let op = GruVelocityOp { batch, hidden, scale, saved: SavedForward::empty() };
     h.contiguous()?.apply_op3(&pre.contiguous()?, &u.contiguous()?, op)
 }
+
+/// A whole GRU step from a data input as one op: `h' = h + z (h_tilde - h)` with the
+/// input part `pre = x W_i^T + b_i` computed inside, for inputs that need no gradient
+/// (ODE-RNN's [x m; m], the Latent ODE's RNN encoder input). On (h (B, H), x (B, I),
+/// packed [W_i (3H, I); b_i (3H); U_rz (2H, H); U_n (H, H)]) -> h' (B, H); the
+/// gradients are those of the velocity plus the identity for h, and d W_i = d pre^T x,
+/// d b_i = sum_b d pre. Saves the taped linear layer and the add of every jump.
+struct GruStepOp {
+    velocity: GruVelocityOp,
+    input: usize,
+    /// The data input, kept for the weight gradient.
+    x: SavedForward<Vec<f32>>,
+}
+
+impl GruStepOp {
+    fn name(&self) -> &'static str {
+        "fused-gru-step"
+    }
+
+    fn split<'a>(&self, packed: &'a [f32]) -> (&'a [f32], &'a [f32], &'a [f32]) {
+        let hd = self.velocity.hidden;
+        let (w_i, rest) = packed.split_at(3 * hd * self.input);
+        let (b_i, u) = rest.split_at(3 * hd);
+        (w_i, b_i, u)
+    }
+
+    fn param_count(&self) -> usize {
+        let hd = self.velocity.hidden;
+        3 * hd * self.input + 3 * hd + 3 * hd * hd
+    }
+}
+
+impl CustomOp3 for GruStepOp {
+    fn name(&self) -> &'static str {
+        GruStepOp::name(self)
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+        s3: &CpuStorage,
+        l3: &Layout,
+    ) -> Result<(CpuStorage, Shape)> {
+        let op = GruStepOp::name(self);
+        let (b, hd, i) = (self.velocity.batch, self.velocity.hidden, self.input);
+        let h = f32_operand(op, "h", s1, l1, b * hd)?;
+        let x = f32_operand(op, "the input", s2, l2, b * i)?;
+        let packed = f32_operand(op, "the packed parameters", s3, l3, self.param_count())?;
+        let (w_i, b_i, u) = self.split(packed);
+        let mut pre: Vec<f32> = b_i.iter().copied().cycle().take(b * 3 * hd).collect();
+        matmul(&mut pre, 3 * hd, true, MatRef::new(x, b, i), MatRef::transpose_of(w_i, i, 3 * hd), 1);
+        let (mut v, saved) = self.velocity.forward(ActiveRows::of(&RowScale::none(), b), h, &pre, u);
+        v.iter_mut().zip(h).for_each(|(v, h)| *v += h);
+        self.velocity.saved.store(op, saved)?;
+        self.x.store(op, x.to_vec())?;
+        Ok((CpuStorage::F32(v), Shape::from((b, hd))))
+    }
+
+    fn bwd(&self, _h: &Tensor, _x: &Tensor, packed: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let op = GruStepOp::name(self);
+        let (b, hd, i) = (self.velocity.batch, self.velocity.hidden, self.input);
+        let (packed_host, grad) = (host_f32(packed)?, host_f32(grad)?);
+        let (_, _, u) = self.split(&packed_host);
+        let guard = self.velocity.saved.lock(op)?;
+        let saved = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{op}: backward before forward")))?;
+        let (mut d_h, d_pre, d_u) = self.velocity.backward(saved, u, &grad);
+        d_h.iter_mut().zip(&grad).for_each(|(d, g)| *d += g);
+        let x_guard = self.x.lock(op)?;
+        let x = x_guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{op}: backward before forward")))?;
+        let mut d_packed = vec![0f32; self.param_count()];
+        let (d_w_i, rest) = d_packed.split_at_mut(3 * hd * i);
+        let (d_b_i, d_u_out) = rest.split_at_mut(3 * hd);
+        matmul(d_w_i, i, false, MatRef::transpose_of(&d_pre, 3 * hd, b), MatRef::new(x, b, i), 1);
+        crate::models::layers::fused_host::add_column_sums(d_b_i, &d_pre);
+        d_u_out.copy_from_slice(&d_u);
+        Ok((Some(tensor_f32(d_h, &[b, hd])?), None, Some(tensor_f32(d_packed, packed.dims())?)))
+    }
+}
+
+/// Packs a GRU cell's input weight (3H, I), input bias (3H) and recurrent weights
+/// [U_rz; U_n] (3H, H) for [`fused_gru_step`]; once per forward pass.
+pub fn pack_gru_step(w_i: &Tensor, b_i: &Tensor, u: &Tensor) -> Result<Tensor> {
+    Tensor::cat(&[&w_i.flatten_all()?, &b_i.flatten_all()?, &u.flatten_all()?], 0)
+}
+
+/// One GRU step `h + z (h_tilde - h)` for state `h` (B, H) and data input `x` (B, I)
+/// (not differentiated), with `packed` from [`pack_gru_step`]. f32 on the CPU.
+pub fn fused_gru_step(h: &Tensor, x: &Tensor, packed: &Tensor) -> Result<Tensor> {
+    let (batch, hidden) = h.dims2()?;
+    let (xb, input) = x.dims2()?;
+    let velocity = GruVelocityOp { batch, hidden, scale: RowScale::none(), saved: SavedForward::empty() };
+    let op = GruStepOp { velocity, input, x: SavedForward::empty() };
+    if xb != batch || packed.elem_count() != op.param_count() {
+        candle_core::bail!("fused-gru-step: h {:?}, x {:?} and {} parameters do not fit", h.dims(), x.dims(), packed.elem_count());
+    }
+    h.contiguous()?.apply_op3(&x.contiguous()?, &packed.contiguous()?, op)
+}

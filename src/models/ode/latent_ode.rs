@@ -250,7 +250,7 @@ impl LatentOde {
                     let gap = batch.gap[t].affine(1.0 / self.time_scale, 0.0)?.unsqueeze(1)?;
                     // [x * m; m; gap], where x is already 0 where unobserved.
                     let u = Tensor::cat(&[&batch.x[t], &batch.m[t], &gap], 1)?;
-                    jump.jump(&cell.input_part(&u)?, h)
+                    jump.step(&u, h)
                 })
             }
         }

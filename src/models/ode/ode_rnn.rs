@@ -141,7 +141,7 @@ impl OdeRnnEncoder {
                 Some(g) => evolve_with(&rhs, &self.solver, h, &g.affine(1.0 / self.time_scale, 0.0)?, stats)?,
                 None => h.clone(),
             };
-            jump.jump(&self.cell.input_part(&inputs[t])?, &h_ode)
+            jump.step(&inputs[t], &h_ode)
         })
     }
 }
