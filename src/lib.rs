@@ -8,6 +8,8 @@
 //! - [`train`]: configs, trainer, metrics, checkpoints.
 //! - [`plots`]: SVG pictures (ROC, PR, calibration, decays, forest plot, training curves).
 //! - [`report`]: the self-contained HTML report of a folder of runs.
+//! - [`stats`]: DeLong and the paired bootstrap, for comparing models on the same records.
+//! - [`study`]: committed run records, the study tables rebuilt from them, the staleness check.
 //! - [`cli`]: the thin command-line front end.
 
 pub mod cli;
@@ -16,5 +18,7 @@ pub mod models;
 pub mod ode;
 pub mod plots;
 pub mod report;
+pub mod stats;
+pub mod study;
 pub mod train;
 pub mod util;

@@ -26,6 +26,10 @@ enum Command {
     BenchTrain(cli::bench_train::BenchTrainArgs),
     /// Results table (mean and std over folds) of finished runs.
     Summarize(cli::summarize::SummarizeArgs),
+    /// Copy finished run folders into the committed study records (results/runs/).
+    Collect(cli::collect::CollectArgs),
+    /// Rebuild the study tables from the committed run records, or --check them.
+    StudyTables(cli::study_tables::StudyTablesArgs),
     /// One self-contained HTML report (tables and pictures) of a folder of runs or one run.
     Report(cli::report::ReportArgs),
 }
@@ -41,6 +45,8 @@ fn main() {
         Command::BenchTrain(args) => cli::bench_train::run(args),
         Command::Summarize(args) => cli::summarize::run(args),
         Command::Report(args) => cli::report::run(args),
+        Command::Collect(args) => cli::collect::run(args),
+        Command::StudyTables(args) => cli::study_tables::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

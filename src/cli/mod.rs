@@ -1,11 +1,13 @@
 //! Command-line front end: one file per subcommand, each a thin wrapper over the library.
 
 pub mod bench_train;
+pub mod collect;
 pub mod data_args;
 pub mod evaluate;
 pub mod export;
 pub mod predict;
 pub mod prepare;
 pub mod report;
+pub mod study_tables;
 pub mod summarize;
 pub mod train;

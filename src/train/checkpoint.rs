@@ -40,6 +40,10 @@ pub struct ModelCard {
     /// The data the model was trained on (absent in cards from older versions).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub data: Option<TrainingData>,
+    /// The version, commit (and dirty flag) and command line that started the run
+    /// (absent in cards from older versions).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub provenance: Option<super::provenance::Provenance>,
 }
 
 /// Where the loop stands; saved with every checkpoint.

@@ -295,7 +295,7 @@ pub struct Interval {
 const MAX_CONSECUTIVE_REDRAWS: usize = 1000;
 
 /// Linear-interpolated quantile of sorted values (numpy's default method).
-fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
+pub fn quantile_sorted(sorted: &[f64], q: f64) -> f64 {
     let pos = q * (sorted.len() - 1) as f64;
     let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
     sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)

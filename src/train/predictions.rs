@@ -76,7 +76,8 @@ impl Predictions {
         Self::parse(&text).with_context(|| format!("{} is not an odegrud predictions file", path.display()))
     }
 
-    fn parse(text: &str) -> Result<Self> {
+    /// Parses the text of a file written by [`Self::write`]; errors name the line and column.
+    pub fn parse(text: &str) -> Result<Self> {
         let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
         let (_, header) = lines.next().context("line 1: empty file, expected the header record_id,fold,label_...,prob_...")?;
         let cols: Vec<&str> = header.split(',').collect();

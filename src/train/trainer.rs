@@ -99,6 +99,7 @@ impl<'a> RunData<'a> {
             dims: Dims { channels: view.width(), tasks: task_names.len() },
             task_names,
             data: Some(TrainingData::of(data)),
+            provenance: Some(Provenance::current()),
         };
         Ok(Self { data, view, card, train: split.train.clone(), val: split.val.clone(), test: split.test.clone() })
     }

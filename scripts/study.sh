@@ -1,0 +1,62 @@
+#!/usr/bin/env bash
+# The whole study of issue 11 on this machine: every model of both tables on both
+# problems, 5 folds x 3 seeds, the control (ODE-GRU-D, interval unit, one Euler step)
+# and the resolution ablation (GRU-D, ODE-GRU-D, Extended at 10 and 1 minute; the 60-minute
+# runs are the main table's). The budget and the run list: scripts/study_lib.sh.
+# Finished runs (OUT/RUN/summary.json) are skipped, interrupted ones continue (--resume);
+# stop it any time (Ctrl-C) and run it again. Then it collects the finished runs into
+# RECORDS and rebuilds the tables in TABLES from those records alone.
+#
+# Usage: scripts/study.sh            train what is missing, collect, rebuild the tables
+#        scripts/study.sh --list     print the pending runs (one line each) and exit
+#        scripts/study.sh --run LINE...  train one run line (what a Slurm task does)
+# Environment: JOBS=2 (parallel training processes), OUT=checkpoints (run folders),
+#   RECORDS=results/runs, TABLES=results/study, ODEGRUD=target/release/odegrud,
+#   STUDY_* (scripts/study_lib.sh: folds, seeds, parts, models, extra --set words).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/common.sh
+source scripts/study_lib.sh
+JOBS=${JOBS:-2}
+OUT=${OUT:-checkpoints}
+RECORDS=${RECORDS:-results/runs}
+TABLES=${TABLES:-results/study}
+ODEGRUD=${ODEGRUD:-target/release/odegrud}
+
+case "${1:-}" in
+  --list) study_pending_runs "$OUT"; exit 0 ;;
+  --run)
+    shift
+    [ -f "$OUT/$1/summary.json" ] && { echo "skip $1 (finished)" >&2; exit 0; }
+    mkdir -p "$OUT/logs"
+    cmd=$(study_train_command "$ODEGRUD" "$OUT" "$@")
+    eval "$cmd" >"$OUT/logs/$1.log" 2>&1 || { echo "FAILED $1, see $OUT/logs/$1.log" >&2; exit 1; }
+    echo "done $1"; exit 0 ;;
+  "") ;;
+  *) sed -n '2,20p' "$0" >&2; exit 2 ;;
+esac
+
+[ -x "$ODEGRUD" ] || cargo build --release
+all=$(study_all_runs)
+pending=$(study_pending_runs "$OUT")
+echo "study: $(echo "$all" | grep -c .) runs, $(echo "$pending" | grep -c . || true) to train, $JOBS at a time; logs in $OUT/logs/" >&2
+
+# Prepare each (problem, resolution) cache once, before parallel runs race to write it.
+if [ -n "$pending" ]; then
+  echo "$pending" | awk '{res="60"; for (i=5;i<=NF;i++) if ($i ~ /^data.resolution_minutes=/) {split($i,a,"="); res=a[2]}; split($1,p,"-"); print $2, res}' | sort -u |
+    while read -r cfg res; do
+      "$ODEGRUD" bench-train --config "$cfg" --epochs 0 --set "output.dir=$OUT" --set "data.resolution_minutes=$res" >/dev/null
+    done
+  started=$(date +%s)
+  echo "$pending" | tr '\n' '\0' | xargs -0 -P "$JOBS" -I{} bash -c 'scripts/study.sh --run {}'
+  echo "study: trained for $(( $(date +%s) - started )) s wall time" >&2
+fi
+
+# Collect every finished run of the list and rebuild the tables from the records.
+finished=()
+while read -r run _; do
+  [ -f "$OUT/$run/summary.json" ] && finished+=("$OUT/$run")
+done <<<"$all"
+[ ${#finished[@]} -gt 0 ] || { echo "study: no finished run yet" >&2; exit 0; }
+"$ODEGRUD" collect --runs "${finished[@]}" --out "$RECORDS" >/dev/null
+"$ODEGRUD" study-tables --runs "$RECORDS" --out "$TABLES"

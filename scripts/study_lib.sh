@@ -1,0 +1,78 @@
+# The study's run list (issue 11), shared by scripts/study.sh (local) and
+# scripts/study_slurm.sh (a Slurm job array), so that both run exactly the same runs.
+# Sourced from the repository root. THE BUDGET IS STATED HERE, once, for every run:
+STUDY_EPOCHS=${STUDY_EPOCHS:-60}      # epoch cap
+STUDY_PATIENCE=${STUDY_PATIENCE:-10}  # early stopping: epochs without a better validation AUROC
+# (the trainer always stops early on validation AUROC and tests the best-validation checkpoint)
+STUDY_FOLDS=${STUDY_FOLDS:-"0 1 2 3 4"}
+STUDY_SEEDS=${STUDY_SEEDS:-"0 1 2"}
+STUDY_RES_SEEDS=${STUDY_RES_SEEDS:-"0"}   # the resolution ablation: fewer seeds
+STUDY_PROBLEMS=${STUDY_PROBLEMS:-"mortality multitask"}
+STUDY_MODELS=${STUDY_MODELS:-"grud gru_mean gru_forward gru_simple ode_grud ext_ode_grud ode_rnn latent_ode_rnn latent_ode_ode latent_ode_poisson"}
+STUDY_RES_MODELS=${STUDY_RES_MODELS:-"grud ode_grud ext_ode_grud"}
+STUDY_RESOLUTIONS=${STUDY_RESOLUTIONS:-"10 1"}   # minutes; 60 is the main table's rows
+STUDY_CONTROL=${STUDY_CONTROL:-"ode_grud_control"}
+STUDY_PARTS=${STUDY_PARTS:-"main control resolution"}
+# Extra `--set key=value` words for every run (the smoke run: training.max_batches_per_epoch=3).
+STUDY_EXTRA_SETS=${STUDY_EXTRA_SETS:-}
+
+study_config_of() {  # PROBLEM ENTRY -> config path
+  local c
+  for c in "configs/$1/$2.yaml" "configs/$1/ablations/$2.yaml"; do
+    [ -f "$c" ] && { echo "$c"; return 0; }
+  done
+  echo "study: no config for '$2' in configs/$1/ or configs/$1/ablations/" >&2
+  return 2
+}
+
+# One line per run: RUN_NAME CONFIG FOLD SEED KEY=VALUE... (words without spaces).
+study_line() {  # PROBLEM ENTRY CONFIG FOLD SEED [KEY=VALUE...]
+  local problem=$1 entry=$2 cfg=$3 fold=$4 seed=$5; shift 5
+  local sets="training.epochs=$STUDY_EPOCHS training.patience=$STUDY_PATIENCE $* $STUDY_EXTRA_SETS"
+  echo "$problem-$entry-fold$fold-seed$seed $cfg $fold $seed" $sets
+}
+
+# Every run of the study, in a fixed order.
+study_all_runs() {
+  local part p e k s r cfg
+  for part in $STUDY_PARTS; do
+    case $part in
+      main)
+        for p in $STUDY_PROBLEMS; do for e in $STUDY_MODELS; do
+          cfg=$(study_config_of "$p" "$e") || return 2
+          for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do study_line "$p" "$e" "$cfg" "$k" "$s"; done; done
+        done; done ;;
+      control)
+        for e in $STUDY_CONTROL; do
+          cfg=$(study_config_of mortality "$e") || return 2
+          for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do study_line mortality "$e" "$cfg" "$k" "$s"; done; done
+        done ;;
+      resolution)
+        for r in $STUDY_RESOLUTIONS; do for e in $STUDY_RES_MODELS; do
+          cfg=$(study_config_of mortality "$e") || return 2
+          for s in $STUDY_RES_SEEDS; do for k in $STUDY_FOLDS; do
+            study_line mortality "${e}_res${r}min" "$cfg" "$k" "$s" "data.resolution_minutes=$r"
+          done; done
+        done; done ;;
+      *) echo "study: unknown part '$part' (main, control, resolution)" >&2; return 2 ;;
+    esac
+  done
+}
+
+# The runs not finished yet (no OUT/RUN/summary.json): what both runners start.
+study_pending_runs() {  # OUT
+  local line
+  study_all_runs | while read -r line; do
+    [ -f "$1/${line%% *}/summary.json" ] || echo "$line"
+  done
+}
+
+# The train command of one run line, continuing it when it has a checkpoint.
+study_train_command() {  # ODEGRUD OUT LINE...
+  local bin=$1 out=$2 run=$3 cfg=$4 fold=$5 seed=$6; shift 6
+  local args=("$bin" train --config "$cfg" --fold "$fold" --seed "$seed" --out "$out" --set "output.run_name=$run")
+  local kv
+  for kv in "$@"; do args+=(--set "$kv"); done
+  [ -d "$out/$run/last" ] && args+=(--resume)
+  printf '%q ' "${args[@]}"
+}

@@ -1,0 +1,32 @@
+#!/usr/bin/env bash
+# Writes the study (scripts/study_lib.sh) as a Slurm job array: one run per task, the
+# pending runs only (finished ones are skipped now, and again by each task), each task
+# running `scripts/study.sh --run LINE` (continues an interrupted run). Submit with
+# `sbatch DIR/study.sbatch`; afterwards `scripts/study.sh` (with nothing left to train)
+# collects the runs and rebuilds the tables.
+#
+# Usage: scripts/study_slurm.sh DIR [SBATCH OPTION...]   writes DIR/runs.txt and DIR/study.sbatch
+# Environment: as scripts/study.sh (OUT, ODEGRUD, STUDY_*).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+source scripts/study_lib.sh
+[ $# -ge 1 ] || { sed -n '2,9p' "$0" >&2; exit 2; }
+dir=$1; shift
+OUT=${OUT:-checkpoints}
+mkdir -p "$dir"
+study_pending_runs "$OUT" >"$dir/runs.txt"
+n=$(grep -c . "$dir/runs.txt" || true)
+{
+  echo "#!/usr/bin/env bash"
+  echo "#SBATCH --job-name=odegrud-study"
+  echo "#SBATCH --array=1-${n}"
+  echo "#SBATCH --cpus-per-task=1"
+  echo "#SBATCH --time=04:00:00"
+  for opt in "$@"; do echo "#SBATCH $opt"; done
+  echo "set -euo pipefail"
+  printf 'cd %q\n' "$(pwd)"
+  printf 'export OUT=%q ODEGRUD=%q\n' "$OUT" "${ODEGRUD:-target/release/odegrud}"
+  printf 'line=$(sed -n "${SLURM_ARRAY_TASK_ID}p" %q)\n' "$(cd "$dir" && pwd)/runs.txt"
+  echo 'exec scripts/study.sh --run $line'
+} >"$dir/study.sbatch"
+echo "wrote $dir/study.sbatch ($n tasks) and $dir/runs.txt" >&2

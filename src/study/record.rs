@@ -1,0 +1,173 @@
+//! One committed run record: `results/runs/<problem>/<entry>/fold<k>-seed<s>/` holds the
+//! run's `summary.json` (test metrics, version, commit, dirty flag, command),
+//! `config.yaml` (the resolved config, so the epoch cap is known) and `predictions.csv`
+//! (`record_id,fold,seed,label_<task>...,prob_<task>...`, one row per test record).
+//! [`collect_run`] writes one from a run folder; [`read_records`] reads them all back.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+
+use crate::train::config::ExperimentConfig;
+use crate::train::predictions::{run_predictions_path, Predictions};
+use crate::train::report::read_summary;
+use crate::train::trainer::RunSummary;
+use crate::util::atomic::write_atomic;
+
+/// A run as the study reads it.
+#[derive(Debug, Clone)]
+pub struct RunRecord {
+    /// The config stem the run was made from (`grud`, `ode_grud_unit`, `grud_res10`, ...).
+    pub entry: String,
+    pub summary: RunSummary,
+    /// `training.epochs` of the run's config: the epoch cap.
+    pub epoch_cap: usize,
+    /// The test fold's predictions, record order as written.
+    pub predictions: Predictions,
+}
+
+impl RunRecord {
+    /// True when the run stopped at the epoch cap rather than by early stopping.
+    pub fn hit_epoch_cap(&self) -> bool {
+        self.summary.epochs_run >= self.epoch_cap
+    }
+}
+
+/// `<root>/<problem>/<entry>/fold<k>-seed<s>`.
+pub fn record_dir(root: &Path, problem: &str, entry: &str, fold: usize, seed: u64) -> PathBuf {
+    root.join(problem).join(entry).join(format!("fold{fold}-seed{seed}"))
+}
+
+/// The entry of a run named `<problem>-<entry>-fold<k>-seed<s>`.
+pub fn entry_of(summary: &RunSummary) -> Result<String> {
+    let suffix = format!("-fold{}-seed{}", summary.fold, summary.seed);
+    let entry = summary.run.strip_prefix(&format!("{}-", summary.problem)).and_then(|r| r.strip_suffix(&suffix));
+    match entry {
+        Some(e) if !e.is_empty() => Ok(e.to_string()),
+        _ => bail!(
+            "run `{}` is not named <problem>-<entry>-fold<k>-seed<s> ({}-ENTRY{suffix}); train it with --set output.run_name=... as scripts/study.sh does",
+            summary.run,
+            summary.problem
+        ),
+    }
+}
+
+/// The predictions CSV with a `seed` column after `fold`.
+fn with_seed_column(csv: &str, seed: u64) -> String {
+    let mut out = String::with_capacity(csv.len() + csv.len() / 8);
+    for (i, line) in csv.lines().enumerate() {
+        let cells: Vec<&str> = line.splitn(3, ',').collect();
+        let seed_cell = if i == 0 { "seed".to_string() } else { seed.to_string() };
+        match cells.as_slice() {
+            [id, fold, rest] => out.push_str(&format!("{id},{fold},{seed_cell},{rest}\n")),
+            _ => out.push_str(&format!("{line}\n")),
+        }
+    }
+    out
+}
+
+/// Reads a record's predictions file: the `seed` column must hold `seed` on every line.
+fn read_predictions(path: &Path, seed: u64) -> Result<Predictions> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut plain = String::with_capacity(text.len());
+    for (i, line) in text.lines().enumerate() {
+        let cells: Vec<&str> = line.splitn(4, ',').collect();
+        if cells.len() < 4 {
+            bail!("{} line {}: expected record_id,fold,seed,label_...,prob_...", path.display(), i + 1);
+        }
+        let want = if i == 0 { "seed".to_string() } else { seed.to_string() };
+        if cells[2] != want {
+            bail!("{} line {}, column 3: `{}` where `{want}` was expected (the seed of the folder)", path.display(), i + 1, cells[2]);
+        }
+        plain.push_str(&format!("{},{},{}\n", cells[0], cells[1], cells[3]));
+    }
+    Predictions::parse(&plain).with_context(|| format!("{} is not a study predictions file (columns as numbered without `seed`)", path.display()))
+}
+
+/// Copies the finished run folder `run` into its record under `root`; returns the
+/// record folder. Refuses runs without a summary, a recorded commit or command.
+pub fn collect_run(run: &Path, root: &Path) -> Result<PathBuf> {
+    let summary = read_summary(&run.join("summary.json"))?;
+    let provenance = summary.provenance.as_ref().with_context(|| {
+        format!("{} records no commit (trained by an older odegrud): retrain it to commit it as a study run", run.display())
+    })?;
+    if provenance.command.is_empty() {
+        bail!("{} records no command line (trained by an older odegrud): retrain it", run.display());
+    }
+    let entry = entry_of(&summary).with_context(|| format!("in {}", run.join("summary.json").display()))?;
+    let config = std::fs::read_to_string(run.join("config.yaml")).with_context(|| format!("cannot read {}", run.join("config.yaml").display()))?;
+    let predictions = std::fs::read_to_string(run_predictions_path(run)).with_context(|| format!("cannot read {}", run_predictions_path(run).display()))?;
+    let dir = record_dir(root, &summary.problem, &entry, summary.fold, summary.seed);
+    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    write_atomic(&dir.join("summary.json"), std::fs::read(run.join("summary.json"))?.as_slice())?;
+    write_atomic(&dir.join("config.yaml"), config.as_bytes())?;
+    write_atomic(&dir.join("predictions.csv"), with_seed_column(&predictions, summary.seed).as_bytes())?;
+    Ok(dir)
+}
+
+/// Reads one record folder; errors name the file.
+pub fn read_record(dir: &Path) -> Result<RunRecord> {
+    let summary = read_summary(&dir.join("summary.json"))?;
+    let entry = entry_of(&summary).with_context(|| format!("in {}", dir.join("summary.json").display()))?;
+    let config_path = dir.join("config.yaml");
+    let text = std::fs::read_to_string(&config_path).with_context(|| format!("cannot read {}", config_path.display()))?;
+    let config = ExperimentConfig::from_yaml(&text, &config_path.display().to_string(), &[])?;
+    let predictions = read_predictions(&dir.join("predictions.csv"), summary.seed)?;
+    if let Some(i) = predictions.folds.iter().position(|f| *f != Some(summary.fold)) {
+        bail!("{}: record {} is in fold {:?}, the run's test fold is {}", dir.join("predictions.csv").display(), predictions.record_ids[i], predictions.folds[i], summary.fold);
+    }
+    let expected = record_dir(Path::new(""), &summary.problem, &entry, summary.fold, summary.seed);
+    if !dir.ends_with(&expected) {
+        bail!("{} holds the run {}, which belongs in .../{}", dir.display(), summary.run, expected.display());
+    }
+    Ok(RunRecord { entry, epoch_cap: config.training.epochs, summary, predictions })
+}
+
+/// Every record under `root` (`<problem>/<entry>/<fold-seed>/`), sorted by problem,
+/// entry, fold and seed; empty when `root` does not exist.
+pub fn read_records(root: &Path) -> Result<Vec<RunRecord>> {
+    let mut dirs = Vec::new();
+    if root.is_dir() {
+        for problem in sorted_subdirs(root)? {
+            for entry in sorted_subdirs(&problem)? {
+                dirs.extend(sorted_subdirs(&entry)?);
+            }
+        }
+    }
+    let mut records: Vec<RunRecord> = dirs.iter().map(|d| read_record(d)).collect::<Result<_>>()?;
+    records.sort_by(|a, b| {
+        (&a.summary.problem, &a.entry, a.summary.fold, a.summary.seed).cmp(&(&b.summary.problem, &b.entry, b.summary.fold, b.summary.seed))
+    });
+    Ok(records)
+}
+
+fn sorted_subdirs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let mut out = Vec::new();
+    for e in std::fs::read_dir(dir).with_context(|| format!("cannot list {}", dir.display()))? {
+        let path = e?.path();
+        if path.is_dir() {
+            out.push(path);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_seed_column_is_added_and_checked() {
+        let csv = "record_id,fold,label_x,prob_x\n132539,0,1,0.5\n";
+        let with = with_seed_column(csv, 2);
+        assert_eq!(with, "record_id,fold,seed,label_x,prob_x\n132539,0,2,1,0.5\n");
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("predictions.csv");
+        std::fs::write(&path, &with).unwrap();
+        let p = read_predictions(&path, 2).unwrap();
+        assert_eq!((p.record_ids.clone(), p.probs.clone()), (vec![132539], vec![0.5]));
+        let err = format!("{:#}", read_predictions(&path, 1).unwrap_err());
+        assert!(err.contains("line 2, column 3") && err.contains("predictions.csv"), "{err}");
+    }
+}

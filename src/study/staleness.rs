@@ -1,0 +1,85 @@
+//! The staleness check: a committed study table must equal the one rebuilt from the
+//! committed run records, and every run behind it must have been trained by a clean
+//! commit whose model, data, solver and training code (`CODE_PATHS`) equals HEAD's.
+//! `tests/study_staleness.rs` runs it on the repository; `odegrud study-tables --check`
+//! runs it by hand.
+
+use std::path::Path;
+use std::process::Command;
+
+use anyhow::{bail, Context, Result};
+
+use super::record::read_records;
+use super::tables::{build, markdown, table_paths};
+
+/// The code whose change makes a trained run stale (model, data, solver, training and the
+/// kernels and RNG they use). Table code (`src/stats`, `src/study`) is covered by the
+/// rebuild comparison instead.
+pub const CODE_PATHS: [&str; 5] = ["src/models", "src/data", "src/ode", "src/train", "src/util"];
+
+fn git(repo: &Path, args: &[&str]) -> Result<std::process::Output> {
+    Command::new("git").arg("-C").arg(repo).args(args).output().with_context(|| format!("cannot run git in {}", repo.display()))
+}
+
+/// Why `commit` is stale against HEAD of `repo`, or `None` when its code equals HEAD's.
+pub fn stale_reason(repo: &Path, commit: &str) -> Result<Option<String>> {
+    if commit.ends_with("-dirty") {
+        return Ok(Some(format!("{commit} was built from a tree with uncommitted changes: the code that made it is unknown")));
+    }
+    if commit == "unknown" || commit.is_empty() || commit == "not recorded" {
+        return Ok(Some(format!("the commit is `{commit}`: the code that made it is unknown")));
+    }
+    let exists = git(repo, &["cat-file", "-e", &format!("{commit}^{{commit}}")])?;
+    if !exists.status.success() {
+        return Ok(Some(format!("commit {commit} is not in this clone (a shallow clone? `git fetch --unshallow`)")));
+    }
+    let mut args = vec!["diff", "--name-only", commit, "HEAD", "--"];
+    args.extend(CODE_PATHS);
+    let diff = git(repo, &args)?;
+    if !diff.status.success() {
+        bail!("git diff {commit} HEAD failed: {}", String::from_utf8_lossy(&diff.stderr));
+    }
+    let files = String::from_utf8_lossy(&diff.stdout).lines().map(str::to_string).collect::<Vec<_>>();
+    Ok((!files.is_empty()).then(|| format!("commit {commit} differs from HEAD in {}: retrain these runs at HEAD", files.join(", "))))
+}
+
+/// Checks the tables under `tables_dir` against the records under `runs_root` and HEAD
+/// of `repo`; returns the problems checked. Every failure is listed in the error.
+pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<String>> {
+    let records = read_records(runs_root)?;
+    let tables = build(&records)?;
+    let mut failures = Vec::new();
+    for t in &tables {
+        let (md, json) = table_paths(tables_dir, &t.problem);
+        match std::fs::read_to_string(&md) {
+            Ok(text) if text == markdown(t) => {}
+            Ok(_) => failures.push(format!("{} does not match the run records in {}: rebuild it with `odegrud study-tables`", md.display(), runs_root.display())),
+            Err(_) => failures.push(format!("{} is missing though {} holds {} runs: run `odegrud study-tables`", md.display(), runs_root.display(), t.problem)),
+        }
+        let fresh = serde_json::to_string_pretty(t)? + "\n";
+        if std::fs::read_to_string(&json).ok().as_deref() != Some(fresh.as_str()) {
+            failures.push(format!("{} does not match the run records: rebuild it with `odegrud study-tables`", json.display()));
+        }
+        for row in &t.rows {
+            for commit in &row.commits {
+                if let Some(why) = stale_reason(repo, commit)? {
+                    failures.push(format!("{} row {}: {why}", md.display(), row.entry));
+                }
+            }
+        }
+    }
+    if tables_dir.is_dir() {
+        for e in std::fs::read_dir(tables_dir)? {
+            let path = e?.path();
+            let problem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+            let is_table = matches!(path.extension().and_then(|x| x.to_str()), Some("md" | "json"));
+            if is_table && problem != "README" && !tables.iter().any(|t| t.problem == problem) {
+                failures.push(format!("{} has no run records under {}/{problem}/: commit its runs or remove it", path.display(), runs_root.display()));
+            }
+        }
+    }
+    if !failures.is_empty() {
+        bail!("stale or unmatched study tables:\n- {}", failures.join("\n- "));
+    }
+    Ok(tables.into_iter().map(|t| t.problem).collect())
+}

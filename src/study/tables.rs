@@ -1,0 +1,314 @@
+//! The study tables, rebuilt from committed run records alone: per problem, one row per
+//! entry (test AUROC/AUPRC mean ± sample std over every (fold, seed) run, epochs run,
+//! the epoch-cap flag, pooled out-of-fold AUROC with its bootstrap interval, the commits
+//! and commands that made the runs) and the paired comparison of each entry against
+//! GRU-D on the same (fold, seed) test sets. Deterministic: the bootstraps are seeded,
+//! so the same records always give the same text (the staleness test relies on it).
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde::{Deserialize, Serialize};
+
+use super::record::RunRecord;
+use crate::stats::delong;
+use crate::stats::paired_bootstrap::{auroc_interval, paired_bootstrap, PairedUnit};
+use crate::train::report::mean_std;
+use crate::util::atomic::write_atomic;
+
+/// The entry every other entry is compared with.
+pub const BASELINE: &str = "grud";
+/// Bootstrap resamples of the paired comparison and of the pooled interval.
+pub const RESAMPLES: usize = 1000;
+/// Seed of every bootstrap in the tables.
+pub const BOOTSTRAP_SEED: u64 = 11;
+
+/// Pooled out-of-fold AUROC: each record scored by the fold model that held it out,
+/// its probability averaged over the seeds that scored it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Pooled {
+    pub auroc: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub records: usize,
+}
+
+/// One entry's row.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StudyRow {
+    pub entry: String,
+    pub model: String,
+    pub folds: Vec<usize>,
+    pub seeds: Vec<u64>,
+    /// Test AUROC (mean over tasks) of each run, in (fold, seed) order.
+    pub auroc: Vec<f64>,
+    pub auroc_mean: f64,
+    pub auroc_std: f64,
+    pub auprc_mean: f64,
+    pub auprc_std: f64,
+    /// Per task: (name, AUROC mean, AUROC std) over runs.
+    pub tasks: Vec<(String, f64, f64)>,
+    pub epochs_run: Vec<usize>,
+    /// The largest `training.epochs` of the runs.
+    pub epoch_cap: usize,
+    /// Runs that stopped at their cap.
+    pub cap_hits: usize,
+    /// More than a third of the runs hit the cap: the row may be under-trained.
+    pub cap_flag: bool,
+    pub pooled: Pooled,
+    /// Distinct git commits (with "-dirty" where the tree was) that trained the runs.
+    pub commits: Vec<String>,
+    /// Distinct command lines that trained the runs.
+    pub commands: Vec<String>,
+}
+
+/// One entry against the baseline.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PairedRow {
+    pub entry: String,
+    /// (fold, seed) test sets both entries were scored on.
+    pub pairs: usize,
+    /// Mean over pairs of AUROC(entry) - AUROC(baseline), paired bootstrap interval and p.
+    pub difference: f64,
+    pub lo: f64,
+    pub hi: f64,
+    pub p_value: f64,
+    /// DeLong on the pooled out-of-fold predictions (single-task problems only).
+    pub delong: Option<(f64, f64, f64, f64)>,
+}
+
+/// The tables of one problem.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct StudyTables {
+    pub problem: String,
+    pub rows: Vec<StudyRow>,
+    pub paired: Vec<PairedRow>,
+}
+
+fn distinct<T: Ord + Clone>(xs: impl Iterator<Item = T>) -> Vec<T> {
+    let mut v: Vec<T> = xs.collect();
+    v.sort();
+    v.dedup();
+    v
+}
+
+/// Pooled out-of-fold predictions of `runs`: record id -> (labels K, mean probabilities K).
+fn pooled_predictions(runs: &[&RunRecord]) -> Result<BTreeMap<u32, (Vec<f64>, Vec<f64>)>> {
+    let mut sums: BTreeMap<u32, (Vec<f64>, Vec<f64>, usize)> = BTreeMap::new();
+    for r in runs {
+        let p = &r.predictions;
+        let k = p.tasks.len();
+        for (i, &id) in p.record_ids.iter().enumerate() {
+            let labels = p.labels[i * k..(i + 1) * k].to_vec();
+            let slot = sums.entry(id).or_insert_with(|| (labels.clone(), vec![0.0; k], 0));
+            if slot.0 != labels {
+                bail!("record {id} has different labels in two runs of {} ({})", r.entry, r.summary.run);
+            }
+            for (s, v) in slot.1.iter_mut().zip(&p.probs[i * k..(i + 1) * k]) {
+                *s += v;
+            }
+            slot.2 += 1;
+        }
+    }
+    Ok(sums.into_iter().map(|(id, (y, s, n))| (id, (y, s.iter().map(|v| v / n as f64).collect()))).collect())
+}
+
+/// Flattens pooled predictions into (labels, probabilities), record-id order.
+fn flatten(pooled: &BTreeMap<u32, (Vec<f64>, Vec<f64>)>) -> (Vec<f64>, Vec<f64>) {
+    pooled.values().fold((vec![], vec![]), |(mut y, mut p), (ly, lp)| {
+        y.extend(ly);
+        p.extend(lp);
+        (y, p)
+    })
+}
+
+fn row(entry: &str, runs: &[&RunRecord]) -> Result<StudyRow> {
+    let auroc: Vec<f64> = runs.iter().map(|r| r.summary.test.mean_auroc).collect();
+    let auprc: Vec<f64> = runs.iter().map(|r| r.summary.test.mean_auprc).collect();
+    let (auroc_mean, auroc_std) = mean_std(&auroc);
+    let (auprc_mean, auprc_std) = mean_std(&auprc);
+    let task_names: Vec<String> = runs[0].summary.test.tasks.iter().map(|t| t.0.clone()).collect();
+    let tasks = task_names
+        .iter()
+        .enumerate()
+        .map(|(i, n)| {
+            let (m, s) = mean_std(&runs.iter().map(|r| r.summary.test.tasks[i].1.auroc).collect::<Vec<_>>());
+            (n.clone(), m, s)
+        })
+        .collect();
+    let cap_hits = runs.iter().filter(|r| r.hit_epoch_cap()).count();
+    let pooled = pooled_predictions(runs)?;
+    let (labels, probs) = flatten(&pooled);
+    let (p_auc, lo, hi) = auroc_interval(&labels, &probs, task_names.len(), RESAMPLES, BOOTSTRAP_SEED)
+        .with_context(|| format!("pooled out-of-fold AUROC of {entry}"))?;
+    let provenance = |f: fn(&crate::train::provenance::Provenance) -> String| {
+        distinct(runs.iter().map(|r| r.summary.provenance.as_ref().map_or("not recorded".to_string(), f)))
+    };
+    Ok(StudyRow {
+        entry: entry.into(),
+        model: runs[0].summary.model.clone(),
+        folds: runs.iter().map(|r| r.summary.fold).collect(),
+        seeds: runs.iter().map(|r| r.summary.seed).collect(),
+        auroc,
+        auroc_mean,
+        auroc_std,
+        auprc_mean,
+        auprc_std,
+        tasks,
+        epochs_run: runs.iter().map(|r| r.summary.epochs_run).collect(),
+        epoch_cap: runs.iter().map(|r| r.epoch_cap).max().unwrap_or(0),
+        cap_hits,
+        cap_flag: 3 * cap_hits > runs.len(),
+        pooled: Pooled { auroc: p_auc, lo, hi, records: pooled.len() },
+        commits: provenance(|p| p.git_commit.clone()),
+        commands: provenance(|p| p.command.clone()),
+    })
+}
+
+/// Predictions of a run sorted by record id: (ids, labels N x K, probs N x K).
+fn sorted_predictions(r: &RunRecord) -> (Vec<u32>, Vec<f64>, Vec<f64>) {
+    let p = &r.predictions;
+    let k = p.tasks.len();
+    let mut order: Vec<usize> = (0..p.record_ids.len()).collect();
+    order.sort_by_key(|&i| p.record_ids[i]);
+    let pick = |v: &[f64]| order.iter().flat_map(|&i| v[i * k..(i + 1) * k].to_vec()).collect();
+    (order.iter().map(|&i| p.record_ids[i]).collect(), pick(&p.labels), pick(&p.probs))
+}
+
+fn paired_row(entry: &str, runs: &[&RunRecord], base: &[&RunRecord]) -> Result<Option<PairedRow>> {
+    let mut units = Vec::new();
+    for r in runs {
+        let Some(b) = base.iter().find(|b| b.summary.fold == r.summary.fold && b.summary.seed == r.summary.seed) else { continue };
+        let (ids, labels, a) = sorted_predictions(r);
+        let (bids, blabels, bp) = sorted_predictions(b);
+        if ids != bids || labels != blabels {
+            bail!("{} and {} scored different test records: they were not trained on the same split", r.summary.run, b.summary.run);
+        }
+        units.push(PairedUnit { fold: r.summary.fold, labels, a, b: bp, tasks: r.predictions.tasks.len() });
+    }
+    if units.is_empty() {
+        return Ok(None);
+    }
+    let boot = paired_bootstrap(&units, RESAMPLES, BOOTSTRAP_SEED).with_context(|| format!("paired bootstrap of {entry} against {BASELINE}"))?;
+    let delong = if units[0].tasks == 1 {
+        let (pa, pb) = (pooled_predictions(runs)?, pooled_predictions(base)?);
+        let common: Vec<u32> = pa.keys().filter(|id| pb.contains_key(id)).copied().collect();
+        let y: Vec<f64> = common.iter().map(|id| pa[id].0[0]).collect();
+        let a: Vec<f64> = common.iter().map(|id| pa[id].1[0]).collect();
+        let b: Vec<f64> = common.iter().map(|id| pb[id].1[0]).collect();
+        let d = delong::paired(&a, &b, &y)?;
+        Some((d.difference, d.lo, d.hi, d.p_value))
+    } else {
+        None
+    };
+    Ok(Some(PairedRow { entry: entry.into(), pairs: units.len(), difference: boot.difference, lo: boot.lo, hi: boot.hi, p_value: boot.p_value, delong }))
+}
+
+/// The tables of every problem in `records` (sorted by problem; rows in entry order,
+/// the baseline first).
+pub fn build(records: &[RunRecord]) -> Result<Vec<StudyTables>> {
+    let mut out = Vec::new();
+    for problem in distinct(records.iter().map(|r| r.summary.problem.clone())) {
+        let of_problem: Vec<&RunRecord> = records.iter().filter(|r| r.summary.problem == problem).collect();
+        let mut entries = distinct(of_problem.iter().map(|r| r.entry.clone()));
+        entries.sort_by_key(|e| e != BASELINE);
+        let runs_of = |e: &str| of_problem.iter().copied().filter(|r| r.entry == e).collect::<Vec<_>>();
+        let rows = entries.iter().map(|e| row(e, &runs_of(e))).collect::<Result<Vec<_>>>()?;
+        let base = runs_of(BASELINE);
+        let mut paired = Vec::new();
+        for e in entries.iter().filter(|e| *e != BASELINE) {
+            paired.extend(paired_row(e, &runs_of(e), &base)?);
+        }
+        out.push(StudyTables { problem, rows, paired });
+    }
+    Ok(out)
+}
+
+fn short(commit: &str) -> String {
+    let dirty = commit.ends_with("-dirty");
+    let hex = commit.trim_end_matches("-dirty");
+    format!("{}{}", &hex[..hex.len().min(10)], if dirty { "-dirty" } else { "" })
+}
+
+/// The Markdown of one problem's tables.
+pub fn markdown(t: &StudyTables) -> String {
+    let mut out = format!("# Study, {}: every run rebuilt from results/runs/{}/\n\n", t.problem, t.problem);
+    out.push_str("Written by `odegrud study-tables` from the committed run records alone (no retraining); do not edit.\n");
+    out.push_str("Test AUROC and AUPRC: mean ± sample std over every (fold, seed) run. Pooled OOF: each record scored by the fold\n");
+    out.push_str(&format!("model that held it out, probabilities averaged over seeds, 95% bootstrap interval ({RESAMPLES} stratified resamples).\n"));
+    out.push_str("Cap: runs that stopped at the epoch cap; ⚠ where more than a third did (the row may be under-trained).\n\n");
+    out.push_str("| model | runs | folds × seeds | AUROC | AUPRC | pooled OOF AUROC [95%] | epochs run (mean, min–max) | cap hit | commit |\n");
+    out.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    for r in &t.rows {
+        let mean_epochs = r.epochs_run.iter().sum::<usize>() as f64 / r.epochs_run.len() as f64;
+        out.push_str(&format!(
+            "| {} | {} | {} × {} | {:.4} ± {:.4} | {:.4} ± {:.4} | {:.4} [{:.4}, {:.4}] ({} records) | {:.1} ({}–{}) | {}/{} of {}{} | {} |\n",
+            r.entry,
+            r.auroc.len(),
+            distinct(r.folds.iter()).len(),
+            distinct(r.seeds.iter()).len(),
+            r.auroc_mean,
+            r.auroc_std,
+            r.auprc_mean,
+            r.auprc_std,
+            r.pooled.auroc,
+            r.pooled.lo,
+            r.pooled.hi,
+            r.pooled.records,
+            mean_epochs,
+            r.epochs_run.iter().min().unwrap_or(&0),
+            r.epochs_run.iter().max().unwrap_or(&0),
+            r.cap_hits,
+            r.auroc.len(),
+            r.epoch_cap,
+            if r.cap_flag { " ⚠" } else { "" },
+            r.commits.iter().map(|c| short(c)).collect::<Vec<_>>().join(", "),
+        ));
+    }
+    if t.rows.iter().any(|r| r.tasks.len() > 1) {
+        let names: Vec<&str> = t.rows[0].tasks.iter().map(|x| x.0.as_str()).collect();
+        out.push_str(&format!("\nPer task (test AUROC, mean ± std over runs):\n\n| model | {} |\n|---|{}\n", names.join(" | "), "---|".repeat(names.len())));
+        for r in &t.rows {
+            let cells: Vec<String> = r.tasks.iter().map(|(_, m, s)| format!("{m:.4} ± {s:.4}")).collect();
+            out.push_str(&format!("| {} | {} |\n", r.entry, cells.join(" | ")));
+        }
+    }
+    out.push_str(&format!("\n## Paired against {BASELINE} on the same (fold, seed) test sets\n\n"));
+    out.push_str(&format!(
+        "Difference: mean over pairs of AUROC(model) − AUROC({BASELINE}); interval and p from a paired bootstrap over test records\n\
+         within each fold ({RESAMPLES} resamples, the same for both models and every seed of a fold). DeLong: the paired test on the\n\
+         pooled out-of-fold predictions (single-task problems). Why these tests: docs/study.md.\n\n"
+    ));
+    out.push_str("| model | pairs | mean difference | 95% interval | p (paired bootstrap) | pooled OOF difference (DeLong) [95%] | p (DeLong) |\n");
+    out.push_str("|---|---|---|---|---|---|---|\n");
+    for p in &t.paired {
+        let delong = p.delong.map_or(("—".to_string(), "—".to_string()), |(d, lo, hi, pv)| (format!("{d:+.4} [{lo:+.4}, {hi:+.4}]"), format!("{pv:.4}")));
+        out.push_str(&format!("| {} | {} | {:+.4} | [{:+.4}, {:+.4}] | {:.4} | {} | {} |\n", p.entry, p.pairs, p.difference, p.lo, p.hi, p.p_value, delong.0, delong.1));
+    }
+    out.push_str("\n## Commands that trained the runs, row by row\n\n");
+    for r in &t.rows {
+        for c in &r.commands {
+            out.push_str(&format!("- {}: `{c}`\n", r.entry));
+        }
+    }
+    out
+}
+
+/// The files of one problem's tables under `out`: (`<problem>.md`, `<problem>.json`).
+pub fn table_paths(out: &Path, problem: &str) -> (PathBuf, PathBuf) {
+    (out.join(format!("{problem}.md")), out.join(format!("{problem}.json")))
+}
+
+/// Writes every problem's tables under `out`; returns the files written.
+pub fn write(tables: &[StudyTables], out: &Path) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let mut written = Vec::new();
+    for t in tables {
+        let (md, json) = table_paths(out, &t.problem);
+        write_atomic(&md, markdown(t).as_bytes())?;
+        write_atomic(&json, (serde_json::to_string_pretty(t)? + "\n").as_bytes())?;
+        written.extend([md, json]);
+    }
+    Ok(written)
+}
