@@ -49,6 +49,13 @@ fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     assert!(summary["test"]["tasks"]["in_hospital_death"]["auroc"].is_number(), "{summary}");
     assert!(summary["git_commit"].is_string() && summary["odegrud_version"].is_string(), "{summary}");
+    // Provenance: the dirty flag and the exact command, in summary.json and model.json.
+    let command = summary["command"].as_str().unwrap();
+    assert!(command.contains(" train --config ") && command.contains(" --out "), "{summary}");
+    assert_eq!(summary["git_dirty"].as_bool(), Some(summary["git_commit"].as_str().unwrap().ends_with("-dirty")), "{summary}");
+    let card: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("model.json")).unwrap()).unwrap();
+    assert_eq!(card["provenance"]["command"], summary["command"], "model.json records the same command");
+    assert_eq!(card["provenance"]["git_commit"], summary["git_commit"]);
     let best = summary["best_epoch"].as_u64().unwrap();
     let curves = std::fs::read_to_string(run.join("curves.svg")).unwrap();
     assert!(curves.contains(&format!("best epoch {best}")), "the picture marks summary.json's best epoch");

@@ -1,0 +1,253 @@
+//! The study pipeline without training: synthetic finished run folders are collected
+//! into run records, the tables (rows, paired comparison against GRU-D, pooled
+//! out-of-fold AUROC) are rebuilt from the records alone, and the staleness check fails
+//! on a table that no longer matches its records, on a run trained by a commit whose
+//! code differs from HEAD, and on a dirty build. Also: the committed study tables of
+//! this repository are up to date, and the Slurm array runs exactly the local runner's runs.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use odegrud::study::record::{collect_run, read_records};
+use odegrud::study::staleness::check;
+use odegrud::study::tables::{build, markdown, table_paths, write};
+use odegrud::train::metrics::{binary_metrics, TaskMetrics};
+use odegrud::train::predictions::Predictions;
+use odegrud::train::provenance::Provenance;
+use odegrud::train::trainer::RunSummary;
+use odegrud::util::rng::Rng;
+
+fn repo_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+}
+
+/// Records of fold `fold`: 100 ids, every fifth a death (the same for every model and seed).
+fn fold_records(fold: usize) -> (Vec<u32>, Vec<f64>) {
+    let ids = (0..100).map(|i| 1000 * (fold as u32 + 1) + i).collect();
+    let labels = (0..100).map(|i| (i % 5 == 0) as u8 as f64).collect();
+    (ids, labels)
+}
+
+/// A finished run folder `<runs>/mortality-<entry>-fold<k>-seed<s>` whose model
+/// separates the classes with `strength`, trained by `commit`, with `epochs_run` of a cap of 5.
+fn write_run(runs: &Path, entry: &str, fold: usize, seed: u64, strength: f64, commit: &str, epochs_run: usize) -> PathBuf {
+    let name = format!("mortality-{entry}-fold{fold}-seed{seed}");
+    let dir = runs.join(&name);
+    std::fs::create_dir_all(&dir).unwrap();
+    let (ids, labels) = fold_records(fold);
+    let mut rng = Rng::new(fold as u64 * 100 + seed * 10 + strength.to_bits() % 7);
+    let probs: Vec<f64> = labels.iter().map(|&y| 1.0 / (1.0 + (-(y * strength + rng.normal())).exp())).collect();
+    let probs: Vec<f64> = probs.iter().map(|p| (p * 1e9).round() / 1e9).collect();
+    let m = binary_metrics(&probs, &labels).unwrap();
+    let predictions = Predictions { tasks: vec!["in_hospital_death".into()], record_ids: ids, folds: vec![Some(fold); 100], labels, probs };
+    predictions.write(&dir.join("predictions.csv")).unwrap();
+    let summary = RunSummary {
+        run: name.clone(),
+        model: entry.into(),
+        problem: "mortality".into(),
+        fold,
+        seed,
+        epochs_run,
+        best_epoch: Some(0),
+        best_val_auroc: 0.8,
+        test: TaskMetrics { mean_auroc: m.auroc, mean_auprc: m.auprc, tasks: vec![("in_hospital_death".into(), m)] },
+        mean_epoch_seconds: 1.0,
+        train_samples_per_sec: 100.0,
+        peak_rss_mib: 100.0,
+        mean_epoch_nfe: 0.0,
+        provenance: Some(Provenance {
+            odegrud_version: "0.1.0".into(),
+            git_commit: commit.into(),
+            git_dirty: commit.ends_with("-dirty"),
+            command: format!("odegrud train --config configs/mortality/{entry}.yaml --fold {fold} --seed {seed} --set output.run_name={name}"),
+        }),
+    };
+    std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap()).unwrap();
+    let config = std::fs::read_to_string(repo_root().join("configs/mortality/grud.yaml")).unwrap().replace("epochs: 40", "epochs: 5");
+    std::fs::write(dir.join("config.yaml"), config).unwrap();
+    dir
+}
+
+fn git(repo: &Path, args: &[&str]) -> String {
+    let out = Command::new("git").arg("-C").arg(repo).args(args).output().expect("git runs");
+    assert!(out.status.success(), "git {args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+/// A scratch git repository with two commits that differ in src/train/: (repo, old, new).
+fn scratch_repo(dir: &Path) -> (PathBuf, String, String) {
+    let repo = dir.join("repo");
+    std::fs::create_dir_all(repo.join("src/train")).unwrap();
+    git(&repo, &["init", "-q"]);
+    std::fs::write(repo.join("src/train/trainer.rs"), "// old\n").unwrap();
+    std::fs::write(repo.join("README.md"), "old\n").unwrap();
+    git(&repo, &["add", "-A"]);
+    git(&repo, &["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "old"]);
+    let old = git(&repo, &["rev-parse", "HEAD"]);
+    std::fs::write(repo.join("src/train/trainer.rs"), "// new\n").unwrap();
+    git(&repo, &["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", "new training code"]);
+    let mid = git(&repo, &["rev-parse", "HEAD"]);
+    // A later commit that touches only docs: runs made at `mid` stay current.
+    std::fs::write(repo.join("README.md"), "new\n").unwrap();
+    git(&repo, &["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", "docs only"]);
+    (repo, old, mid)
+}
+
+/// Run folders of grud (strength 1) and a better model (strength 3), folds 0-1 x seeds 0-1,
+/// trained by `commit`, collected into `<dir>/runs`; returns the records root.
+fn collected(dir: &Path, commit: &str) -> PathBuf {
+    let folders = dir.join("checkpoints");
+    let records = dir.join("runs");
+    for (entry, strength) in [("grud", 1.0), ("ode_grud", 3.0)] {
+        for fold in 0..2 {
+            for seed in 0..2 {
+                let epochs = if entry == "ode_grud" && seed == 0 { 5 } else { 3 };
+                collect_run(&write_run(&folders, entry, fold, seed, strength, commit, epochs), &records).unwrap();
+            }
+        }
+    }
+    records
+}
+
+#[test]
+fn tables_paired_and_pooled_are_rebuilt_from_the_collected_records_alone() {
+    let dir = tempfile::tempdir().unwrap();
+    let (repo, _, current) = scratch_repo(dir.path());
+    let records = collected(dir.path(), &current);
+    assert!(records.join("mortality/grud/fold1-seed0/predictions.csv").is_file());
+    let csv = std::fs::read_to_string(records.join("mortality/grud/fold1-seed0/predictions.csv")).unwrap();
+    assert!(csv.starts_with("record_id,fold,seed,label_in_hospital_death,prob_in_hospital_death\n2000,1,0,1,"), "{csv}");
+    let all = read_records(&records).unwrap();
+    assert_eq!(all.len(), 8);
+    let tables = build(&all).unwrap();
+    assert_eq!(tables.len(), 1);
+    let t = &tables[0];
+    assert_eq!(t.rows.iter().map(|r| r.entry.as_str()).collect::<Vec<_>>(), ["grud", "ode_grud"]);
+    let (grud, better) = (&t.rows[0], &t.rows[1]);
+    assert_eq!((grud.auroc.len(), grud.pooled.records, grud.epoch_cap), (4, 200, 5));
+    // ode_grud: 2 of 4 runs hit the cap of 5 (> 1/3, flagged); grud: none.
+    assert_eq!((better.cap_hits, better.cap_flag, grud.cap_hits, grud.cap_flag), (2, true, 0, false));
+    assert!(better.pooled.lo < better.pooled.auroc && better.pooled.auroc < better.pooled.hi);
+    assert_eq!(grud.commits, vec![current.clone()]);
+    assert_eq!(grud.commands.len(), 4);
+    let paired = &t.paired[0];
+    assert_eq!((paired.entry.as_str(), paired.pairs), ("ode_grud", 4));
+    let mean_diff = better.auroc_mean - grud.auroc_mean;
+    assert!((paired.difference - mean_diff).abs() < 1e-12, "{} against {mean_diff}", paired.difference);
+    assert!(paired.difference > 0.1 && paired.lo > 0.0 && paired.p_value < 0.01, "{paired:?}");
+    let (d, lo, _, p) = paired.delong.unwrap();
+    assert!(d > 0.1 && lo > 0.0 && p < 0.01, "{:?}", paired.delong);
+    let md = markdown(t);
+    assert!(md.contains("| ode_grud | 4 | 2 × 2 |") && md.contains("2/4 of 5 ⚠"), "{md}");
+    assert!(md.contains(&format!("- grud: `odegrud train --config configs/mortality/grud.yaml --fold 0 --seed 0")), "{md}");
+
+    let tables_dir = dir.path().join("study");
+    write(&tables, &tables_dir).unwrap();
+    assert_eq!(check(&repo, &records, &tables_dir).unwrap(), vec!["mortality".to_string()]);
+}
+
+#[test]
+fn a_table_that_does_not_match_its_records_fails_the_check() {
+    let dir = tempfile::tempdir().unwrap();
+    let (repo, _, current) = scratch_repo(dir.path());
+    let records = collected(dir.path(), &current);
+    let tables_dir = dir.path().join("study");
+    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    let (md, _) = table_paths(&tables_dir, "mortality");
+    let text = std::fs::read_to_string(&md).unwrap();
+    let edited = text.replacen("| grud | 4 |", "| grud | 5 |", 1);
+    assert_ne!(text, edited);
+    std::fs::write(&md, edited).unwrap();
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains("mortality.md does not match the run records"), "{err}");
+    // A table with no records behind it is not current either.
+    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    std::fs::copy(&md, tables_dir.join("multitask.md")).unwrap();
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains("multitask.md has no run records"), "{err}");
+}
+
+#[test]
+fn a_row_trained_by_an_older_commit_or_a_dirty_tree_is_stale() {
+    let dir = tempfile::tempdir().unwrap();
+    let (repo, old, _) = scratch_repo(dir.path());
+    let records = collected(dir.path(), &old);
+    let tables_dir = dir.path().join("study");
+    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains(&format!("row grud: commit {old} differs from HEAD in src/train/trainer.rs")), "{err}");
+
+    let dirty = tempfile::tempdir().unwrap();
+    let (repo, _, current) = scratch_repo(dirty.path());
+    let records = collected(dirty.path(), &format!("{current}-dirty"));
+    let tables_dir = dirty.path().join("study");
+    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains("uncommitted changes"), "{err}");
+}
+
+#[test]
+fn runs_without_provenance_or_with_a_foreign_name_are_not_collected() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = write_run(&dir.path().join("c"), "grud", 0, 0, 1.0, "abc", 3);
+    let path = run.join("summary.json");
+    let mut summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+    summary["run"] = "my-run".into();
+    std::fs::write(&path, summary.to_string()).unwrap();
+    let err = format!("{:#}", collect_run(&run, &dir.path().join("runs")).unwrap_err());
+    assert!(err.contains("my-run") && err.contains("<problem>-<entry>-fold<k>-seed<s>"), "{err}");
+    let obj = summary.as_object_mut().unwrap();
+    obj.remove("git_commit");
+    obj.remove("odegrud_version");
+    std::fs::write(&path, summary.to_string()).unwrap();
+    let err = format!("{:#}", collect_run(&run, &dir.path().join("runs")).unwrap_err());
+    assert!(err.contains("records no commit"), "{err}");
+}
+
+/// The repository's own committed study tables match results/runs/ and were trained
+/// at a commit whose code equals HEAD's (with no runs committed, no table may exist).
+#[test]
+fn the_committed_study_tables_are_current() {
+    let root = repo_root();
+    if let Err(e) = check(&root, &root.join("results/runs"), &root.join("results/study")) {
+        panic!("{e:#}");
+    }
+}
+
+fn script(args: &[&str], envs: &[(&str, &str)]) -> String {
+    let out = Command::new("bash").args(args).current_dir(repo_root()).envs(envs.iter().copied()).output().expect("bash runs");
+    assert!(out.status.success(), "{args:?}: {}", String::from_utf8_lossy(&out.stderr));
+    String::from_utf8_lossy(&out.stdout).to_string()
+}
+
+#[test]
+fn the_slurm_array_runs_exactly_the_local_runners_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let out = dir.path().join("checkpoints");
+    let out_s = out.to_str().unwrap();
+    let env = [("OUT", out_s)];
+    let local = script(&["scripts/study.sh", "--list"], &env);
+    let lines: Vec<&str> = local.lines().collect();
+    // 10 models x 2 problems x 5 folds x 3 seeds, the control's 15, the ablation's 3 x 2 x 5.
+    assert_eq!(lines.len(), 300 + 15 + 30, "{local}");
+    assert!(lines.iter().all(|l| l.contains(" training.epochs=60 training.patience=10")), "one budget for every run");
+    assert!(local.contains("mortality-ode_grud_control-fold4-seed2 configs/mortality/ablations/ode_grud_control.yaml 4 2 "));
+    assert!(local.contains("mortality-ext_ode_grud_res1min-fold0-seed0 configs/mortality/ext_ode_grud.yaml 0 0 training.epochs=60 training.patience=10 data.resolution_minutes=1"));
+    // A finished run is skipped by both runners.
+    std::fs::create_dir_all(out.join("multitask-grud-fold2-seed1")).unwrap();
+    std::fs::write(out.join("multitask-grud-fold2-seed1/summary.json"), "{}").unwrap();
+    let local = script(&["scripts/study.sh", "--list"], &env);
+    assert_eq!(local.lines().count(), 344);
+    assert!(!local.contains("multitask-grud-fold2-seed1 "));
+    let slurm_dir = dir.path().join("slurm");
+    script(&["scripts/study_slurm.sh", slurm_dir.to_str().unwrap(), "--partition=cpu"], &env);
+    assert_eq!(std::fs::read_to_string(slurm_dir.join("runs.txt")).unwrap(), local);
+    let sbatch = std::fs::read_to_string(slurm_dir.join("study.sbatch")).unwrap();
+    assert!(sbatch.contains("#SBATCH --array=1-344\n") && sbatch.contains("#SBATCH --partition=cpu\n"), "{sbatch}");
+    assert!(sbatch.contains("exec scripts/study.sh --run $line"), "{sbatch}");
+    // A task of a finished run does nothing (the same skip-finished logic).
+    let line = "multitask-grud-fold2-seed1 configs/multitask/grud.yaml 2 1 training.epochs=60";
+    let words: Vec<&str> = std::iter::once("scripts/study.sh").chain(std::iter::once("--run")).chain(line.split(' ')).collect();
+    let out = Command::new("bash").args(&words).current_dir(repo_root()).env("OUT", out_s).env("ODEGRUD", "/nonexistent").output().unwrap();
+    assert!(out.status.success() && String::from_utf8_lossy(&out.stderr).contains("skip multitask-grud-fold2-seed1 (finished)"));
+}
