@@ -43,7 +43,7 @@ echo "study: $(echo "$all" | grep -c .) runs, $(echo "$pending" | grep -c . || t
 
 # Prepare each (problem, resolution) cache once, before parallel runs race to write it.
 if [ -n "$pending" ]; then
-  echo "$pending" | awk '{res="60"; for (i=5;i<=NF;i++) if ($i ~ /^data.resolution_minutes=/) {split($i,a,"="); res=a[2]}; split($1,p,"-"); print $2, res}' | sort -u |
+  echo "$pending" | awk '{res="60"; for (i=5;i<=NF;i++) if ($i ~ /^data.resolution_minutes=/) {split($i,a,"="); res=a[2]}; print $2, res}' | sort -u |
     while read -r cfg res; do
       "$ODEGRUD" bench-train --config "$cfg" --epochs 0 --set "output.dir=$OUT" --set "data.resolution_minutes=$res" >/dev/null
     done

@@ -233,7 +233,7 @@ fn short(commit: &str) -> String {
 
 /// The Markdown of one problem's tables.
 pub fn markdown(t: &StudyTables) -> String {
-    let mut out = format!("# Study, {}: every run rebuilt from results/runs/{}/\n\n", t.problem, t.problem);
+    let mut out = format!("# Study, {}: every row rebuilt from the committed run records (results/runs/{}/)\n\n", t.problem, t.problem);
     out.push_str("Written by `odegrud study-tables` from the committed run records alone (no retraining); do not edit.\n");
     out.push_str("Test AUROC and AUPRC: mean ± sample std over every (fold, seed) run. Pooled OOF: each record scored by the fold\n");
     out.push_str(&format!("model that held it out, probabilities averaged over seeds, 95% bootstrap interval ({RESAMPLES} stratified resamples).\n"));
