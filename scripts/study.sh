@@ -10,6 +10,7 @@
 # Usage: scripts/study.sh            train what is missing, collect, rebuild the tables
 #        scripts/study.sh --list     print the pending runs (one line each) and exit
 #        scripts/study.sh --run LINE...  train one run line (what a Slurm task does)
+#        scripts/study.sh --prepare  write the data caches the pending runs need (before a Slurm array)
 # Environment: JOBS=2 (parallel training processes), OUT=checkpoints (run folders),
 #   RECORDS=results/runs, TABLES=results/study, ODEGRUD=target/release/odegrud,
 #   STUDY_* (scripts/study_lib.sh: folds, seeds, parts, models, extra --set words).
@@ -25,6 +26,7 @@ ODEGRUD=${ODEGRUD:-target/release/odegrud}
 
 case "${1:-}" in
   --list) study_pending_runs "$OUT"; exit 0 ;;
+  --prepare) study_prepare_caches "$ODEGRUD" "$OUT" "$(study_pending_runs "$OUT")"; exit 0 ;;
   --run)
     shift
     [ -f "$OUT/$1/summary.json" ] && { echo "skip $1 (finished)" >&2; exit 0; }
@@ -43,10 +45,7 @@ echo "study: $(echo "$all" | grep -c .) runs, $(echo "$pending" | grep -c . || t
 
 # Prepare each (problem, resolution) cache once, before parallel runs race to write it.
 if [ -n "$pending" ]; then
-  echo "$pending" | awk '{res="60"; for (i=5;i<=NF;i++) if ($i ~ /^data.resolution_minutes=/) {split($i,a,"="); res=a[2]}; print $2, res}' | sort -u |
-    while read -r cfg res; do
-      "$ODEGRUD" bench-train --config "$cfg" --epochs 0 --set "output.dir=$OUT" --set "data.resolution_minutes=$res" >/dev/null
-    done
+  study_prepare_caches "$ODEGRUD" "$OUT" "$pending"
   started=$(date +%s)
   echo "$pending" | tr '\n' '\0' | xargs -0 -P "$JOBS" -I{} bash -c 'scripts/study.sh --run {}'
   echo "study: trained for $(( $(date +%s) - started )) s wall time" >&2

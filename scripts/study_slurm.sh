@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # Writes the study (scripts/study_lib.sh) as a Slurm job array: one run per task, the
 # pending runs only (finished ones are skipped now, and again by each task), each task
-# running `scripts/study.sh --run LINE` (continues an interrupted run). Submit with
-# `sbatch DIR/study.sbatch`; afterwards `scripts/study.sh` (with nothing left to train)
+# running `scripts/study.sh --run LINE` (continues an interrupted run). Prepare the data
+# caches once first (`scripts/study.sh --prepare`, so that tasks do not race to write
+# them), then submit with `sbatch DIR/study.sbatch`; afterwards `scripts/study.sh` (with nothing left to train)
 # collects the runs and rebuilds the tables.
 #
 # Usage: scripts/study_slurm.sh DIR [SBATCH OPTION...]   writes DIR/runs.txt and DIR/study.sbatch
@@ -29,4 +30,4 @@ n=$(grep -c . "$dir/runs.txt" || true)
   printf 'line=$(sed -n "${SLURM_ARRAY_TASK_ID}p" %q)\n' "$(cd "$dir" && pwd)/runs.txt"
   echo 'exec scripts/study.sh --run $line'
 } >"$dir/study.sbatch"
-echo "wrote $dir/study.sbatch ($n tasks) and $dir/runs.txt" >&2
+echo "wrote $dir/study.sbatch ($n tasks) and $dir/runs.txt; run scripts/study.sh --prepare before sbatch" >&2
