@@ -10,10 +10,10 @@
 mod common;
 
 use candle_core::{DType, Device, Tensor, Var};
-use odegrud::models::layers::fused_host::RowScale;
+use odegrud::models::layers::fused_host::{pack, RowScale};
 use odegrud::models::layers::gru_velocity_fused::fused_gru_velocity;
-use odegrud::models::layers::mlp_fused::{fused_tanh_mlp, pack_mlp, MlpDims};
-use odegrud::models::layers::softplus_linear_fused::{fused_softplus_linear, pack_linear};
+use odegrud::models::layers::mlp_fused::{fused_tanh_mlp, MlpDims};
+use odegrud::models::layers::softplus_linear_fused::fused_softplus_linear;
 use odegrud::models::ode::decay_rate_fused::fused_decay_rate;
 use odegrud::models::{
     Dims, EncoderKind, ExtOdeGrudConfig, Instance, IntervalMode, LatentOdeConfig, ModelConfig, OdeGrudConfig, OdeRnnConfig,
@@ -113,7 +113,7 @@ fn tanh_mlp_matches_two_linear_layers() {
     let s = Tensor::from_vec(scale.clone(), (b, 1), &Device::Cpu).unwrap();
     let r_out = hidden.matmul(&t(3).t().unwrap()).unwrap().broadcast_add(t(4)).unwrap().broadcast_mul(&s).unwrap();
     let f_vars = make(DType::F32);
-    let packed = pack_mlp([f_vars[1].as_tensor(), f_vars[2].as_tensor(), f_vars[3].as_tensor(), f_vars[4].as_tensor()]).unwrap();
+    let packed = pack(&[f_vars[1].as_tensor(), f_vars[2].as_tensor(), f_vars[3].as_tensor(), f_vars[4].as_tensor()]).unwrap();
     let rows = RowScale::new(scale.iter().map(|&s| s as f32).collect());
     let f_out = fused_tanh_mlp(f_vars[0].as_tensor(), &packed, dims, rows).unwrap();
     compare("tanh mlp", (&f_out, &f_vars), (&r_out, &r_vars), &random(&mut rng, &[b, dims.output], 1.0));
@@ -131,7 +131,7 @@ fn softplus_linear_matches_the_taped_intensity() {
     let softplus = (pre.exp().unwrap() + 1.0).unwrap().log().unwrap();
     let r_out = softplus.broadcast_mul(&Tensor::from_vec(scale.clone(), (b, 1), &Device::Cpu).unwrap()).unwrap();
     let f = make(DType::F32);
-    let packed = pack_linear(f[1].as_tensor(), f[2].as_tensor()).unwrap();
+    let packed = pack(&[f[1].as_tensor(), f[2].as_tensor()]).unwrap();
     let rows = RowScale::new(scale.iter().map(|&s| s as f32).collect());
     let f_out = fused_softplus_linear(f[0].as_tensor(), &packed, o, rows).unwrap();
     compare("softplus linear", (&f_out, &f), (&r_out, &r), &random(&mut rng, &[b, o], 1.0));

@@ -11,8 +11,9 @@ use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::decay::{impute_with_decay, HiddenDecay, InputDecay};
 use crate::models::layers::gru_cell::{scan_steps, GruCell, InputPart};
 use crate::models::layers::head::Head;
-use super::grud_front_fused::{fused_grud_front, pack_front, FrontDims, FrontStep};
-use super::grud_fused::{fused_grud, fused_supported};
+use super::grud_front_fused::{fused_grud_front, FrontDims, FrontStep};
+use super::grud_fused::fused_grud;
+use crate::models::layers::fused_host::{fused_ops_supported, pack};
 
 /// `model:` of kind `grud`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -74,7 +75,7 @@ impl GrudFront {
         let (w_x, b_x) = self.decay_x.params();
         let (w_h, b_h) = self.decay_h.params();
         let [w_i, b_i, _, _] = self.cell.params();
-        pack_front([w_x, b_x, w_h, b_h, w_i, b_i])
+        pack(&[w_x, b_x, w_h, b_h, w_i, b_i])
     }
 
     /// [`Self::prepare_step`] as one fused op ([`super::grud_front_fused`]); f32 CPU.
@@ -127,7 +128,7 @@ impl GruD {
     /// f32 on the CPU unless `model.fused` is false, else the taped recurrence.
     pub fn encode(&self, batch: &Batch) -> Result<Tensor> {
         let x = &batch.x[0];
-        if self.fused && fused_supported(x.dtype(), x.device()) {
+        if self.fused && fused_ops_supported(x.dtype(), x.device()) {
             self.encode_fused(batch)
         } else {
             self.encode_taped(batch)

@@ -21,21 +21,13 @@ use std::sync::Arc;
 
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
-use crate::models::layers::fast_math::decay;
+use crate::models::layers::fast_math::{decay, decay_slope};
 use crate::models::layers::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, SavedForward};
 use crate::data::batch::Batch;
 use crate::util::gemm::{matmul, MatRef};
 
 const OP: &str = "fused-grud-front";
 
-/// d decay / d rate given the decay.
-fn decay_slope(rate: f32, decay: f32) -> f32 {
-    if rate >= 0.0 {
-        -decay
-    } else {
-        0.0
-    }
-}
 
 /// Sizes: batch B, channels D, hidden H.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -169,15 +161,9 @@ impl CustomOp2 for GrudFrontOp {
     }
 }
 
-/// Packs the front's parameters `[w_x (D), b_x (D), w_h (H, D), b_h (H), w_i (3H, 2D),
-/// b_i (3H)]` for [`fused_grud_front`]; once per forward pass.
-pub fn pack_front(params: [&Tensor; 6]) -> Result<Tensor> {
-    let flat = params.iter().map(|p| p.flatten_all()).collect::<Result<Vec<_>>>()?;
-    Tensor::cat(&flat, 0)
-}
 
 /// `[h_hat, pre]` (B, 4H) for step data `step`, state `h` (B, H) and `packed` from
-/// [`pack_front`]. f32 on the CPU; differentiable with respect to `h` and `packed`.
+/// [`pack`](crate::models::layers::fused_host::pack) of `[w_x, b_x, w_h, b_h, w_i, b_i]`. f32 on the CPU; differentiable with respect to `h` and `packed`.
 pub fn fused_grud_front(h: &Tensor, packed: &Tensor, step: Arc<FrontStep>, dims: FrontDims) -> Result<Tensor> {
     if h.dims() != [dims.batch, dims.hidden] || packed.elem_count() != dims.param_count() || step.x.len() != dims.batch * dims.channels {
         candle_core::bail!("{OP}: h {:?} and {} parameters do not fit {dims:?}", h.dims(), packed.elem_count());
@@ -323,15 +309,9 @@ impl candle_core::CustomOp3 for RateFrontOp {
     }
 }
 
-/// Packs Extended ODE-GRU-D's front parameters `[W_m (H, D), b_m (H), w_i (3H, 2D),
-/// b_i (3H)]` for [`fused_rate_front`]; once per forward pass.
-pub fn pack_rate_front(params: [&Tensor; 4]) -> Result<Tensor> {
-    let flat = params.iter().map(|p| p.flatten_all()).collect::<Result<Vec<_>>>()?;
-    Tensor::cat(&flat, 0)
-}
 
 /// `[h_hat, pre]` (B, 4H) from the decay ODEs' `rates` [a_x, a_h] (B, 2D), the state
-/// `h` (B, H) and `packed` from [`pack_rate_front`]. f32 on the CPU.
+/// `h` (B, H) and `packed` from [`pack`](crate::models::layers::fused_host::pack) of `[W_m, b_m, w_i, b_i]`. f32 on the CPU.
 pub fn fused_rate_front(h: &Tensor, rates: &Tensor, packed: &Tensor, step: Arc<FrontStep>, dims: FrontDims) -> Result<Tensor> {
     let op = RateFrontOp { dims, step, saved: SavedForward::empty() };
     if h.dims() != [dims.batch, dims.hidden] || rates.dims() != [dims.batch, 2 * dims.channels] || packed.elem_count() != op.param_count() {

@@ -31,7 +31,8 @@ use std::sync::{Arc, Mutex};
 use candle_core::{CpuStorage, CustomOp1, DType, Layout, Result, Shape, Tensor};
 
 use crate::data::batch::Batch;
-use crate::models::layers::fast_math::{decay, map_in_place, sigmoid, tanh};
+use crate::models::layers::fast_math::{decay, decay_slope, map_in_place, sigmoid, tanh};
+use crate::models::layers::fused_host::pack;
 use crate::util::gemm::{matmul, MatRef};
 
 /// Sizes of one fused GRU-D pass.
@@ -171,15 +172,6 @@ struct Tape {
     n: Vec<f32>,
 }
 
-/// d decay / d rate given the decay: -decay where the rate is non-negative (candle's
-/// relu passes the gradient at 0), else 0.
-fn decay_slope(rate: f32, decay: f32) -> f32 {
-    if rate >= 0.0 {
-        -decay
-    } else {
-        0.0
-    }
-}
 
 /// Sets every row of `out` ((rows, bias.len()), row-major) to `bias`.
 fn fill_rows(out: &mut [f32], bias: &[f32]) {
@@ -402,12 +394,8 @@ pub fn fused_grud(batch: &Batch, hidden: usize, params: &[&Tensor; 8]) -> Result
         }
     }
     let steps = FusedSteps::from_batch(batch, dims)?;
-    let flat = params.iter().map(|p| p.flatten_all()).collect::<Result<Vec<_>>>()?;
-    let packed = Tensor::cat(&flat, 0)?;
+    let packed = pack(params)?;
     packed.apply_op1(FusedGrudOp { steps: Arc::new(steps), tape: Mutex::new(None) })
 }
 
-/// Whether the fused kernel can run a model of `dtype` on `device`.
-pub fn fused_supported(dtype: DType, device: &candle_core::Device) -> bool {
-    dtype == DType::F32 && device.is_cpu()
-}
+

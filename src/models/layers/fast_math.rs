@@ -75,6 +75,17 @@ pub fn decay(rate: f32) -> f32 {
     exp(if rate < 0.0 { -0.0 } else { -rate })
 }
 
+/// d decay / d rate given the decay: -decay where the rate is non-negative (candle's
+/// relu passes the gradient at 0), else 0.
+#[inline(always)]
+pub fn decay_slope(rate: f32, decay: f32) -> f32 {
+    if rate >= 0.0 {
+        -decay
+    } else {
+        0.0
+    }
+}
+
 /// Applies `f` to every element (a separate function so the loop is vectorised).
 #[inline(always)]
 pub fn map_in_place(values: &mut [f32], f: impl Fn(f32) -> f32) {

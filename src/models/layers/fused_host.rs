@@ -30,6 +30,13 @@ pub fn tensor_f32(values: Vec<f32>, shape: &[usize]) -> Result<Tensor> {
     Tensor::from_vec(values, shape, &Device::Cpu)
 }
 
+/// The parameters of a fused op flattened into one vector (P,), in the given order;
+/// built once per forward pass (one taped op whose backward splits the gradient).
+pub fn pack(params: &[&Tensor]) -> Result<Tensor> {
+    let flat = params.iter().map(|p| p.flatten_all()).collect::<Result<Vec<_>>>()?;
+    Tensor::cat(&flat, 0)
+}
+
 /// Whether the fused ops can run on tensors of `dtype` on `device` (f32 on the CPU).
 pub fn fused_ops_supported(dtype: DType, device: &Device) -> bool {
     dtype == DType::F32 && device.is_cpu()
@@ -54,11 +61,6 @@ impl RowScale {
     /// Row b's factor is `a[b] * b[b]` (a duration times a step share).
     pub fn product(a: &[f64], b: &[f64]) -> Self {
         Self::new(a.iter().zip(b).map(|(x, y)| (x * y) as f32).collect())
-    }
-
-    /// The factors of `rows` rows (1 without scaling).
-    pub fn values(&self, rows: usize) -> Vec<f32> {
-        (0..rows).map(|r| self.get(r)).collect()
     }
 
     /// The factor of row `row`.

@@ -11,9 +11,9 @@ use candle_nn::{linear, linear_no_bias, Linear, Module, VarBuilder};
 
 use crate::data::batch::Batch;
 use super::activation::tanh;
-use super::fused_host::{fused_ops_supported, RowScale};
+use super::fused_host::{fused_ops_supported, pack, RowScale};
 use super::gru_velocity_adjoint::GruVelocityAdjoint;
-use super::gru_velocity_fused::{fused_gru_step, fused_gru_velocity, pack_gru_step};
+use super::gru_velocity_fused::{fused_gru_step, fused_gru_velocity};
 
 /// GRU cell with input width `input` and hidden width `hidden`.
 ///
@@ -169,7 +169,7 @@ impl<'a> CellVelocity<'a> {
             Some(p) => p,
             None => {
                 let [w_i, b_i, _, _] = self.cell.params();
-                let p = pack_gru_step(w_i, b_i, recurrent)?;
+                let p = pack(&[w_i, b_i, recurrent])?;
                 self.step_packed.get_or_init(|| p)
             }
         };

@@ -268,14 +268,9 @@ impl CustomOp3 for GruStepOp {
     }
 }
 
-/// Packs a GRU cell's input weight (3H, I), input bias (3H) and recurrent weights
-/// [U_rz; U_n] (3H, H) for [`fused_gru_step`]; once per forward pass.
-pub fn pack_gru_step(w_i: &Tensor, b_i: &Tensor, u: &Tensor) -> Result<Tensor> {
-    Tensor::cat(&[&w_i.flatten_all()?, &b_i.flatten_all()?, &u.flatten_all()?], 0)
-}
 
 /// One GRU step `h + z (h_tilde - h)` for state `h` (B, H) and data input `x` (B, I)
-/// (not differentiated), with `packed` from [`pack_gru_step`]. f32 on the CPU.
+/// (not differentiated), with `packed` from [`pack`](super::fused_host::pack) of `[W_i, b_i, U]`. f32 on the CPU.
 pub fn fused_gru_step(h: &Tensor, x: &Tensor, packed: &Tensor) -> Result<Tensor> {
     let (batch, hidden) = h.dims2()?;
     let (xb, input) = x.dims2()?;

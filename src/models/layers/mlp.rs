@@ -5,9 +5,9 @@ use candle_core::{Result, Tensor};
 use candle_nn::{linear, Linear, Module, VarBuilder};
 
 use super::activation::tanh;
-use super::fused_host::{fused_ops_supported, RowScale};
+use super::fused_host::{fused_ops_supported, pack, RowScale};
 use super::mlp_adjoint::MlpAdjoint;
-use super::mlp_fused::{fused_tanh_mlp, pack_mlp, MlpDims};
+use super::mlp_fused::{fused_tanh_mlp, MlpDims};
 
 /// in -> units -> out with tanh between. Parameters: `l0.*`, `l1.*`.
 #[derive(Debug, Clone)]
@@ -59,7 +59,7 @@ impl<'a> MlpRhs<'a> {
     /// Fused when `fused` is set and `like` (a tensor of the batch) is f32 on the CPU.
     pub fn new(mlp: &'a TanhMlp, fused: bool, like: &Tensor) -> Result<Self> {
         let packed = if fused && fused_ops_supported(like.dtype(), like.device()) {
-            Some((pack_mlp(mlp.params())?, mlp.dims()?))
+            Some((pack(&mlp.params())?, mlp.dims()?))
         } else {
             None
         };

@@ -18,7 +18,7 @@ use crate::ode::AdjointRhs;
 /// `d_b * factor_b * (tanh(x W0^T + b0) W1^T + b1)` for row b of x (B, I), with
 /// durations d (B,) in model time units.
 ///
-/// Parameters, fused: [packed (P,)] from [`super::mlp_fused::pack_mlp`]; taped:
+/// Parameters, fused: [packed (P,)] from [`super::fused_host::pack`] of `[W0, b0, W1, b1]`; taped:
 /// [W0 (U, I), b0 (U), W1 (O, U), b1 (O)].
 #[derive(Debug, Clone)]
 pub struct MlpAdjoint {

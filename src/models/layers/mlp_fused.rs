@@ -144,15 +144,8 @@ impl CustomOp2 for TanhMlpOp {
     }
 }
 
-/// Packs an MLP's parameters `[W0 (U, I), b0 (U), W1 (O, U), b1 (O)]` into one
-/// vector (P,) for [`fused_tanh_mlp`]; do this once per forward pass, not per
-/// evaluation (the pack is one taped op whose backward splits the gradient).
-pub fn pack_mlp(params: [&Tensor; 4]) -> Result<Tensor> {
-    let flat = params.iter().map(|p| p.flatten_all()).collect::<Result<Vec<_>>>()?;
-    Tensor::cat(&flat, 0)
-}
 
-/// `s_b (tanh(x W0^T + b0) W1^T + b1)` for `x` (B, I) and `packed` from [`pack_mlp`].
+/// `s_b (tanh(x W0^T + b0) W1^T + b1)` for `x` (B, I) and `packed` from [`pack`](super::fused_host::pack) of `[W0, b0, W1, b1]`.
 /// f32 on the CPU; differentiable with respect to `x` and `packed`.
 pub fn fused_tanh_mlp(x: &Tensor, packed: &Tensor, dims: MlpDims, scale: RowScale) -> Result<Tensor> {
     let (batch, input) = x.dims2()?;

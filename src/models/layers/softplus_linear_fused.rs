@@ -97,12 +97,8 @@ impl CustomOp2 for SoftplusLinearOp {
     }
 }
 
-/// Packs a linear layer's weight (O, L) and bias (O) for [`fused_softplus_linear`].
-pub fn pack_linear(weight: &Tensor, bias: &Tensor) -> Result<Tensor> {
-    Tensor::cat(&[&weight.flatten_all()?, &bias.flatten_all()?], 0)
-}
 
-/// `s_b softplus(z W^T + b)` for `z` (B, L) and `packed` from [`pack_linear`] with
+/// `s_b softplus(z W^T + b)` for `z` (B, L) and `packed` from [`pack`](super::fused_host::pack) of `[W, b]` with
 /// `output` = O. f32 on the CPU; differentiable with respect to `z` and `packed`.
 pub fn fused_softplus_linear(z: &Tensor, packed: &Tensor, output: usize, scale: RowScale) -> Result<Tensor> {
     let (batch, input) = z.dims2()?;

@@ -34,10 +34,10 @@ use crate::models::config::{
     check_hidden_and_dropout, check_positive, check_solver, default_dropout, default_fused, default_hidden, default_solver,
 };
 use crate::models::grud::grud::decayed_step_inputs;
-use crate::models::grud::grud_front_fused::{fused_rate_front, pack_rate_front, FrontDims, FrontStep};
+use crate::models::grud::grud_front_fused::{fused_rate_front, FrontDims, FrontStep};
 use crate::models::layers::decay::decay_from_rate;
 use crate::models::layers::filter_linear::FilterLinear;
-use crate::models::layers::fused_host::fused_ops_supported;
+use crate::models::layers::fused_host::{fused_ops_supported, pack};
 use crate::models::layers::gru_cell::{advance, scan_steps_with, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
@@ -337,7 +337,7 @@ impl ExtOdeGruD {
                 let [w_i, b_i, _, _] = self.cell.params();
                 let map = &self.decay.hidden_map;
                 let bias = map.bias().expect("hidden_map has a bias");
-                Some(pack_rate_front([map.weight(), bias, w_i, b_i])?)
+                Some(pack(&[map.weight(), bias, w_i, b_i])?)
             }
             None => None,
         };

@@ -25,8 +25,8 @@ use crate::data::batch::Batch;
 use crate::models::config::{
     check_hidden_and_dropout, check_ode_units, check_positive, check_solver, default_fused, default_hidden, default_solver,
 };
-use crate::models::layers::fused_host::RowScale;
-use crate::models::layers::softplus_linear_fused::{fused_softplus_linear, pack_linear};
+use crate::models::layers::fused_host::{pack, RowScale};
+use crate::models::layers::softplus_linear_fused::fused_softplus_linear;
 use crate::models::layers::gru_cell::{scan_steps, CellVelocity, GruCell};
 use crate::models::layers::mlp::{MlpRhs, TanhMlp};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
@@ -276,7 +276,7 @@ impl LatentOde {
         let mut path = Vec::with_capacity(batch.steps());
         let dynamics = MlpRhs::new(&self.dynamics, self.fused, z0)?;
         let fused_intensity = match &self.intensity {
-            Some(int) if dynamics.is_fused() => Some(pack_linear(int.weight(), int.bias().expect("the intensity layer has a bias"))?),
+            Some(int) if dynamics.is_fused() => Some(pack(&[int.weight(), int.bias().expect("the intensity layer has a bias")])?),
             _ => None,
         };
         for t in 0..batch.steps() {

@@ -18,7 +18,7 @@ use crate::ode::AdjointRhs;
 
 /// State (B, latent + D). Parameters: the dynamics' (see [`MlpAdjoint`]: 1 fused, 4
 /// taped), then the intensity layer's: fused [packed (D L + D,)] from
-/// [`crate::models::layers::softplus_linear_fused::pack_linear`], taped [W (D, L), b (D)].
+/// [`crate::models::layers::fused_host::pack`] of `[W, b]`, taped [W (D, L), b (D)].
 #[derive(Debug, Clone)]
 pub struct PoissonAdjoint {
     pub dynamics: MlpAdjoint,
