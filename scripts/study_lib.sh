@@ -32,31 +32,40 @@ study_line() {  # PROBLEM ENTRY CONFIG FOLD SEED [KEY=VALUE...]
   echo "$problem-$entry-fold$fold-seed$seed $cfg $fold $seed" $sets
 }
 
-# Every run of the study, in a fixed order.
+# Every run of the study, in a fixed order: seed-major, then fold, then every model of
+# each problem (and the control on mortality), so that a study stopped part way has
+# every model on the same (seed, fold) pairs, which the paired table needs; the
+# resolution ablation comes last.
 study_all_runs() {
-  local part p e k s r cfg
-  for part in $STUDY_PARTS; do
-    case $part in
-      main)
-        for p in $STUDY_PROBLEMS; do for e in $STUDY_MODELS; do
-          cfg=$(study_config_of "$p" "$e") || return 2
-          for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do study_line "$p" "$e" "$cfg" "$k" "$s"; done; done
-        done; done ;;
-      control)
-        for e in $STUDY_CONTROL; do
-          cfg=$(study_config_of mortality "$e") || return 2
-          for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do study_line mortality "$e" "$cfg" "$k" "$s"; done; done
-        done ;;
-      resolution)
-        for r in $STUDY_RESOLUTIONS; do for e in $STUDY_RES_MODELS; do
-          cfg=$(study_config_of mortality "$e") || return 2
-          for s in $STUDY_RES_SEEDS; do for k in $STUDY_FOLDS; do
-            study_line mortality "${e}_res${r}min" "$cfg" "$k" "$s" "data.resolution_minutes=$r"
-          done; done
-        done; done ;;
-      *) echo "study: unknown part '$part' (main, control, resolution)" >&2; return 2 ;;
-    esac
+  local p e k s r cfg
+  for p in $STUDY_PARTS; do
+    case $p in main|control|resolution) ;; *) echo "study: unknown part '$p' (main, control, resolution)" >&2; return 2 ;; esac
   done
+  for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do for p in $STUDY_PROBLEMS; do
+    if study_has_part main; then
+      for e in $STUDY_MODELS; do
+        cfg=$(study_config_of "$p" "$e") || return 2
+        study_line "$p" "$e" "$cfg" "$k" "$s"
+      done
+    fi
+    if study_has_part control && [ "$p" = mortality ]; then
+      for e in $STUDY_CONTROL; do
+        cfg=$(study_config_of mortality "$e") || return 2
+        study_line mortality "$e" "$cfg" "$k" "$s"
+      done
+    fi
+  done; done; done
+  if study_has_part resolution; then
+    for s in $STUDY_RES_SEEDS; do for k in $STUDY_FOLDS; do for r in $STUDY_RESOLUTIONS; do for e in $STUDY_RES_MODELS; do
+      cfg=$(study_config_of mortality "$e") || return 2
+      study_line mortality "${e}_res${r}min" "$cfg" "$k" "$s" "data.resolution_minutes=$r"
+    done; done; done; done
+  fi
+}
+
+# Whether STUDY_PARTS names PART.
+study_has_part() {  # PART
+  [[ " $STUDY_PARTS " == *" $1 "* ]]
 }
 
 # The runs not finished yet (no OUT/RUN/summary.json): what both runners start.

@@ -22,7 +22,7 @@ use std::sync::Arc;
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
 use crate::models::layers::fast_math::{decay, decay_slope};
-use crate::models::layers::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, SavedForward};
+use crate::models::layers::fused_host::{add_column_sums, f32_operand, host_f32, repeat_rows, tensor_f32, with_host_f32, SavedForward};
 use crate::data::batch::Batch;
 use crate::util::gemm::{matmul, MatRef};
 
@@ -108,7 +108,7 @@ impl GrudFrontOp {
                 s[i] = w_x[j] * st.delta[i] + b_x[j];
             }
         }
-        let mut q: Vec<f32> = b_h.iter().copied().cycle().take(b * hd).collect();
+        let mut q: Vec<f32> = repeat_rows(b_h, b);
         matmul(&mut q, hd, true, MatRef::new(&st.delta, b, d), MatRef::transpose_of(w_h, d, hd), 1);
         front_from_rates(self.dims, st, h, s, q, w_i, b_i)
     }
@@ -153,7 +153,7 @@ impl CustomOp2 for GrudFrontOp {
     fn bwd(&self, _h: &Tensor, packed: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let guard = self.saved.lock(OP)?;
         let saved = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{OP}: backward before forward")))?;
-        let (d_h, d_packed) = self.backward(saved, &host_f32(packed)?, &host_f32(grad)?);
+        let (d_h, d_packed) = with_host_f32(packed, |packed| with_host_f32(grad, |grad| self.backward(saved, packed, grad)))??;
         Ok((
             Some(tensor_f32(d_h, &[self.dims.batch, self.dims.hidden])?),
             Some(tensor_f32(d_packed, &[self.dims.param_count()])?),
@@ -204,7 +204,7 @@ impl RateFrontOp {
             s[row * d..(row + 1) * d].copy_from_slice(&rates[row * 2 * d..row * 2 * d + d]);
             a_h[row * d..(row + 1) * d].copy_from_slice(&rates[row * 2 * d + d..(row + 1) * 2 * d]);
         }
-        let mut q: Vec<f32> = b_m.iter().copied().cycle().take(b * hd).collect();
+        let mut q: Vec<f32> = repeat_rows(b_m, b);
         matmul(&mut q, hd, true, MatRef::new(&a_h, b, d), MatRef::transpose_of(w_m, d, hd), 1);
         let (out, saved) = front_from_rates(self.dims, st, h, s, q, w_i, b_i);
         (out, saved, a_h)

@@ -4,7 +4,7 @@
 
 use std::sync::{Arc, Mutex, MutexGuard};
 
-use candle_core::{CpuStorage, DType, Device, Layout, Result, Tensor};
+use candle_core::{CpuStorage, DType, Device, Layout, Result, Storage, Tensor};
 
 /// The f32 values of a contiguous CPU operand of a fused op, with its expected length.
 pub fn f32_operand<'a>(op: &str, what: &str, storage: &'a CpuStorage, layout: &Layout, len: usize) -> Result<&'a [f32]> {
@@ -23,6 +23,29 @@ pub fn f32_operand<'a>(op: &str, what: &str, storage: &'a CpuStorage, layout: &L
 /// A tensor's values in row-major order on the host (f32).
 pub fn host_f32(t: &Tensor) -> Result<Vec<f32>> {
     t.flatten_all()?.to_vec1::<f32>()
+}
+
+/// Runs `f` on a tensor's f32 values in row-major order: in place for a contiguous
+/// f32 CPU tensor (the parameters and incoming gradients of a fused op's backward,
+/// which would otherwise be copied once per evaluation), else on a host copy.
+pub fn with_host_f32<R>(t: &Tensor, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
+    {
+        let (storage, layout) = t.storage_and_layout();
+        if let (Storage::Cpu(CpuStorage::F32(all)), Some((start, end))) = (&*storage, layout.contiguous_offsets()) {
+            return Ok(f(&all[start..end]));
+        }
+    }
+    Ok(f(&host_f32(t)?))
+}
+
+/// `row` repeated `rows` times ((rows, row.len()) row-major): a bias broadcast over a
+/// batch, the starting value of a matrix product that adds to it.
+pub fn repeat_rows(row: &[f32], rows: usize) -> Vec<f32> {
+    let mut out = Vec::with_capacity(rows * row.len());
+    for _ in 0..rows {
+        out.extend_from_slice(row);
+    }
+    out
 }
 
 /// A host vector as an f32 CPU tensor of `shape`.

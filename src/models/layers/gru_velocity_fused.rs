@@ -27,7 +27,7 @@
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
 use super::fast_math::{map_in_place, sigmoid, tanh};
-use super::fused_host::{f32_operand, host_f32, tensor_f32, ActiveRows, RowScale, SavedForward};
+use super::fused_host::{f32_operand, repeat_rows, tensor_f32, with_host_f32, ActiveRows, RowScale, SavedForward};
 use crate::util::gemm::{matmul, MatRef};
 
 const OP: &str = "fused-gru-velocity";
@@ -165,7 +165,7 @@ impl CustomOp3 for GruVelocityOp {
         let (b, hd) = (self.batch, self.hidden);
         let guard = self.saved.lock(OP)?;
         let saved = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{OP}: backward before forward")))?;
-        let (d_h, d_pre, d_u) = self.backward(saved, &host_f32(u)?, &host_f32(grad)?);
+        let (d_h, d_pre, d_u) = with_host_f32(u, |u| with_host_f32(grad, |grad| self.backward(saved, u, grad)))??;
         Ok((
             Some(tensor_f32(d_h, &[b, hd])?),
             Some(tensor_f32(d_pre, &[b, 3 * hd])?),
@@ -238,7 +238,7 @@ impl CustomOp3 for GruStepOp {
         let x = f32_operand(op, "the input", s2, l2, b * i)?;
         let packed = f32_operand(op, "the packed parameters", s3, l3, self.param_count())?;
         let (w_i, b_i, u) = self.split(packed);
-        let mut pre: Vec<f32> = b_i.iter().copied().cycle().take(b * 3 * hd).collect();
+        let mut pre: Vec<f32> = repeat_rows(b_i, b);
         matmul(&mut pre, 3 * hd, true, MatRef::new(x, b, i), MatRef::transpose_of(w_i, i, 3 * hd), 1);
         let (mut v, saved) = self.velocity.forward(ActiveRows::of(&RowScale::none(), b), h, &pre, u);
         v.iter_mut().zip(h).for_each(|(v, h)| *v += h);
@@ -250,12 +250,16 @@ impl CustomOp3 for GruStepOp {
     fn bwd(&self, _h: &Tensor, _x: &Tensor, packed: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let op = GruStepOp::name(self);
         let (b, hd, i) = (self.velocity.batch, self.velocity.hidden, self.input);
-        let (packed_host, grad) = (host_f32(packed)?, host_f32(grad)?);
-        let (_, _, u) = self.split(&packed_host);
         let guard = self.velocity.saved.lock(op)?;
         let saved = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{op}: backward before forward")))?;
-        let (mut d_h, d_pre, d_u) = self.velocity.backward(saved, u, &grad);
-        d_h.iter_mut().zip(&grad).for_each(|(d, g)| *d += g);
+        let (d_h, d_pre, d_u) = with_host_f32(packed, |packed| {
+            with_host_f32(grad, |grad| {
+                let (_, _, u) = self.split(packed);
+                let (mut d_h, d_pre, d_u) = self.velocity.backward(saved, u, grad);
+                d_h.iter_mut().zip(grad).for_each(|(d, g)| *d += g);
+                (d_h, d_pre, d_u)
+            })
+        })??;
         let x_guard = self.x.lock(op)?;
         let x = x_guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{op}: backward before forward")))?;
         let mut d_packed = vec![0f32; self.param_count()];

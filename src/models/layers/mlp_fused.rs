@@ -17,7 +17,7 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
 use super::fast_math::{map_in_place, tanh};
-use super::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, ActiveRows, RowScale, SavedForward};
+use super::fused_host::{add_column_sums, f32_operand, repeat_rows, tensor_f32, with_host_f32, ActiveRows, RowScale, SavedForward};
 use crate::util::gemm::{matmul, MatRef};
 
 const OP: &str = "fused-tanh-mlp";
@@ -76,10 +76,10 @@ impl TanhMlpOp {
         let x = active.gather(x, input);
         let x = &*x;
         let [w0, b0, w1, b1] = self.dims.split(packed);
-        let mut t: Vec<f32> = b0.iter().copied().cycle().take(b * units).collect();
+        let mut t: Vec<f32> = repeat_rows(b0, b);
         matmul(&mut t, units, true, MatRef::new(x, b, input), MatRef::transpose_of(w0, input, units), 1);
         map_in_place(&mut t, tanh);
-        let mut y: Vec<f32> = b1.iter().copied().cycle().take(b * output).collect();
+        let mut y: Vec<f32> = repeat_rows(b1, b);
         matmul(&mut y, output, true, MatRef::new(&t, b, units), MatRef::transpose_of(w1, units, output), 1);
         for (row, out) in y.chunks_exact_mut(output).enumerate() {
             let s = scale.get(row);
@@ -136,7 +136,7 @@ impl CustomOp2 for TanhMlpOp {
     fn bwd(&self, _x: &Tensor, packed: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let guard = self.saved.lock(OP)?;
         let saved = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{OP}: backward before forward")))?;
-        let (dx, d_packed) = self.backward(saved, &host_f32(packed)?, &host_f32(grad)?);
+        let (dx, d_packed) = with_host_f32(packed, |packed| with_host_f32(grad, |grad| self.backward(saved, packed, grad)))??;
         Ok((
             Some(tensor_f32(dx, &[self.batch, self.dims.input])?),
             Some(tensor_f32(d_packed, &[self.dims.param_count()])?),

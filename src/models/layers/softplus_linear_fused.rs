@@ -10,7 +10,7 @@
 use candle_core::{CpuStorage, CustomOp2, Layout, Result, Shape, Tensor};
 
 use super::fast_math::{sigmoid, softplus};
-use super::fused_host::{add_column_sums, f32_operand, host_f32, tensor_f32, ActiveRows, RowScale, SavedForward};
+use super::fused_host::{add_column_sums, f32_operand, repeat_rows, tensor_f32, with_host_f32, ActiveRows, RowScale, SavedForward};
 use crate::util::gemm::{matmul, MatRef};
 
 const OP: &str = "fused-softplus-linear";
@@ -39,7 +39,7 @@ impl SoftplusLinearOp {
         let z = active.gather(z, l);
         let a = active.count();
         let (w, b) = packed.split_at(o * l);
-        let mut p: Vec<f32> = b.iter().copied().cycle().take(a * o).collect();
+        let mut p: Vec<f32> = repeat_rows(b, a);
         matmul(&mut p, o, true, MatRef::new(&z, a, l), MatRef::transpose_of(w, l, o), 1);
         let mut out = vec![0f32; a * o];
         for row in 0..a {
@@ -92,7 +92,7 @@ impl CustomOp2 for SoftplusLinearOp {
     fn bwd(&self, _z: &Tensor, packed: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>)> {
         let guard = self.saved.lock(OP)?;
         let saved = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{OP}: backward before forward")))?;
-        let (d_z, d_packed) = self.backward(saved, &host_f32(packed)?, &host_f32(grad)?);
+        let (d_z, d_packed) = with_host_f32(packed, |packed| with_host_f32(grad, |grad| self.backward(saved, packed, grad)))??;
         Ok((Some(tensor_f32(d_z, &[self.batch, self.input])?), Some(tensor_f32(d_packed, packed.dims())?)))
     }
 }

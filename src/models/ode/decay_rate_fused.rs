@@ -17,7 +17,7 @@
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
 use crate::models::layers::fast_math::{sigmoid, softplus};
-use crate::models::layers::fused_host::{f32_operand, host_f32, tensor_f32, SavedForward};
+use crate::models::layers::fused_host::{f32_operand, tensor_f32, with_host_f32, SavedForward};
 
 const OP: &str = "fused-decay-rate";
 
@@ -134,7 +134,9 @@ impl CustomOp3 for DecayRateOp {
     ) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let guard = self.saved.lock(OP)?;
         let saved = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{OP}: backward before forward")))?;
-        let (d_a, d_params) = self.backward(saved, &host_f32(params)?, &host_f32(data)?, &host_f32(grad)?);
+        let (d_a, d_params) = with_host_f32(params, |params| {
+            with_host_f32(data, |data| with_host_f32(grad, |grad| self.backward(saved, params, data, grad)))
+        })???;
         Ok((Some(tensor_f32(d_a, &[self.batch, self.width])?), Some(tensor_f32(d_params, params.dims())?), None))
     }
 }
