@@ -6,10 +6,16 @@
 # Also GRU-D, ODE-GRU-D and ODE-RNN at 1-minute resolution. Run it on an otherwise
 # idle machine; the ratios are what compares across machines.
 #
-# Usage: scripts/bench_models.sh [EPOCHS]   (default 1)
+# The machine's speed drifts (a shared VM: the same GRU-D epoch took 0.65 s and 0.93 s a
+# minute apart), so the whole list runs ROUNDS times, round-robin, and each model's row is
+# its fastest round (other work only ever adds time), with the median beside it; the
+# ratios are of the fastest rounds.
+#
+# Usage: scripts/bench_models.sh [EPOCHS] [ROUNDS]   (defaults 1 and 3)
 set -euo pipefail
 cd "$(dirname "$0")/.."
 epochs=${1:-1}
+rounds=${2:-3}
 source scripts/common.sh
 cargo build --release --quiet
 out=results/cost_per_epoch.md
@@ -21,6 +27,8 @@ bench() { # NAME CONFIG [--set ...]
   echo "timing $name ($cfg $*)" >&2
   rows+=("$name $(target/release/odegrud bench-train --config "$cfg" --epochs "$epochs" "$@" 2>/dev/null | tail -n 1)")
 }
+for round in $(seq "$rounds"); do
+echo "round $round of $rounds" >&2
 for m in grud gru_mean gru_forward gru_simple ode_grud ext_ode_grud ode_rnn latent_ode_rnn latent_ode_ode latent_ode_poisson; do
   bench "$m" "configs/mortality/$m.yaml"
 done
@@ -34,10 +42,18 @@ bench ode_grud_taped configs/mortality/ode_grud.yaml --set model.fused=false
 for m in grud ode_grud ode_rnn; do
   bench "${m}@1min" "configs/mortality/$m.yaml" --set data.resolution_minutes=1
 done
-python3 - "$out" "$epochs" "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- src || echo '-dirty')" "${rows[@]}" <<'PY'
+done
+python3 - "$out" "$epochs" "$rounds" "$(git rev-parse --short HEAD)$(git diff --quiet HEAD -- src || echo '-dirty')" "${rows[@]}" <<'PY'
 import json, sys
-out, epochs, commit, rows = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4:]
-parsed = [(r.split(" ", 1)[0], json.loads(r.split(" ", 1)[1])) for r in rows]
+import statistics
+out, epochs, rounds, commit, rows = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4], sys.argv[5:]
+runs = {}
+for r in rows:
+    name, js = r.split(" ", 1)
+    runs.setdefault(name, []).append(json.loads(js))
+# A model's row is its fastest round (its other figures go with it); the median beside it.
+parsed = [(name, min(rs, key=lambda r: r["seconds"])) for name, rs in runs.items()]
+median = {name: statistics.median(r["seconds"] for r in rs) for name, rs in runs.items()}
 by = dict(parsed)
 # issue 15's targets: per-epoch time relative to the fused GRU-D, hourly grid, rk4.
 targets = {"ode_grud": 2.5, "ode_rnn": 2.5, "latent_ode_rnn": 3.5, "latent_ode_ode": 3.5,
@@ -45,16 +61,17 @@ targets = {"ode_grud": 2.5, "ode_rnn": 2.5, "latent_ode_rnn": 3.5, "latent_ode_o
 lines = [
     "# Training cost per epoch (mortality, fold 0)",
     "",
-    f"Made by `scripts/bench_models.sh {epochs}` at commit {commit}: {epochs} epoch(s) of fold 0's 2800",
+    f"Made by `scripts/bench_models.sh {epochs} {rounds}` at commit {commit}: {epochs} epoch(s) of fold 0's 2800",
     "training records per model, batch 64, hidden 64, 1 CPU thread, release build, models timed one after",
-    "another in one run. `x GRU-D` is the time per epoch over the fused GRU-D's of the same run (at 1-minute",
+    f"another in one run, the whole list {rounds} times round-robin; each row is the model's fastest round",
+    "(the median round beside it). `x GRU-D` is that time over the fused GRU-D's fastest (at 1-minute",
     "resolution, over GRU-D's at 1 minute). RHS evals are the ODE right-hand-side evaluations of the forward",
     "passes. `_taped` rows record every op on candle's tape (`model.fused=false`), the reference the fused",
     "kernels are tested against. Fixed-step ODE models use the shipped step policy (max_step 1 h for the",
     "ODE-GRU-D models, 12 h for ODE-RNN and the Latent ODE).",
     "",
-    "| model | s / epoch | x GRU-D | target | samples / s | RHS evals / epoch | peak RSS MiB |",
-    "|---|---|---|---|---|---|---|",
+    "| model | s / epoch | median | x GRU-D | target | samples / s | RHS evals / epoch | peak RSS MiB |",
+    "|---|---|---|---|---|---|---|---|",
 ]
 for name, r in parsed:
     base = by["grud@1min"] if name.endswith("@1min") else by["grud"]
@@ -62,7 +79,7 @@ for name, r in parsed:
     t = targets.get(name)
     verdict = "" if t is None else (f"<= {t}: met" if ratio <= t else f"<= {t}: NOT met")
     s = r["seconds"] / int(epochs)
-    lines.append(f"| {name} | {s:.2f} | {ratio:.2f} | {verdict} | {r['samples_per_sec']:.0f} | {r['nfe_per_epoch']:.0f} | {r['peak_rss_mib']:.0f} |")
+    lines.append(f"| {name} | {s:.2f} | {median[name] / int(epochs):.2f} | {ratio:.2f} | {verdict} | {r['samples_per_sec']:.0f} | {r['nfe_per_epoch']:.0f} | {r['peak_rss_mib']:.0f} |")
 lines += [
     "",
     "The Latent ODE paper's PyTorch code trained ODE-RNN at about 4 samples/s on this kind of machine at",

@@ -11,6 +11,8 @@
 #        scripts/study.sh --list     print the pending runs (one line each) and exit
 #        scripts/study.sh --run LINE...  train one run line (what a Slurm task does)
 #        scripts/study.sh --prepare  write the data caches the pending runs need (before a Slurm array)
+#        scripts/study.sh --collect  only collect the runs finished so far and rebuild the tables
+#                                    (safe while another study.sh is training)
 # Environment: JOBS=2 (parallel training processes), OUT=checkpoints (run folders),
 #   RECORDS=results/runs, TABLES=results/study, ODEGRUD=target/release/odegrud,
 #   STUDY_* (scripts/study_lib.sh: folds, seeds, parts, models, extra --set words).
@@ -32,19 +34,23 @@ case "${1:-}" in
     [ -f "$OUT/$1/summary.json" ] && { echo "skip $1 (finished)" >&2; exit 0; }
     mkdir -p "$OUT/logs"
     cmd=$(study_train_command "$ODEGRUD" "$OUT" "$@")
+    t0=$(date +%s)
     eval "$cmd" >"$OUT/logs/$1.log" 2>&1 || { echo "FAILED $1, see $OUT/logs/$1.log" >&2; exit 1; }
+    # One line per finished run (name, start, end, seconds, git commit): the wall time
+    # of a study spread over several sessions is read from here.
+    printf '%s\t%s\t%s\t%s\t%s\n' "$1" "$t0" "$(date +%s)" "$(( $(date +%s) - t0 ))" "$(git rev-parse --short HEAD)" >>"$OUT/logs/run_times.tsv"
     echo "done $1"; exit 0 ;;
-  "") ;;
-  *) sed -n '2,20p' "$0" >&2; exit 2 ;;
+  ""|--collect) ;;
+  *) sed -n '2,22p' "$0" >&2; exit 2 ;;
 esac
 
 [ -x "$ODEGRUD" ] || cargo build --release
 all=$(study_all_runs)
-pending=$(study_pending_runs "$OUT")
-echo "study: $(echo "$all" | grep -c .) runs, $(echo "$pending" | grep -c . || true) to train, $JOBS at a time; logs in $OUT/logs/" >&2
+[ "${1:-}" = --collect ] && pending="" || pending=$(study_pending_runs "$OUT")
+[ "${1:-}" = --collect ] || echo "study: $(echo "$all" | grep -c .) runs, $(echo "$pending" | grep -c . || true) to train, $JOBS at a time; logs in $OUT/logs/" >&2
 
 # Prepare each (problem, resolution) cache once, before parallel runs race to write it.
-if [ -n "$pending" ]; then
+if [ "${1:-}" != --collect ] && [ -n "$pending" ]; then
   study_prepare_caches "$ODEGRUD" "$OUT" "$pending"
   started=$(date +%s)
   echo "$pending" | tr '\n' '\0' | xargs -0 -P "$JOBS" -I{} bash -c 'scripts/study.sh --run {}'
