@@ -13,7 +13,8 @@
 #        scripts/study.sh --prepare  write the data caches the pending runs need (before a Slurm array)
 #        scripts/study.sh --collect  only collect the runs finished so far and rebuild the tables
 #                                    (safe while another study.sh is training)
-# Environment: JOBS=2 (parallel training processes), OUT=checkpoints (run folders),
+# Environment: JOBS=2 (parallel training processes), OUT=checkpoints/study (run folders;
+#   apart from the main job's checkpoints/<run>, which have the same names but another budget),
 #   RECORDS=results/runs, TABLES=results/study, ODEGRUD=target/release/odegrud,
 #   STUDY_* (scripts/study_lib.sh: folds, seeds, parts, models, extra --set words).
 set -euo pipefail
@@ -21,7 +22,7 @@ cd "$(dirname "$0")/.."
 source scripts/common.sh
 source scripts/study_lib.sh
 JOBS=${JOBS:-2}
-OUT=${OUT:-checkpoints}
+OUT=${OUT:-checkpoints/study}
 RECORDS=${RECORDS:-results/runs}
 TABLES=${TABLES:-results/study}
 ODEGRUD=${ODEGRUD:-target/release/odegrud}

@@ -32,16 +32,16 @@ study_line() {  # PROBLEM ENTRY CONFIG FOLD SEED [KEY=VALUE...]
   echo "$problem-$entry-fold$fold-seed$seed $cfg $fold $seed" $sets
 }
 
-# Every run of the study, in a fixed order: seed-major, then fold, then every model of
-# each problem (and the control on mortality), so that a study stopped part way has
-# every model on the same (seed, fold) pairs, which the paired table needs; the
-# resolution ablation comes last.
+# Every run of the study, in a fixed order: problem (mortality first), then seed, then
+# fold, then every model (and the control on mortality), so that a study stopped part
+# way has every model on the same (seed, fold) pairs, which the paired table needs, and
+# whole seeds for the pooled out-of-fold AUROC; the resolution ablation comes last.
 study_all_runs() {
   local p e k s r cfg
   for p in $STUDY_PARTS; do
     case $p in main|control|resolution) ;; *) echo "study: unknown part '$p' (main, control, resolution)" >&2; return 2 ;; esac
   done
-  for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do for p in $STUDY_PROBLEMS; do
+  for p in $STUDY_PROBLEMS; do for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do
     if study_has_part main; then
       for e in $STUDY_MODELS; do
         cfg=$(study_config_of "$p" "$e") || return 2

@@ -13,7 +13,7 @@ cd "$(dirname "$0")/.."
 source scripts/study_lib.sh
 [ $# -ge 1 ] || { sed -n '2,9p' "$0" >&2; exit 2; }
 dir=$1; shift
-OUT=${OUT:-checkpoints}
+OUT=${OUT:-checkpoints/study}
 mkdir -p "$dir"
 study_pending_runs "$OUT" >"$dir/runs.txt"
 n=$(grep -c . "$dir/runs.txt" || true)
