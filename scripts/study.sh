@@ -28,11 +28,12 @@ TABLES=${TABLES:-results/study}
 ODEGRUD=${ODEGRUD:-target/release/odegrud}
 
 case "${1:-}" in
-  --list) study_pending_runs "$OUT"; exit 0 ;;
-  --prepare) study_prepare_caches "$ODEGRUD" "$OUT" "$(study_pending_runs "$OUT")"; exit 0 ;;
+  --list) study_pending_runs "$OUT" "$RECORDS"; exit 0 ;;
+  --prepare) study_prepare_caches "$ODEGRUD" "$OUT" "$(study_pending_runs "$OUT" "$RECORDS")"; exit 0 ;;
   --run)
     shift
     [ -f "$OUT/$1/summary.json" ] && { echo "skip $1 (finished)" >&2; exit 0; }
+    study_record_is_current "$RECORDS" "$1" && { echo "skip $1 (its committed record is current)" >&2; exit 0; }
     mkdir -p "$OUT/logs"
     cmd=$(study_train_command "$ODEGRUD" "$OUT" "$@")
     t0=$(date +%s)
@@ -47,7 +48,7 @@ esac
 
 [ -x "$ODEGRUD" ] || cargo build --release
 all=$(study_all_runs)
-[ "${1:-}" = --collect ] && pending="" || pending=$(study_pending_runs "$OUT")
+[ "${1:-}" = --collect ] && pending="" || pending=$(study_pending_runs "$OUT" "$RECORDS")
 [ "${1:-}" = --collect ] || echo "study: $(echo "$all" | grep -c .) runs, $(echo "$pending" | grep -c . || true) to train, $JOBS at a time; logs in $OUT/logs/" >&2
 
 # Prepare each (problem, resolution) cache once, before parallel runs race to write it.

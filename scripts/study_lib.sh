@@ -68,12 +68,38 @@ study_has_part() {  # PART
   [[ " $STUDY_PARTS " == *" $1 "* ]]
 }
 
-# The runs not finished yet (no OUT/RUN/summary.json): what both runners start.
-study_pending_runs() {  # OUT
-  local line
+# The runs not finished yet: what both runners start. A run is finished when its run
+# folder has a summary.json (OUT/RUN/summary.json), or when its committed record
+# (RECORDS/<problem>/<entry>/fold<k>-seed<s>/summary.json) was trained by a clean
+# commit whose model, data, solver and training code equals HEAD's (the paths of
+# src/study/staleness.rs), so that a later session without the run folders goes on
+# from the committed records instead of training everything again.
+STUDY_CODE_PATHS="src/models src/data src/ode src/train src/util"
+study_pending_runs() {  # OUT RECORDS
+  local line run
   study_all_runs | while read -r line; do
-    [ -f "$1/${line%% *}/summary.json" ] || echo "$line"
+    run=${line%% *}
+    [ -f "$1/$run/summary.json" ] && continue
+    study_record_is_current "$2" "$run" && continue
+    echo "$line"
   done
+}
+
+# Whether run RUN has a committed record under RECORDS made by a clean commit whose code
+# (STUDY_CODE_PATHS) equals HEAD's.
+study_record_is_current() {  # RECORDS RUN
+  [ -n "$1" ] || return 1
+  local run=$2 problem rest entry fold seed summary commit
+  problem=${run%%-*}; rest=${run#*-}
+  seed=${rest##*-seed}; rest=${rest%-seed*}
+  fold=${rest##*-fold}; entry=${rest%-fold*}
+  summary="$1/$problem/$entry/fold$fold-seed$seed/summary.json"
+  [ -f "$summary" ] || return 1
+  commit=$(grep -o '"git_commit": *"[^"]*"' "$summary" | head -n 1 | sed 's/.*: *"\(.*\)"/\1/')
+  case $commit in ""|unknown|*-dirty) return 1 ;; esac
+  git cat-file -e "$commit^{commit}" 2>/dev/null || return 1
+  # shellcheck disable=SC2086
+  git diff --quiet "$commit" HEAD -- $STUDY_CODE_PATHS
 }
 
 # The train command of one run line, continuing it when it has a checkpoint.

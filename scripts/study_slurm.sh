@@ -14,8 +14,9 @@ source scripts/study_lib.sh
 [ $# -ge 1 ] || { sed -n '2,9p' "$0" >&2; exit 2; }
 dir=$1; shift
 OUT=${OUT:-checkpoints/study}
+RECORDS=${RECORDS:-results/runs}
 mkdir -p "$dir"
-study_pending_runs "$OUT" >"$dir/runs.txt"
+study_pending_runs "$OUT" "$RECORDS" >"$dir/runs.txt"
 n=$(grep -c . "$dir/runs.txt" || true)
 {
   echo "#!/usr/bin/env bash"

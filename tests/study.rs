@@ -225,7 +225,8 @@ fn the_slurm_array_runs_exactly_the_local_runners_runs() {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("checkpoints");
     let out_s = out.to_str().unwrap();
-    let env = [("OUT", out_s)];
+    let records = dir.path().join("records");
+    let env = [("OUT", out_s), ("RECORDS", records.to_str().unwrap())];
     let local = script(&["scripts/study.sh", "--list"], &env);
     let lines: Vec<&str> = local.lines().collect();
     // 10 models x 2 problems x 5 folds x 3 seeds, the control's 15, the ablation's 3 x 2 x 5.
@@ -248,6 +249,49 @@ fn the_slurm_array_runs_exactly_the_local_runners_runs() {
     // A task of a finished run does nothing (the same skip-finished logic).
     let line = "multitask-grud-fold2-seed1 configs/multitask/grud.yaml 2 1 training.epochs=60";
     let words: Vec<&str> = std::iter::once("scripts/study.sh").chain(std::iter::once("--run")).chain(line.split(' ')).collect();
-    let out = Command::new("bash").args(&words).current_dir(repo_root()).env("OUT", out_s).env("ODEGRUD", "/nonexistent").output().unwrap();
+    let out = Command::new("bash").args(&words).current_dir(repo_root()).envs(env).env("ODEGRUD", "/nonexistent").output().unwrap();
     assert!(out.status.success() && String::from_utf8_lossy(&out.stderr).contains("skip multitask-grud-fold2-seed1 (finished)"));
+}
+
+fn git_output(args: &[&str]) -> String {
+    let out = Command::new("git").args(args).current_dir(repo_root()).output().unwrap();
+    assert!(out.status.success(), "git {args:?}");
+    String::from_utf8_lossy(&out.stdout).trim().to_string()
+}
+
+/// A later session without the run folders goes on from the committed records: a record
+/// made by a clean commit whose code equals HEAD's counts as finished; a dirty one, or one
+/// whose model/data/solver/training code differs from HEAD's, is trained again.
+#[test]
+fn committed_current_records_count_as_finished_and_stale_ones_do_not() {
+    let dir = tempfile::tempdir().unwrap();
+    let (out, records) = (dir.path().join("checkpoints"), dir.path().join("records"));
+    let env = [("OUT", out.to_str().unwrap()), ("RECORDS", records.to_str().unwrap())];
+    let head = git_output(&["rev-parse", "HEAD"]);
+    let root = git_output(&["rev-list", "--max-parents=0", "HEAD"]);
+    let record = |entry: &str, fold: usize, commit: &str| {
+        let d = records.join("mortality").join(entry).join(format!("fold{fold}-seed0"));
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("summary.json"), format!("{{\n  \"provenance\": {{\n    \"git_commit\": \"{commit}\"\n  }}\n}}\n")).unwrap();
+    };
+    record("grud", 0, &head);
+    record("grud", 1, &format!("{head}-dirty"));
+    record("ode_grud", 0, &root);
+    record("ode_grud_res10min", 3, &head);
+    let local = script(&["scripts/study.sh", "--list"], &env);
+    assert_eq!(local.lines().count(), 345 - 2, "{local}");
+    for finished in ["mortality-grud-fold0-seed0 ", "mortality-ode_grud_res10min-fold3-seed0 "] {
+        assert!(!local.contains(finished), "{finished} has a current record");
+    }
+    for pending in ["mortality-grud-fold1-seed0 ", "mortality-ode_grud-fold0-seed0 "] {
+        assert!(local.contains(pending), "{pending} has a dirty or stale record and must be trained again");
+    }
+}
+
+/// The runner's idea of "the code that makes a run stale" is the staleness check's.
+#[test]
+fn the_runner_and_the_staleness_check_watch_the_same_code() {
+    let lib = std::fs::read_to_string(repo_root().join("scripts/study_lib.sh")).unwrap();
+    let line = lib.lines().find(|l| l.starts_with("STUDY_CODE_PATHS=")).expect("STUDY_CODE_PATHS in study_lib.sh");
+    assert_eq!(line, format!("STUDY_CODE_PATHS=\"{}\"", odegrud::study::staleness::CODE_PATHS.join(" ")));
 }

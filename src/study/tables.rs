@@ -2,8 +2,11 @@
 //! entry (test AUROC/AUPRC mean ± sample std over every (fold, seed) run, epochs run,
 //! the epoch-cap flag, pooled out-of-fold AUROC with its bootstrap interval, the commits
 //! and commands that made the runs) and the paired comparison of each entry against
-//! GRU-D on the same (fold, seed) test sets. Deterministic: the bootstraps are seeded,
-//! so the same records always give the same text (the staleness test relies on it).
+//! GRU-D on the same (fold, seed) test sets, with Holm-adjusted p-values over the table
+//! and a plain reading of each; and the resolution ablation, each `<model>_res<N>min`
+//! entry paired against the same model at 60 minutes. Rows follow the paper's Table 1,
+//! with the published AUROC beside ours. Deterministic: the bootstraps are seeded, so
+//! the same records always give the same text (the staleness test relies on it).
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -14,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use super::record::RunRecord;
 use crate::stats::delong;
 use crate::stats::paired_bootstrap::{auroc_interval, paired_bootstrap, PairedUnit};
-use crate::train::report::mean_std;
+use crate::train::report::{mean_std, published};
 use crate::util::atomic::write_atomic;
 
 /// The entry every other entry is compared with.
@@ -23,6 +26,40 @@ pub const BASELINE: &str = "grud";
 pub const RESAMPLES: usize = 1000;
 /// Seed of every bootstrap in the tables.
 pub const BOOTSTRAP_SEED: u64 = 11;
+/// The level at which a Holm-adjusted p-value counts as a difference.
+pub const ALPHA: f64 = 0.05;
+
+/// Row order: the baseline, the paper's Table 1 (the GRU baselines, the ODE-RNN and
+/// Latent ODE family, the paper's two models), then the control; any other entry after
+/// these, a resolution entry after its model.
+const ORDER: [&str; 11] = [
+    "grud",
+    "gru_mean",
+    "gru_forward",
+    "gru_simple",
+    "ode_rnn",
+    "latent_ode_rnn",
+    "latent_ode_ode",
+    "latent_ode_poisson",
+    "ode_grud",
+    "ext_ode_grud",
+    "ode_grud_control",
+];
+
+/// `<model>_res<minutes>min` -> (model, minutes).
+pub fn resolution_entry(entry: &str) -> Option<(&str, u32)> {
+    let (model, rest) = entry.rsplit_once("_res")?;
+    let minutes = rest.strip_suffix("min")?.parse().ok()?;
+    Some((model, minutes))
+}
+
+/// The sort key of an entry (see [`ORDER`]): a model, then its resolution entries from
+/// the coarsest to the finest.
+fn order_key(entry: &str) -> (usize, std::cmp::Reverse<u32>, String) {
+    let (model, minutes) = resolution_entry(entry).unwrap_or((entry, u32::MAX));
+    let rank = ORDER.iter().position(|e| *e == model).unwrap_or(ORDER.len());
+    (rank, std::cmp::Reverse(minutes), entry.to_string())
+}
 
 /// Pooled out-of-fold AUROC: each record scored by the fold model that held it out,
 /// its probability averaged over the seeds that scored it.
@@ -57,16 +94,22 @@ pub struct StudyRow {
     /// More than a third of the runs hit the cap: the row may be under-trained.
     pub cap_flag: bool,
     pub pooled: Pooled,
+    /// The published AUROC(s) of this entry, as text ("" when none is published).
+    #[serde(default)]
+    pub published: String,
     /// Distinct git commits (with "-dirty" where the tree was) that trained the runs.
     pub commits: Vec<String>,
     /// Distinct command lines that trained the runs.
     pub commands: Vec<String>,
 }
 
-/// One entry against the baseline.
+/// One entry against a baseline.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct PairedRow {
     pub entry: String,
+    /// The entry it is compared with (GRU-D, or the same model at 60 minutes).
+    #[serde(default)]
+    pub baseline: String,
     /// (fold, seed) test sets both entries were scored on.
     pub pairs: usize,
     /// Mean over pairs of AUROC(entry) - AUROC(baseline), paired bootstrap interval and p.
@@ -74,8 +117,42 @@ pub struct PairedRow {
     pub lo: f64,
     pub hi: f64,
     pub p_value: f64,
+    /// `p_value` adjusted by Holm's step-down over the comparisons of its table.
+    #[serde(default)]
+    pub p_holm: f64,
     /// DeLong on the pooled out-of-fold predictions (single-task problems only).
     pub delong: Option<(f64, f64, f64, f64)>,
+}
+
+impl PairedRow {
+    /// The comparison in words, from the Holm-adjusted paired bootstrap.
+    pub fn reading(&self) -> String {
+        if self.p_holm >= ALPHA {
+            format!("no difference shown (Holm p {:.2})", self.p_holm)
+        } else if self.difference > 0.0 {
+            format!("higher than {}", self.baseline)
+        } else {
+            format!("lower than {}", self.baseline)
+        }
+    }
+}
+
+/// Holm's step-down adjustment of `p` (the family-wise error over all of them).
+pub fn holm(p: &[f64]) -> Vec<f64> {
+    let mut order: Vec<usize> = (0..p.len()).collect();
+    order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+    let mut adjusted = vec![0.0; p.len()];
+    let mut running: f64 = 0.0;
+    for (rank, &i) in order.iter().enumerate() {
+        running = running.max(((p.len() - rank) as f64 * p[i]).min(1.0));
+        adjusted[i] = running;
+    }
+    adjusted
+}
+
+fn apply_holm(rows: &mut [PairedRow]) {
+    let adjusted = holm(&rows.iter().map(|r| r.p_value).collect::<Vec<_>>());
+    rows.iter_mut().zip(adjusted).for_each(|(r, p)| r.p_holm = p);
 }
 
 /// The tables of one problem.
@@ -83,7 +160,11 @@ pub struct PairedRow {
 pub struct StudyTables {
     pub problem: String,
     pub rows: Vec<StudyRow>,
+    /// Every entry but the baseline and the resolution entries, against the baseline.
     pub paired: Vec<PairedRow>,
+    /// Each resolution entry against its model at 60 minutes.
+    #[serde(default)]
+    pub resolution: Vec<PairedRow>,
 }
 
 fn distinct<T: Ord + Clone>(xs: impl Iterator<Item = T>) -> Vec<T> {
@@ -123,7 +204,16 @@ fn flatten(pooled: &BTreeMap<u32, (Vec<f64>, Vec<f64>)>) -> (Vec<f64>, Vec<f64>)
     })
 }
 
-fn row(entry: &str, runs: &[&RunRecord]) -> Result<StudyRow> {
+/// The published AUROCs of `entry` on `problem` as one cell.
+fn published_text(problem: &str, entry: &str) -> String {
+    let cell = |p: &crate::train::report::Published| match p.std {
+        Some(s) => format!("{:.4} ± {s:.3} ({})", p.auroc, p.source),
+        None => format!("{:.4} ({})", p.auroc, p.source),
+    };
+    published(problem, entry).iter().map(cell).collect::<Vec<_>>().join("; ")
+}
+
+fn row(problem: &str, entry: &str, runs: &[&RunRecord]) -> Result<StudyRow> {
     let auroc: Vec<f64> = runs.iter().map(|r| r.summary.test.mean_auroc).collect();
     let auprc: Vec<f64> = runs.iter().map(|r| r.summary.test.mean_auprc).collect();
     let (auroc_mean, auroc_std) = mean_std(&auroc);
@@ -161,6 +251,7 @@ fn row(entry: &str, runs: &[&RunRecord]) -> Result<StudyRow> {
         cap_hits,
         cap_flag: 3 * cap_hits > runs.len(),
         pooled: Pooled { auroc: p_auc, lo, hi, records: pooled.len() },
+        published: published_text(problem, entry),
         commits: provenance(|p| p.git_commit.clone()),
         commands: provenance(|p| p.command.clone()),
     })
@@ -176,10 +267,16 @@ fn sorted_predictions(r: &RunRecord) -> (Vec<u32>, Vec<f64>, Vec<f64>) {
     (order.iter().map(|&i| p.record_ids[i]).collect(), pick(&p.labels), pick(&p.probs))
 }
 
-fn paired_row(entry: &str, runs: &[&RunRecord], base: &[&RunRecord]) -> Result<Option<PairedRow>> {
+/// `entry`'s runs against `baseline`'s on the (fold, seed) test sets both have; the
+/// pooled DeLong test uses those same runs of each, so neither side averages over seeds
+/// the other lacks. `None` when they share no test set.
+fn paired_row(entry: &str, runs: &[&RunRecord], baseline: &str, base: &[&RunRecord]) -> Result<Option<PairedRow>> {
+    let same_set = |a: &RunRecord, b: &RunRecord| a.summary.fold == b.summary.fold && a.summary.seed == b.summary.seed;
+    let runs: Vec<&RunRecord> = runs.iter().copied().filter(|r| base.iter().any(|b| same_set(r, b))).collect();
+    let base: Vec<&RunRecord> = base.iter().copied().filter(|b| runs.iter().any(|r| same_set(r, b))).collect();
     let mut units = Vec::new();
-    for r in runs {
-        let Some(b) = base.iter().find(|b| b.summary.fold == r.summary.fold && b.summary.seed == r.summary.seed) else { continue };
+    for r in &runs {
+        let Some(b) = base.iter().find(|b| same_set(r, b)) else { continue };
         let (ids, labels, a) = sorted_predictions(r);
         let (bids, blabels, bp) = sorted_predictions(b);
         if ids != bids || labels != blabels {
@@ -190,9 +287,9 @@ fn paired_row(entry: &str, runs: &[&RunRecord], base: &[&RunRecord]) -> Result<O
     if units.is_empty() {
         return Ok(None);
     }
-    let boot = paired_bootstrap(&units, RESAMPLES, BOOTSTRAP_SEED).with_context(|| format!("paired bootstrap of {entry} against {BASELINE}"))?;
+    let boot = paired_bootstrap(&units, RESAMPLES, BOOTSTRAP_SEED).with_context(|| format!("paired bootstrap of {entry} against {baseline}"))?;
     let delong = if units[0].tasks == 1 {
-        let (pa, pb) = (pooled_predictions(runs)?, pooled_predictions(base)?);
+        let (pa, pb) = (pooled_predictions(&runs)?, pooled_predictions(&base)?);
         let common: Vec<u32> = pa.keys().filter(|id| pb.contains_key(id)).copied().collect();
         let y: Vec<f64> = common.iter().map(|id| pa[id].0[0]).collect();
         let a: Vec<f64> = common.iter().map(|id| pa[id].1[0]).collect();
@@ -202,25 +299,39 @@ fn paired_row(entry: &str, runs: &[&RunRecord], base: &[&RunRecord]) -> Result<O
     } else {
         None
     };
-    Ok(Some(PairedRow { entry: entry.into(), pairs: units.len(), difference: boot.difference, lo: boot.lo, hi: boot.hi, p_value: boot.p_value, delong }))
+    Ok(Some(PairedRow {
+        entry: entry.into(),
+        baseline: baseline.into(),
+        pairs: units.len(),
+        difference: boot.difference,
+        lo: boot.lo,
+        hi: boot.hi,
+        p_value: boot.p_value,
+        p_holm: boot.p_value,
+        delong,
+    }))
 }
 
-/// The tables of every problem in `records` (sorted by problem; rows in entry order,
-/// the baseline first).
+/// The tables of every problem in `records` (sorted by problem; rows in [`ORDER`]).
 pub fn build(records: &[RunRecord]) -> Result<Vec<StudyTables>> {
     let mut out = Vec::new();
     for problem in distinct(records.iter().map(|r| r.summary.problem.clone())) {
         let of_problem: Vec<&RunRecord> = records.iter().filter(|r| r.summary.problem == problem).collect();
         let mut entries = distinct(of_problem.iter().map(|r| r.entry.clone()));
-        entries.sort_by_key(|e| e != BASELINE);
+        entries.sort_by_key(|e| order_key(e));
         let runs_of = |e: &str| of_problem.iter().copied().filter(|r| r.entry == e).collect::<Vec<_>>();
-        let rows = entries.iter().map(|e| row(e, &runs_of(e))).collect::<Result<Vec<_>>>()?;
+        let rows = entries.iter().map(|e| row(&problem, e, &runs_of(e))).collect::<Result<Vec<_>>>()?;
         let base = runs_of(BASELINE);
-        let mut paired = Vec::new();
+        let (mut paired, mut resolution) = (Vec::new(), Vec::new());
         for e in entries.iter().filter(|e| *e != BASELINE) {
-            paired.extend(paired_row(e, &runs_of(e), &base)?);
+            match resolution_entry(e) {
+                Some((model, _)) => resolution.extend(paired_row(e, &runs_of(e), model, &runs_of(model))?),
+                None => paired.extend(paired_row(e, &runs_of(e), BASELINE, &base)?),
+            }
         }
-        out.push(StudyTables { problem, rows, paired });
+        apply_holm(&mut paired);
+        apply_holm(&mut resolution);
+        out.push(StudyTables { problem, rows, paired, resolution });
     }
     Ok(out)
 }
@@ -238,12 +349,12 @@ pub fn markdown(t: &StudyTables) -> String {
     out.push_str("Test AUROC and AUPRC: mean ± sample std over every (fold, seed) run. Pooled OOF: each record scored by the fold\n");
     out.push_str(&format!("model that held it out, probabilities averaged over seeds, 95% bootstrap interval ({RESAMPLES} stratified resamples).\n"));
     out.push_str("Cap: runs that stopped at the epoch cap; ⚠ where more than a third did (the row may be under-trained).\n\n");
-    out.push_str("| model | runs | folds × seeds | AUROC | AUPRC | pooled OOF AUROC [95%] | epochs run (mean, min–max) | cap hit | commit |\n");
-    out.push_str("|---|---|---|---|---|---|---|---|---|\n");
+    out.push_str("| model | runs | folds × seeds | AUROC | AUPRC | pooled OOF AUROC [95%] | published AUROC | epochs run (mean, min–max) | cap hit | commit |\n");
+    out.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
     for r in &t.rows {
         let mean_epochs = r.epochs_run.iter().sum::<usize>() as f64 / r.epochs_run.len() as f64;
         out.push_str(&format!(
-            "| {} | {} | {} × {} | {:.4} ± {:.4} | {:.4} ± {:.4} | {:.4} [{:.4}, {:.4}] ({} records) | {:.1} ({}–{}) | {}/{} of {}{} | {} |\n",
+            "| {} | {} | {} × {} | {:.4} ± {:.4} | {:.4} ± {:.4} | {:.4} [{:.4}, {:.4}] ({} records) | {} | {:.1} ({}–{}) | {}/{} of {}{} | {} |\n",
             r.entry,
             r.auroc.len(),
             distinct(r.folds.iter()).len(),
@@ -256,6 +367,7 @@ pub fn markdown(t: &StudyTables) -> String {
             r.pooled.lo,
             r.pooled.hi,
             r.pooled.records,
+            if r.published.is_empty() { "—" } else { &r.published },
             mean_epochs,
             r.epochs_run.iter().min().unwrap_or(&0),
             r.epochs_run.iter().max().unwrap_or(&0),
@@ -277,14 +389,18 @@ pub fn markdown(t: &StudyTables) -> String {
     out.push_str(&format!("\n## Paired against {BASELINE} on the same (fold, seed) test sets\n\n"));
     out.push_str(&format!(
         "Difference: mean over pairs of AUROC(model) − AUROC({BASELINE}); interval and p from a paired bootstrap over test records\n\
-         within each fold ({RESAMPLES} resamples, the same for both models and every seed of a fold). DeLong: the paired test on the\n\
-         pooled out-of-fold predictions (single-task problems). Why these tests: docs/study.md.\n\n"
+         within each fold ({RESAMPLES} resamples, the same for both models and every seed of a fold). Holm: the bootstrap p adjusted\n\
+         over every comparison of this table (Holm's step-down); the reading counts a difference only where it is below {ALPHA}.\n\
+         DeLong: the paired test on the pooled out-of-fold predictions (single-task problems). Why these tests: docs/study.md.\n\n"
     ));
-    out.push_str("| model | pairs | mean difference | 95% interval | p (paired bootstrap) | pooled OOF difference (DeLong) [95%] | p (DeLong) |\n");
-    out.push_str("|---|---|---|---|---|---|---|\n");
-    for p in &t.paired {
-        let delong = p.delong.map_or(("—".to_string(), "—".to_string()), |(d, lo, hi, pv)| (format!("{d:+.4} [{lo:+.4}, {hi:+.4}]"), format!("{pv:.4}")));
-        out.push_str(&format!("| {} | {} | {:+.4} | [{:+.4}, {:+.4}] | {:.4} | {} | {} |\n", p.entry, p.pairs, p.difference, p.lo, p.hi, p.p_value, delong.0, delong.1));
+    paired_markdown(&mut out, &t.paired);
+    if !t.resolution.is_empty() {
+        out.push_str("\n## Resolution ablation: each model against itself at 60 minutes\n\n");
+        out.push_str(
+            "`<model>_res<N>min`: the model trained on data quantised to N minutes instead of 60, paired with the same model's\n\
+             60-minute runs on the (fold, seed) test sets both have (the ablation runs fewer seeds); Holm over this table.\n\n",
+        );
+        paired_markdown(&mut out, &t.resolution);
     }
     out.push_str("\n## Commands that trained the runs, row by row\n\n");
     for r in &t.rows {
@@ -293,6 +409,29 @@ pub fn markdown(t: &StudyTables) -> String {
         }
     }
     out
+}
+
+/// The rows of a paired table.
+fn paired_markdown(out: &mut String, rows: &[PairedRow]) {
+    out.push_str("| model | against | pairs | mean difference | 95% interval | p (paired bootstrap) | p (Holm) | reading | pooled OOF difference (DeLong) [95%] | p (DeLong) |\n");
+    out.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+    for p in rows {
+        let delong = p.delong.map_or(("—".to_string(), "—".to_string()), |(d, lo, hi, pv)| (format!("{d:+.4} [{lo:+.4}, {hi:+.4}]"), format!("{pv:.4}")));
+        out.push_str(&format!(
+            "| {} | {} | {} | {:+.4} | [{:+.4}, {:+.4}] | {:.4} | {:.4} | {} | {} | {} |\n",
+            p.entry,
+            p.baseline,
+            p.pairs,
+            p.difference,
+            p.lo,
+            p.hi,
+            p.p_value,
+            p.p_holm,
+            p.reading(),
+            delong.0,
+            delong.1
+        ));
+    }
 }
 
 /// The files of one problem's tables under `out`: (`<problem>.md`, `<problem>.json`).
@@ -311,4 +450,31 @@ pub fn write(tables: &[StudyTables], out: &Path) -> Result<Vec<PathBuf>> {
         written.extend([md, json]);
     }
     Ok(written)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn holm_multiplies_the_smallest_p_by_the_family_size_and_stays_monotone() {
+        let adjusted = holm(&[0.01, 0.04, 0.03, 0.5]);
+        // Sorted 0.01, 0.03, 0.04, 0.5 -> 4 * 0.01, 3 * 0.03, max(0.09, 2 * 0.04), max(0.09, 0.5).
+        let want = [0.04, 0.09, 0.09, 0.5];
+        for (a, w) in adjusted.iter().zip(want) {
+            assert!((a - w).abs() < 1e-12, "{adjusted:?}");
+        }
+        assert_eq!(holm(&[0.6, 0.7]), vec![1.0, 1.0]);
+    }
+
+    #[test]
+    fn resolution_entries_are_parsed_and_sorted_after_their_model() {
+        assert_eq!(resolution_entry("ode_grud_res10min"), Some(("ode_grud", 10)));
+        assert_eq!(resolution_entry("ext_ode_grud_res1min"), Some(("ext_ode_grud", 1)));
+        assert_eq!(resolution_entry("ode_grud"), None);
+        assert_eq!(resolution_entry("grud_resmin"), None);
+        let mut entries = vec!["ode_grud_res1min", "ext_ode_grud", "grud", "zzz", "ode_grud", "gru_mean", "ode_grud_res10min"];
+        entries.sort_by_key(|e| order_key(e));
+        assert_eq!(entries, vec!["grud", "gru_mean", "ode_grud", "ode_grud_res10min", "ode_grud_res1min", "ext_ode_grud", "zzz"]);
+    }
 }
