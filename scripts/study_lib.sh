@@ -35,32 +35,41 @@ study_line() {  # PROBLEM ENTRY CONFIG FOLD SEED [KEY=VALUE...]
 # Every run of the study, in a fixed order: problem (mortality first), then seed, then
 # fold, then every model (and the control on mortality), so that a study stopped part
 # way has every model on the same (seed, fold) pairs, which the paired table needs, and
-# whole seeds for the pooled out-of-fold AUROC; the resolution ablation comes last.
+# whole seeds for the pooled out-of-fold AUROC; the resolution ablation (mortality)
+# follows the mortality runs, before the next problem.
 study_all_runs() {
-  local p e k s r cfg
+  local p e k s cfg done_resolution=""
   for p in $STUDY_PARTS; do
     case $p in main|control|resolution) ;; *) echo "study: unknown part '$p' (main, control, resolution)" >&2; return 2 ;; esac
   done
-  for p in $STUDY_PROBLEMS; do for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do
-    if study_has_part main; then
-      for e in $STUDY_MODELS; do
-        cfg=$(study_config_of "$p" "$e") || return 2
-        study_line "$p" "$e" "$cfg" "$k" "$s"
-      done
-    fi
-    if study_has_part control && [ "$p" = mortality ]; then
-      for e in $STUDY_CONTROL; do
-        cfg=$(study_config_of mortality "$e") || return 2
-        study_line mortality "$e" "$cfg" "$k" "$s"
-      done
-    fi
-  done; done; done
-  if study_has_part resolution; then
-    for s in $STUDY_RES_SEEDS; do for k in $STUDY_FOLDS; do for r in $STUDY_RESOLUTIONS; do for e in $STUDY_RES_MODELS; do
-      cfg=$(study_config_of mortality "$e") || return 2
-      study_line mortality "${e}_res${r}min" "$cfg" "$k" "$s" "data.resolution_minutes=$r"
-    done; done; done; done
-  fi
+  for p in $STUDY_PROBLEMS; do
+    for s in $STUDY_SEEDS; do for k in $STUDY_FOLDS; do
+      if study_has_part main; then
+        for e in $STUDY_MODELS; do
+          cfg=$(study_config_of "$p" "$e") || return 2
+          study_line "$p" "$e" "$cfg" "$k" "$s"
+        done
+      fi
+      if study_has_part control && [ "$p" = mortality ]; then
+        for e in $STUDY_CONTROL; do
+          cfg=$(study_config_of mortality "$e") || return 2
+          study_line mortality "$e" "$cfg" "$k" "$s"
+        done
+      fi
+    done; done
+    if [ "$p" = mortality ]; then study_resolution_runs || return 2; done_resolution=1; fi
+  done
+  [ -n "$done_resolution" ] || study_resolution_runs
+}
+
+# The resolution ablation's runs (mortality), when STUDY_PARTS has it.
+study_resolution_runs() {
+  local e k s r cfg
+  study_has_part resolution || return 0
+  for s in $STUDY_RES_SEEDS; do for k in $STUDY_FOLDS; do for r in $STUDY_RESOLUTIONS; do for e in $STUDY_RES_MODELS; do
+    cfg=$(study_config_of mortality "$e") || return 2
+    study_line mortality "${e}_res${r}min" "$cfg" "$k" "$s" "data.resolution_minutes=$r"
+  done; done; done; done
 }
 
 # Whether STUDY_PARTS names PART.
