@@ -5,6 +5,7 @@
 //! - [`classification`]: ROC, precision-recall and calibration diagrams;
 //! - [`training`]: loss and validation curves with the best epoch and the test score;
 //! - [`forest`]: AUROC per model over folds beside the published numbers;
+//! - [`paired`]: each model's paired AUROC difference from GRU-D with its interval;
 //! - [`decay`] and [`decay_source`]: GRU-D's learned decays against hours since the last
 //!   observation, per variable.
 //!
@@ -16,6 +17,7 @@ pub mod curves;
 pub mod decay;
 pub mod decay_source;
 pub mod forest;
+pub mod paired;
 pub mod training;
 
 use plotters::prelude::*;

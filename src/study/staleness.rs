@@ -10,7 +10,7 @@ use std::process::Command;
 use anyhow::{bail, Context, Result};
 
 use super::record::read_records;
-use super::tables::{build, markdown, table_paths};
+use super::tables::{build, files, table_paths};
 
 /// The code whose change makes a trained run stale (model, data, solver, training and the
 /// kernels and RNG they use). Table code (`src/stats`, `src/study`) is covered by the
@@ -50,20 +50,17 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
     let tables = build(&records)?;
     let mut failures = Vec::new();
     for t in &tables {
-        let (md, json) = table_paths(tables_dir, &t.problem);
-        match std::fs::read_to_string(&md) {
-            Ok(text) if text == markdown(t) => {}
-            Ok(_) => failures.push(format!("{} does not match the run records in {}: rebuild it with `odegrud study-tables`", md.display(), runs_root.display())),
-            Err(_) => failures.push(format!("{} is missing though {} holds {} runs: run `odegrud study-tables`", md.display(), runs_root.display(), t.problem)),
-        }
-        let fresh = serde_json::to_string_pretty(t)? + "\n";
-        if std::fs::read_to_string(&json).ok().as_deref() != Some(fresh.as_str()) {
-            failures.push(format!("{} does not match the run records: rebuild it with `odegrud study-tables`", json.display()));
+        for (path, fresh) in files(t, tables_dir)? {
+            match std::fs::read_to_string(&path) {
+                Ok(text) if text == fresh => {}
+                Ok(_) => failures.push(format!("{} does not match the run records in {}: rebuild it with `odegrud study-tables`", path.display(), runs_root.display())),
+                Err(_) => failures.push(format!("{} is missing though {} holds {} runs: run `odegrud study-tables`", path.display(), runs_root.display(), t.problem)),
+            }
         }
         for row in &t.rows {
             for commit in &row.commits {
                 if let Some(why) = stale_reason(repo, commit)? {
-                    failures.push(format!("{} row {}: {why}", md.display(), row.entry));
+                    failures.push(format!("{} row {}: {why}", table_paths(tables_dir, &t.problem).0.display(), row.entry));
                 }
             }
         }

@@ -15,6 +15,8 @@ use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::record::RunRecord;
+use crate::plots::forest::{forest_svg, ForestRow};
+use crate::plots::paired::paired_svg;
 use crate::stats::delong;
 use crate::stats::paired_bootstrap::{auroc_interval, paired_bootstrap, PairedUnit};
 use crate::train::report::{mean_std, published};
@@ -128,7 +130,7 @@ impl PairedRow {
     /// The comparison in words, from the Holm-adjusted paired bootstrap.
     pub fn reading(&self) -> String {
         if self.p_holm >= ALPHA {
-            format!("no difference shown (Holm p {:.2})", self.p_holm)
+            format!("no difference shown (Holm p {:.3})", self.p_holm)
         } else if self.difference > 0.0 {
             format!("higher than {}", self.baseline)
         } else {
@@ -439,15 +441,49 @@ pub fn table_paths(out: &Path, problem: &str) -> (PathBuf, PathBuf) {
     (out.join(format!("{problem}.md")), out.join(format!("{problem}.json")))
 }
 
-/// Writes every problem's tables under `out`; returns the files written.
+/// The pictures of one problem's tables under `out`: the AUROC forest plot
+/// (`<problem>_auroc.svg`) and the paired differences (`<problem>_paired.svg`).
+pub fn picture_paths(out: &Path, problem: &str) -> (PathBuf, PathBuf) {
+    (out.join(format!("{problem}_auroc.svg")), out.join(format!("{problem}_paired.svg")))
+}
+
+/// The forest plot of a table's rows: each run's test AUROC and the published value.
+fn auroc_svg(t: &StudyTables) -> Result<String> {
+    let rows: Vec<ForestRow> = t
+        .rows
+        .iter()
+        .map(|r| {
+            let first = published(&t.problem, &r.entry).first().map(|p| (p.auroc, p.std));
+            ForestRow { name: r.entry.clone(), values: r.auroc.clone(), published: first }
+        })
+        .collect();
+    forest_svg(&format!("{} · test AUROC of every (fold, seed) run · odegrud study", t.problem), &rows)
+}
+
+/// Every file of one problem under `out` with its contents: the tables (`.md`, `.json`)
+/// and the pictures (`_auroc.svg`, `_paired.svg`), all deterministic.
+pub fn files(t: &StudyTables, out: &Path) -> Result<Vec<(PathBuf, String)>> {
+    let (md, json) = table_paths(out, &t.problem);
+    let (auroc, paired) = picture_paths(out, &t.problem);
+    let comparisons: Vec<PairedRow> = t.paired.iter().chain(&t.resolution).cloned().collect();
+    let title = format!("{} · paired AUROC differences (Holm-adjusted reading) · odegrud study", t.problem);
+    Ok(vec![
+        (md, markdown(t)),
+        (json, serde_json::to_string_pretty(t)? + "\n"),
+        (auroc, auroc_svg(t)?),
+        (paired, paired_svg(&title, &comparisons)?),
+    ])
+}
+
+/// Writes every problem's tables and pictures under `out`; returns the files written.
 pub fn write(tables: &[StudyTables], out: &Path) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     let mut written = Vec::new();
     for t in tables {
-        let (md, json) = table_paths(out, &t.problem);
-        write_atomic(&md, markdown(t).as_bytes())?;
-        write_atomic(&json, (serde_json::to_string_pretty(t)? + "\n").as_bytes())?;
-        written.extend([md, json]);
+        for (path, text) in files(t, out)? {
+            write_atomic(&path, text.as_bytes())?;
+            written.push(path);
+        }
     }
     Ok(written)
 }
