@@ -4,7 +4,7 @@
 use anyhow::Result;
 use plotters::prelude::*;
 
-use super::{colour, plot_error, svg_string, FONT};
+use super::{colour, draw_row_mesh, plot_error, svg_string, FONT};
 use crate::train::report::mean_std;
 
 /// One row of the forest plot.
@@ -77,18 +77,7 @@ pub fn forest_svg(title: &str, rows: &[ForestRow]) -> Result<String> {
             .map_err(plot_error)?;
         // Row i is drawn at y = n - 1 - i so the first row is on top.
         let row_y = |i: usize| n - 1 - i as i32;
-        chart
-            .configure_mesh()
-            .x_desc("test AUROC (dots: runs; bar: mean and 95% interval over runs)")
-            .y_labels((n + LEGEND_ROWS + 1) as usize)
-            .y_label_style((FONT, 13))
-            .y_label_formatter(&|y| {
-                let i = n - 1 - *y;
-                if (0..n).contains(&i) { names[i as usize].clone() } else { String::new() }
-            })
-            .disable_y_mesh()
-            .draw()
-            .map_err(plot_error)?;
+        draw_row_mesh(&mut chart, "test AUROC (dots: runs; bar: mean and 95% interval over runs)", &names, LEGEND_ROWS, 13)?;
         let (c_run, c_mean, c_pub) = (colour(5), colour(0), colour(3));
         for (i, r) in rows.iter().enumerate() {
             let y = row_y(i);

@@ -61,6 +61,27 @@ pub fn svg_string(
     Ok(out)
 }
 
+/// A chart whose rows are models: x a value, y the row index.
+pub type RowChart<'a, 'b> = ChartContext<'a, SVGBackend<'b>, Cartesian2d<plotters::coord::types::RangedCoordf64, plotters::coord::types::RangedCoordi32>>;
+
+/// Draws the mesh of a [`RowChart`] with one label per row, `names[i]` at y = n - 1 - i
+/// (the first row on top), `extra_rows` unlabelled rows below them.
+pub fn draw_row_mesh(chart: &mut RowChart, x_desc: &str, names: &[String], extra_rows: i32, font_size: u32) -> anyhow::Result<()> {
+    let n = names.len() as i32;
+    chart
+        .configure_mesh()
+        .x_desc(x_desc)
+        .y_labels((n + extra_rows + 1) as usize)
+        .y_label_style((FONT, font_size))
+        .y_label_formatter(&|y| {
+            let i = n - 1 - *y;
+            if (0..n).contains(&i) { names[i as usize].clone() } else { String::new() }
+        })
+        .disable_y_mesh()
+        .draw()
+        .map_err(plot_error)
+}
+
 /// plotters' errors as anyhow errors (they are not `Send + Sync` for every backend).
 pub fn plot_error(e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("drawing failed: {e}")

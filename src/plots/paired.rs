@@ -5,7 +5,7 @@
 use anyhow::Result;
 use plotters::prelude::*;
 
-use super::{colour, plot_error, svg_string, FONT, GREY};
+use super::{colour, draw_row_mesh, plot_error, svg_string, FONT, GREY};
 use crate::study::tables::PairedRow;
 
 /// The x range: every interval and zero, padded.
@@ -35,18 +35,8 @@ pub fn paired_svg(title: &str, rows: &[PairedRow]) -> Result<String> {
             .build_cartesian_2d(lo..hi, -1..n)
             .map_err(plot_error)?;
         let row_y = |i: usize| n - 1 - i as i32;
-        chart
-            .configure_mesh()
-            .x_desc("AUROC difference against the baseline (×: mean over pairs; bar: paired bootstrap 95% interval)")
-            .y_labels((n + 2) as usize)
-            .y_label_style((FONT, 12))
-            .y_label_formatter(&|y| {
-                let i = n - 1 - *y;
-                if (0..n).contains(&i) { names[i as usize].clone() } else { String::new() }
-            })
-            .disable_y_mesh()
-            .draw()
-            .map_err(plot_error)?;
+        let x_desc = "AUROC difference against the baseline (×: mean over pairs; bar: paired bootstrap 95% interval)";
+        draw_row_mesh(&mut chart, x_desc, &names, 1, 12)?;
         chart.draw_series(std::iter::once(PathElement::new(vec![(0.0, -1), (0.0, n)], GREY.stroke_width(1)))).map_err(plot_error)?;
         for (i, r) in rows.iter().enumerate() {
             let y = row_y(i);
