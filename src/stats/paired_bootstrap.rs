@@ -36,30 +36,80 @@ pub struct PairedBootstrap {
     pub resamples: usize,
 }
 
-/// Mean over tasks of the AUROC of `probs` on records `idx`.
-fn mean_auroc(labels: &[f64], probs: &[f64], k: usize, idx: &[usize]) -> Result<f64> {
-    let mut total = 0.0;
-    for t in 0..k {
-        let y: Vec<f64> = idx.iter().map(|&i| labels[i * k + t]).collect();
-        let p: Vec<f64> = idx.iter().map(|&i| probs[i * k + t]).collect();
-        total += auroc(&p, &y).map_err(|e| anyhow::anyhow!("task {t}: {e}"))?;
+/// One task's scores sorted once, so that the AUROC of any resample is one linear pass
+/// over record weights (how often the resample drew each record) instead of a sort of
+/// the resampled scores: the Mann-Whitney statistic with ties counted one half, the same
+/// value [`auroc`] gives on the resampled records.
+struct RankedTask {
+    /// Record indices by ascending score.
+    order: Vec<usize>,
+    /// `starts[j]`: `order[j]` starts a new group of equal scores.
+    starts: Vec<bool>,
+    /// The task's 0/1 label of each record.
+    positive: Vec<bool>,
+}
+
+impl RankedTask {
+    /// Task `t` of `probs` (N, K) against `labels` (N, K); the labels and scores are
+    /// checked as [`auroc`] checks them.
+    fn new(labels: &[f64], probs: &[f64], k: usize, t: usize) -> Result<Self> {
+        let y: Vec<f64> = labels.iter().skip(t).step_by(k).copied().collect();
+        let p: Vec<f64> = probs.iter().skip(t).step_by(k).copied().collect();
+        auroc(&p, &y).map_err(|e| anyhow::anyhow!("task {t}: {e}"))?;
+        let mut order: Vec<usize> = (0..p.len()).collect();
+        order.sort_by(|&a, &b| p[a].total_cmp(&p[b]));
+        let starts = (0..order.len()).map(|j| j == 0 || p[order[j]] != p[order[j - 1]]).collect();
+        Ok(Self { order, starts, positive: y.iter().map(|&v| v == 1.0).collect() })
     }
-    Ok(total / k as f64)
+
+    /// The AUROC of the resample whose record counts are `w`.
+    fn auroc(&self, w: &[f64], t: usize) -> Result<f64> {
+        let (mut neg_below, mut pos_total, mut sum) = (0.0, 0.0, 0.0);
+        let (mut group_pos, mut group_neg) = (0.0, 0.0);
+        for (j, &i) in self.order.iter().enumerate() {
+            if self.starts[j] {
+                sum += group_pos * (neg_below + 0.5 * group_neg);
+                neg_below += group_neg;
+                pos_total += group_pos;
+                (group_pos, group_neg) = (0.0, 0.0);
+            }
+            if self.positive[i] { group_pos += w[i] } else { group_neg += w[i] }
+        }
+        sum += group_pos * (neg_below + 0.5 * group_neg);
+        let (pos_total, neg_total) = (pos_total + group_pos, neg_below + group_neg);
+        if pos_total == 0.0 || neg_total == 0.0 {
+            bail!("task {t}: a resample drew no {} (the AUROC is undefined)", if pos_total == 0.0 { "positive" } else { "negative" });
+        }
+        Ok(sum / (pos_total * neg_total))
+    }
 }
 
-fn unit_difference(u: &PairedUnit, idx: &[usize]) -> Result<f64> {
-    Ok(mean_auroc(&u.labels, &u.a, u.tasks, idx)? - mean_auroc(&u.labels, &u.b, u.tasks, idx)?)
+/// Every task of one model's scores, ranked.
+fn rank_tasks(labels: &[f64], probs: &[f64], k: usize) -> Result<Vec<RankedTask>> {
+    (0..k).map(|t| RankedTask::new(labels, probs, k, t)).collect()
 }
 
-/// A stratified resample of `n` records by the first task's label: indices (n).
-fn resample(labels: &[f64], k: usize, rng: &mut Rng) -> Vec<usize> {
+/// Mean over tasks of the AUROC of a resample with record counts `w`.
+fn mean_auroc(ranked: &[RankedTask], w: &[f64]) -> Result<f64> {
+    let mut total = 0.0;
+    for (t, r) in ranked.iter().enumerate() {
+        total += r.auroc(w, t)?;
+    }
+    Ok(total / ranked.len() as f64)
+}
+
+/// A stratified resample of the `n` records by the first task's label, as the number of
+/// times each record was drawn (n).
+fn resample(labels: &[f64], k: usize, rng: &mut Rng) -> Vec<f64> {
     let n = labels.len() / k;
     let (pos, neg): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| labels[i * k] == 1.0);
-    let mut idx = Vec::with_capacity(n);
+    let mut counts = vec![0.0; n];
     for class in [&pos, &neg] {
-        idx.extend((0..class.len()).map(|_| class[rng.below(class.len())]));
+        for _ in 0..class.len() {
+            counts[class[rng.below(class.len())]] += 1.0;
+        }
     }
-    idx
+    counts
 }
 
 /// The paired bootstrap of mean AUROC(a) - AUROC(b) over `units`, `resamples` draws
@@ -76,15 +126,18 @@ pub fn paired_bootstrap(units: &[PairedUnit], resamples: usize, seed: u64) -> Re
             bail!("two test sets of fold {} have different labels (fold {}): they are not the same records", u.fold, v.fold);
         }
     }
-    let all: Vec<Vec<usize>> = units.iter().map(|u| (0..u.labels.len() / u.tasks).collect()).collect();
-    let observed = mean_of(units.iter().zip(&all).map(|(u, idx)| unit_difference(u, idx)))?;
+    let ranked: Vec<(Vec<RankedTask>, Vec<RankedTask>)> =
+        units.iter().map(|u| Ok((rank_tasks(&u.labels, &u.a, u.tasks)?, rank_tasks(&u.labels, &u.b, u.tasks)?))).collect::<Result<_>>()?;
+    let difference = |(a, b): &(Vec<RankedTask>, Vec<RankedTask>), w: &[f64]| Ok(mean_auroc(a, w)? - mean_auroc(b, w)?);
+    let all: Vec<Vec<f64>> = units.iter().map(|u| vec![1.0; u.labels.len() / u.tasks]).collect();
+    let observed = mean_of(ranked.iter().zip(&all).map(|(r, w)| difference(r, w)))?;
     let mut folds: Vec<usize> = units.iter().map(|u| u.fold).collect();
     folds.sort();
     folds.dedup();
     let mut rng = Rng::new(seed);
     let mut draws = Vec::with_capacity(resamples);
     for _ in 0..resamples {
-        let per_fold: Vec<(usize, Vec<usize>)> = folds
+        let per_fold: Vec<(usize, Vec<f64>)> = folds
             .iter()
             .map(|&f| {
                 let u = units.iter().find(|u| u.fold == f).expect("a fold of the units");
@@ -92,7 +145,7 @@ pub fn paired_bootstrap(units: &[PairedUnit], resamples: usize, seed: u64) -> Re
             })
             .collect();
         let idx_of = |f: usize| &per_fold.iter().find(|(g, _)| *g == f).expect("resampled fold").1;
-        draws.push(mean_of(units.iter().map(|u| unit_difference(u, idx_of(u.fold))))?);
+        draws.push(mean_of(units.iter().zip(&ranked).map(|(u, r)| difference(r, idx_of(u.fold))))?);
     }
     let below = draws.iter().filter(|&&d| d <= 0.0).count();
     let above = draws.iter().filter(|&&d| d >= 0.0).count();
@@ -108,10 +161,10 @@ pub fn auroc_interval(labels: &[f64], probs: &[f64], tasks: usize, resamples: us
     if tasks == 0 || labels.len() != probs.len() || labels.len() % tasks != 0 || resamples == 0 {
         bail!("auroc_interval: {} labels, {} probabilities, {tasks} tasks, {resamples} resamples", labels.len(), probs.len());
     }
-    let all: Vec<usize> = (0..labels.len() / tasks).collect();
-    let point = mean_auroc(labels, probs, tasks, &all)?;
+    let ranked = rank_tasks(labels, probs, tasks)?;
+    let point = mean_auroc(&ranked, &vec![1.0; labels.len() / tasks])?;
     let mut rng = Rng::new(seed);
-    let mut draws = (0..resamples).map(|_| mean_auroc(labels, probs, tasks, &resample(labels, tasks, &mut rng))).collect::<Result<Vec<_>>>()?;
+    let mut draws = (0..resamples).map(|_| mean_auroc(&ranked, &resample(labels, tasks, &mut rng))).collect::<Result<Vec<_>>>()?;
     draws.sort_by(f64::total_cmp);
     let q = |p: f64| crate::train::metrics::quantile_sorted(&draws, p);
     Ok((point, q(0.025), q(0.975)))
@@ -175,6 +228,24 @@ mod tests {
         let probs: Vec<f64> = many.iter().flat_map(|u| u.a.clone()).collect();
         let (_, lo8, hi8) = auroc_interval(&labels, &probs, 1, 300, 1).unwrap();
         assert!(hi8 - lo8 < 0.6 * (hi - lo), "{} against {}", hi8 - lo8, hi - lo);
+    }
+
+    /// The one-pass weighted AUROC equals the plain AUROC of the resampled records,
+    /// ties included (scores rounded to two decimals make many).
+    #[test]
+    fn the_weighted_auroc_of_a_resample_equals_the_auroc_of_the_drawn_records() {
+        let mut u = unit(0, 7, 1.0, 1.0);
+        u.a.iter_mut().for_each(|p| *p = (*p * 100.0).round() / 100.0);
+        let ranked = RankedTask::new(&u.labels, &u.a, 1, 0).unwrap();
+        let mut rng = Rng::new(3);
+        for _ in 0..20 {
+            let w = resample(&u.labels, 1, &mut rng);
+            let drawn: Vec<usize> = w.iter().enumerate().flat_map(|(i, &c)| std::iter::repeat(i).take(c as usize)).collect();
+            let y: Vec<f64> = drawn.iter().map(|&i| u.labels[i]).collect();
+            let p: Vec<f64> = drawn.iter().map(|&i| u.a[i]).collect();
+            let (fast, plain) = (ranked.auroc(&w, 0).unwrap(), auroc(&p, &y).unwrap());
+            assert!((fast - plain).abs() < 1e-12, "{fast} vs {plain}");
+        }
     }
 
     #[test]
