@@ -164,7 +164,7 @@ fn a_table_that_does_not_match_its_records_fails_the_check() {
     write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
     std::fs::copy(&md, tables_dir.join("multitask.md")).unwrap();
     let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
-    assert!(err.contains("multitask.md has no run records"), "{err}");
+    assert!(err.contains("multitask.md is not made from the run records"), "{err}");
 }
 
 #[test]
@@ -294,4 +294,23 @@ fn the_runner_and_the_staleness_check_watch_the_same_code() {
     let lib = std::fs::read_to_string(repo_root().join("scripts/study_lib.sh")).unwrap();
     let line = lib.lines().find(|l| l.starts_with("STUDY_CODE_PATHS=")).expect("STUDY_CODE_PATHS in study_lib.sh");
     assert_eq!(line, format!("STUDY_CODE_PATHS=\"{}\"", odegrud::study::staleness::CODE_PATHS.join(" ")));
+}
+
+/// The README's study tables are the committed `results/study/<problem>_summary.md`, verbatim,
+/// so that the front page cannot drift from the records.
+#[test]
+fn the_readme_quotes_the_committed_study_summaries() {
+    let root = repo_root();
+    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let Ok(dir) = std::fs::read_dir(root.join("results/study")) else { return };
+    let mut quoted = 0;
+    for e in dir {
+        let path = e.unwrap().path();
+        if path.to_string_lossy().ends_with("_summary.md") {
+            let table = std::fs::read_to_string(&path).unwrap();
+            assert!(readme.contains(&table), "README.md does not hold {} verbatim: paste the regenerated table", path.display());
+            quoted += 1;
+        }
+    }
+    assert!(quoted > 0 || !root.join("results/runs").is_dir(), "results/runs holds records but results/study has no summary table");
 }

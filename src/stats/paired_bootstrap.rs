@@ -98,13 +98,22 @@ fn mean_auroc(ranked: &[RankedTask], w: &[f64]) -> Result<f64> {
     Ok(total / ranked.len() as f64)
 }
 
-/// A stratified resample of the `n` records by the first task's label, as the number of
-/// times each record was drawn (n).
+/// A stratified resample of the `n` records, as the number of times each record was
+/// drawn (n): records are drawn with replacement within each pattern of labels over the
+/// tasks, so every task keeps its positives and negatives (a rare task, such as a stay
+/// under 3 days with 5 positives in a fold, would otherwise lose all of them in some
+/// resamples and have no AUROC). With one task the strata are the positives, then the
+/// negatives.
 fn resample(labels: &[f64], k: usize, rng: &mut Rng) -> Vec<f64> {
     let n = labels.len() / k;
-    let (pos, neg): (Vec<usize>, Vec<usize>) = (0..n).partition(|&i| labels[i * k] == 1.0);
+    // Task 0 is the most significant bit, so patterns with a first-task positive come first.
+    let pattern = |i: usize| (0..k).fold(0u64, |acc, t| (acc << 1) | u64::from(labels[i * k + t] == 1.0));
+    let mut strata: std::collections::BTreeMap<std::cmp::Reverse<u64>, Vec<usize>> = std::collections::BTreeMap::new();
+    for i in 0..n {
+        strata.entry(std::cmp::Reverse(pattern(i))).or_default().push(i);
+    }
     let mut counts = vec![0.0; n];
-    for class in [&pos, &neg] {
+    for class in strata.values() {
         for _ in 0..class.len() {
             counts[class[rng.below(class.len())]] += 1.0;
         }
@@ -245,6 +254,23 @@ mod tests {
             let p: Vec<f64> = drawn.iter().map(|&i| u.a[i]).collect();
             let (fast, plain) = (ranked.auroc(&w, 0).unwrap(), auroc(&p, &y).unwrap());
             assert!((fast - plain).abs() < 1e-12, "{fast} vs {plain}");
+        }
+    }
+
+    /// A task with a handful of positives keeps them in every resample (stratified on
+    /// every task's labels), so its AUROC is always defined.
+    #[test]
+    fn a_rare_task_keeps_its_positives_in_every_resample() {
+        let n = 400;
+        let labels: Vec<f64> = (0..n).flat_map(|i| [(i % 7 == 0) as u8 as f64, (i == 3 || i == 150 || i == 301) as u8 as f64]).collect();
+        let mut rng = Rng::new(9);
+        let probs: Vec<f64> = (0..2 * n).map(|_| rng.uniform()).collect();
+        let (_, lo, hi) = auroc_interval(&labels, &probs, 2, 500, 1).unwrap();
+        assert!(lo <= hi);
+        for _ in 0..200 {
+            let w = resample(&labels, 2, &mut rng);
+            let drawn = |t: usize, class: f64| (0..n).filter(|&i| labels[i * 2 + t] == class).map(|i| w[i]).sum::<f64>();
+            assert_eq!((drawn(1, 1.0), drawn(0, 1.0)), (3.0, 58.0), "every task keeps its class counts");
         }
     }
 

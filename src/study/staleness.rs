@@ -66,12 +66,13 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
         }
     }
     if tables_dir.is_dir() {
+        let expected: Vec<std::path::PathBuf> = tables.iter().map(|t| files(t, tables_dir)).collect::<Result<Vec<_>>>()?.into_iter().flatten().map(|(p, _)| p).collect();
         for e in std::fs::read_dir(tables_dir)? {
             let path = e?.path();
-            let problem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
-            let is_table = matches!(path.extension().and_then(|x| x.to_str()), Some("md" | "json"));
-            if is_table && problem != "README" && !tables.iter().any(|t| t.problem == problem) {
-                failures.push(format!("{} has no run records under {}/{problem}/: commit its runs or remove it", path.display(), runs_root.display()));
+            let stem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
+            let is_output = matches!(path.extension().and_then(|x| x.to_str()), Some("md" | "json" | "svg"));
+            if is_output && stem != "README" && !expected.contains(&path) {
+                failures.push(format!("{} is not made from the run records under {}: commit its runs or remove it", path.display(), runs_root.display()));
             }
         }
     }

@@ -460,8 +460,32 @@ fn auroc_svg(t: &StudyTables) -> Result<String> {
     forest_svg(&format!("{} · test AUROC of every (fold, seed) run · odegrud study", t.problem), &rows)
 }
 
-/// Every file of one problem under `out` with its contents: the tables (`.md`, `.json`)
-/// and the pictures (`_auroc.svg`, `_paired.svg`), all deterministic.
+/// The short table the README quotes (`<problem>_summary.md`): per main entry its AUROC,
+/// pooled AUROC, published AUROC and paired difference from the baseline with its
+/// Holm reading. `tests/study.rs` checks that the README holds it verbatim.
+pub fn summary_markdown(t: &StudyTables) -> String {
+    let mut out = String::from("| model | runs | AUROC | pooled OOF AUROC [95%] | published AUROC | paired difference from grud [95%] | reading (Holm p) |\n|---|---|---|---|---|---|---|\n");
+    for r in t.rows.iter().filter(|r| resolution_entry(&r.entry).is_none()) {
+        let paired = t.paired.iter().find(|p| p.entry == r.entry);
+        let difference = paired.map_or("—".to_string(), |p| format!("{:+.4} [{:+.4}, {:+.4}]", p.difference, p.lo, p.hi));
+        let reading = paired.map_or("(the baseline)".to_string(), |p| format!("{} ({:.3})", p.reading().split(" (").next().unwrap_or(""), p.p_holm));
+        let published = if r.published.is_empty() { "—".to_string() } else { r.published.replace("Habiba & Pearlmutter, Table 1", "paper") };
+        out.push_str(&format!(
+            "| {} | {} | {:.4} ± {:.4} | {:.4} [{:.4}, {:.4}] | {published} | {difference} | {reading} |\n",
+            r.entry,
+            r.auroc.len(),
+            r.auroc_mean,
+            r.auroc_std,
+            r.pooled.auroc,
+            r.pooled.lo,
+            r.pooled.hi
+        ));
+    }
+    out
+}
+
+/// Every file of one problem under `out` with its contents: the tables (`.md`, `.json`,
+/// `_summary.md`) and the pictures (`_auroc.svg`, `_paired.svg`), all deterministic.
 pub fn files(t: &StudyTables, out: &Path) -> Result<Vec<(PathBuf, String)>> {
     let (md, json) = table_paths(out, &t.problem);
     let (auroc, paired) = picture_paths(out, &t.problem);
@@ -470,6 +494,7 @@ pub fn files(t: &StudyTables, out: &Path) -> Result<Vec<(PathBuf, String)>> {
     Ok(vec![
         (md, markdown(t)),
         (json, serde_json::to_string_pretty(t)? + "\n"),
+        (out.join(format!("{}_summary.md", t.problem)), summary_markdown(t)),
         (auroc, auroc_svg(t)?),
         (paired, paired_svg(&title, &comparisons)?),
     ])
