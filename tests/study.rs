@@ -268,7 +268,10 @@ fn committed_current_records_count_as_finished_and_stale_ones_do_not() {
     let (out, records) = (dir.path().join("checkpoints"), dir.path().join("records"));
     let env = [("OUT", out.to_str().unwrap()), ("RECORDS", records.to_str().unwrap())];
     let head = git_output(&["rev-parse", "HEAD"]);
+    // An older commit whose model code differs from HEAD's: the repository's first one
+    // (in a shallow clone that is HEAD itself, and only the unknown commit below is tried).
     let root = git_output(&["rev-list", "--max-parents=0", "HEAD"]);
+    let root_is_older = root.lines().next() != Some(head.as_str());
     let record = |entry: &str, fold: usize, commit: &str| {
         let d = records.join("mortality").join(entry).join(format!("fold{fold}-seed0"));
         std::fs::create_dir_all(&d).unwrap();
@@ -276,15 +279,18 @@ fn committed_current_records_count_as_finished_and_stale_ones_do_not() {
     };
     record("grud", 0, &head);
     record("grud", 1, &format!("{head}-dirty"));
-    record("ode_grud", 0, &root);
+    record("grud", 2, "0000000000000000000000000000000000000000");
+    if root_is_older {
+        record("ode_grud", 0, root.lines().next().unwrap());
+    }
     record("ode_grud_res10min", 3, &head);
     let local = script(&["scripts/study.sh", "--list"], &env);
     assert_eq!(local.lines().count(), 345 - 2, "{local}");
     for finished in ["mortality-grud-fold0-seed0 ", "mortality-ode_grud_res10min-fold3-seed0 "] {
         assert!(!local.contains(finished), "{finished} has a current record");
     }
-    for pending in ["mortality-grud-fold1-seed0 ", "mortality-ode_grud-fold0-seed0 "] {
-        assert!(local.contains(pending), "{pending} has a dirty or stale record and must be trained again");
+    for pending in ["mortality-grud-fold1-seed0 ", "mortality-grud-fold2-seed0 ", "mortality-ode_grud-fold0-seed0 "] {
+        assert!(local.contains(pending), "{pending} has a dirty, unknown or stale record and must be trained again");
     }
 }
 
