@@ -49,29 +49,36 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
     let records = read_records(runs_root)?;
     let tables = build(&records)?;
     let mut failures = Vec::new();
-    for t in &tables {
-        for (path, fresh) in files(t, tables_dir)? {
-            match std::fs::read_to_string(&path) {
-                Ok(text) if text == fresh => {}
+    // Every table's files, drawn once: compared here, and the list of what may be in the folder.
+    let outputs: Vec<Vec<(std::path::PathBuf, String)>> = tables.iter().map(|t| files(t, tables_dir)).collect::<Result<_>>()?;
+    // Each commit is checked once, however many rows it trained.
+    let mut verdicts: std::collections::HashMap<String, Option<String>> = std::collections::HashMap::new();
+    for (t, outputs) in tables.iter().zip(&outputs) {
+        for (path, fresh) in outputs {
+            match std::fs::read_to_string(path) {
+                Ok(text) if &text == fresh => {}
                 Ok(_) => failures.push(format!("{} does not match the run records in {}: rebuild it with `odegrud study-tables`", path.display(), runs_root.display())),
                 Err(_) => failures.push(format!("{} is missing though {} holds {} runs: run `odegrud study-tables`", path.display(), runs_root.display(), t.problem)),
             }
         }
         for row in &t.rows {
             for commit in &row.commits {
-                if let Some(why) = stale_reason(repo, commit)? {
+                if !verdicts.contains_key(commit) {
+                    verdicts.insert(commit.clone(), stale_reason(repo, commit)?);
+                }
+                if let Some(why) = &verdicts[commit] {
                     failures.push(format!("{} row {}: {why}", table_paths(tables_dir, &t.problem).0.display(), row.entry));
                 }
             }
         }
     }
     if tables_dir.is_dir() {
-        let expected: Vec<std::path::PathBuf> = tables.iter().map(|t| files(t, tables_dir)).collect::<Result<Vec<_>>>()?.into_iter().flatten().map(|(p, _)| p).collect();
+        let expected: Vec<&std::path::PathBuf> = outputs.iter().flatten().map(|(p, _)| p).collect();
         for e in std::fs::read_dir(tables_dir)? {
             let path = e?.path();
             let stem = path.file_stem().map(|s| s.to_string_lossy().to_string()).unwrap_or_default();
             let is_output = matches!(path.extension().and_then(|x| x.to_str()), Some("md" | "json" | "svg"));
-            if is_output && stem != "README" && !expected.contains(&path) {
+            if is_output && stem != "README" && !expected.contains(&&path) {
                 failures.push(format!("{} is not made from the run records under {}: commit its runs or remove it", path.display(), runs_root.display()));
             }
         }

@@ -130,7 +130,16 @@ impl PairedRow {
     /// The comparison in words, from the Holm-adjusted paired bootstrap.
     pub fn reading(&self) -> String {
         if self.p_holm >= ALPHA {
-            format!("no difference shown (Holm p {:.3})", self.p_holm)
+            format!("{} (Holm p {:.3})", self.verdict(), self.p_holm)
+        } else {
+            self.verdict()
+        }
+    }
+
+    /// The reading without its p-value: "higher than X", "lower than X" or "no difference shown".
+    pub fn verdict(&self) -> String {
+        if self.p_holm >= ALPHA {
+            "no difference shown".to_string()
         } else if self.difference > 0.0 {
             format!("higher than {}", self.baseline)
         } else {
@@ -468,7 +477,7 @@ pub fn summary_markdown(t: &StudyTables) -> String {
     for r in t.rows.iter().filter(|r| resolution_entry(&r.entry).is_none()) {
         let paired = t.paired.iter().find(|p| p.entry == r.entry);
         let difference = paired.map_or("—".to_string(), |p| format!("{:+.4} [{:+.4}, {:+.4}]", p.difference, p.lo, p.hi));
-        let reading = paired.map_or("(the baseline)".to_string(), |p| format!("{} ({:.3})", p.reading().split(" (").next().unwrap_or(""), p.p_holm));
+        let reading = paired.map_or("(the baseline)".to_string(), |p| format!("{} ({:.3})", p.verdict(), p.p_holm));
         let published = if r.published.is_empty() { "—".to_string() } else { r.published.replace("Habiba & Pearlmutter, Table 1", "paper") };
         out.push_str(&format!(
             "| {} | {} | {:.4} ± {:.4} | {:.4} [{:.4}, {:.4}] | {published} | {difference} | {reading} |\n",
