@@ -82,8 +82,13 @@ study_has_part() {  # PART
 # (RECORDS/<problem>/<entry>/fold<k>-seed<s>/summary.json) was trained by a clean
 # commit whose model, data, solver and training code equals HEAD's (the paths of
 # src/study/staleness.rs), so that a later session without the run folders goes on
-# from the committed records instead of training everything again.
+# from the committed records instead of training everything again. The adjoint-only files
+# (study_is_adjoint_only, src/study/staleness.rs's is_adjoint_only) do not count for a run
+# trained without model.solver.adjoint, which never executes them.
 STUDY_CODE_PATHS="src/models src/data src/ode src/train src/util"
+study_is_adjoint_only() {  # PATH
+  [[ $1 =~ ^src/ode/adjoint[^/]*\.rs$ || $1 =~ ^src/models/.*_adjoint\.rs$ ]]
+}
 study_pending_runs() {  # OUT RECORDS
   local line run
   study_all_runs | while read -r line; do
@@ -95,7 +100,7 @@ study_pending_runs() {  # OUT RECORDS
 }
 
 # Whether run RUN has a committed record under RECORDS made by a clean commit whose code
-# (STUDY_CODE_PATHS) equals HEAD's.
+# (STUDY_CODE_PATHS, less the adjoint-only files for a run without adjoint) equals HEAD's.
 study_record_is_current() {  # RECORDS RUN
   [ -n "$1" ] || return 1
   local run=$2 problem rest entry fold seed summary commit
@@ -107,8 +112,16 @@ study_record_is_current() {  # RECORDS RUN
   commit=$(grep -o '"git_commit": *"[^"]*"' "$summary" | head -n 1 | sed 's/.*: *"\(.*\)"/\1/')
   case $commit in ""|unknown|*-dirty) return 1 ;; esac
   git cat-file -e "$commit^{commit}" 2>/dev/null || return 1
+  local config=${summary%/summary.json}/config.yaml adjoint=1 file
+  # Without the resolved config the run may have used the adjoint: every file counts.
+  [ -f "$config" ] && ! grep -Eq '^ *adjoint: *true' "$config" && adjoint=""
   # shellcheck disable=SC2086
-  git diff --quiet "$commit" HEAD -- $STUDY_CODE_PATHS
+  while read -r file; do
+    [ -z "$file" ] && continue
+    [ -z "$adjoint" ] && study_is_adjoint_only "$file" && continue
+    return 1
+  done < <(git diff --name-only "$commit" HEAD -- $STUDY_CODE_PATHS)
+  return 0
 }
 
 # The train command of one run line, continuing it when it has a checkpoint.

@@ -227,3 +227,50 @@ fn nonlinear_adjoint_matches_the_tape_through_upstream_ops() {
         assert_eq!(adj.3, Some(vec![0.0; 3]), "the unused parameter's gradient is zero");
     }
 }
+
+/// dy/dtau = L_b factor_b (-k (y - c)) for row b, params [k (1,), c (1,)]: every row is
+/// pulled to c at rate k. Forwards it contracts by exp(-k L); a backward solve that
+/// reconstructed y from the end state alone would expand the end state's rounding error
+/// by exp(k L) = exp(1000) and overflow (what ODE-GRU-D's velocity did over long gaps).
+struct Attractor {
+    lengths: Vec<f64>,
+}
+
+impl AdjointRhs for Attractor {
+    fn eval_rows(&self, params: &[Tensor], _tau: &[f64], factor: &[f64], y: &Tensor) -> candle_core::Result<Tensor> {
+        let scale: Vec<f64> = self.lengths.iter().zip(factor).map(|(l, f)| l * f).collect();
+        let scale = Tensor::from_vec(scale, (y.dim(0)?, 1), y.device())?;
+        let (k, c) = (&params[0], &params[1]);
+        y.broadcast_sub(c)?.broadcast_mul(k)?.neg()?.broadcast_mul(&scale)
+    }
+}
+
+/// With the forward states checkpointed at every step, the backward solve of a strongly
+/// contracting flow stays finite and its gradients match the closed form
+/// (y(L) = c + (y0 - c) exp(-k L), loss sum(y(L))):
+/// dL/dy0 = exp(-k L), dL/dc = sum_b (1 - exp(-k L_b)), dL/dk = -sum_b L_b (y0_b - c) exp(-k L_b).
+#[test]
+fn the_backward_solve_of_a_contracting_flow_restarts_from_the_forward_states() {
+    let (k, c, lengths, y0) = (50.0f64, 0.3f64, [20.0, 0.01], [1.0, -2.0]);
+    let decay: Vec<f64> = lengths.iter().map(|l| (-k * l).exp()).collect();
+    let want_y0 = decay.clone();
+    let want_c: f64 = decay.iter().map(|d| 1.0 - d).sum();
+    let want_k: f64 = lengths.iter().zip(&y0).zip(&decay).map(|((l, y), d)| -l * (y - c) * d).sum();
+    // rk4 with k * max_step = 2.5, inside its stability interval; dopri5 adaptive.
+    for cfg in [SolverConfig::bounded(Method::Rk4, 0.05), SolverConfig::dopri5(1e-6, 1e-7)] {
+        let y0v = Var::from_tensor(&tensor(&y0, &[2, 1])).unwrap();
+        let (kv, cv) = (Var::from_tensor(&tensor(&[k], &[1])).unwrap(), Var::from_tensor(&tensor(&[c], &[1])).unwrap());
+        let rhs = Arc::new(Attractor { lengths: lengths.to_vec() });
+        let sol = solve_rows_adjoint(&cfg, rhs, &[kv.as_tensor().clone(), cv.as_tensor().clone()], &y0v, &lengths).unwrap();
+        let grads = sol.y.sum_all().unwrap().backward().expect("the backward solve must stay finite");
+        let (gy0, gk, gc) = (to_vec(grads.get(&y0v).unwrap()), to_vec(grads.get(&kv).unwrap())[0], to_vec(grads.get(&cv).unwrap())[0]);
+        eprintln!("{:?}: dL/dy0 {gy0:?} (exact {want_y0:?}), dL/dk {gk:e} ({want_k:e}), dL/dc {gc} ({want_c})", cfg.method);
+        // The short row (k L = 0.5, one rk4 step) carries the non-zero dL/dy0 and dL/dk,
+        // resolved to the solvers' accuracy: rk4's one step at k h = 0.5, about (k h)^4 / 24
+        // = 2.6e-3 relative (measured 3e-4 for dL/dy0, 1.1e-3 for dL/dk); dopri5's rtol.
+        let tol = if cfg.method == Method::Rk4 { 3e-3 } else { 1e-5 };
+        assert!(max_err(&gy0, &want_y0) < tol, "{cfg:?}: dL/dy0 {gy0:?} vs {want_y0:?}");
+        assert!((gc - want_c).abs() < tol * want_c, "{cfg:?}: dL/dc {gc} vs {want_c}");
+        assert!((gk - want_k).abs() < tol * want_k.abs(), "{cfg:?}: dL/dk {gk} vs {want_k}");
+    }
+}

@@ -11,6 +11,7 @@ mod common;
 
 use candle_core::{DType, Device, Tensor};
 use odegrud::models::{Dims, EncoderKind, ExtOdeGrudConfig, Instance, IntervalMode, LatentOdeConfig, ModelConfig, OdeGrudConfig, OdeRnnConfig};
+use odegrud::ode::adjoint::adjoint_solves;
 use odegrud::ode::{Method, SolverConfig};
 
 fn host(t: &Tensor) -> Vec<f64> {
@@ -42,10 +43,17 @@ fn adjoint_vs_tape(cfg: &ModelConfig, batch: &odegrud::data::batch::Batch, dims:
     let name = cfg.label();
     let adj = Instance::new(&with_adjoint(cfg, true), dims, 5, &Device::Cpu).unwrap();
     let tape = Instance::new(&with_adjoint(cfg, false), dims, 5, &Device::Cpu).unwrap();
-    let (la, lt) = (common::loss_of(adj.model.as_ref(), batch), common::loss_of(tape.model.as_ref(), batch));
+    // The study's staleness rule (src/study/staleness.rs) leaves runs without `adjoint`
+    // current when only the adjoint files change: such a run must never reach them.
+    let before = adjoint_solves();
+    let lt = common::loss_of(tape.model.as_ref(), batch);
+    let gt = lt.backward().unwrap();
+    assert_eq!(adjoint_solves(), before, "{name} without adjoint ran an adjoint solve");
+    let la = common::loss_of(adj.model.as_ref(), batch);
+    assert!(adjoint_solves() > before, "{name} with adjoint ran no adjoint solve");
     let err = rel_err(&host(&la), &host(&lt));
     assert!(err < 1e-6, "{name}: loss {} adjoint vs {} taped", host(&la)[0], host(&lt)[0]);
-    let (ga, gt) = (la.backward().unwrap(), lt.backward().unwrap());
+    let ga = la.backward().unwrap();
     let mut worst = 0f64;
     for ((n, va), (_, vt)) in adj.named_vars().iter().zip(tape.named_vars().iter()) {
         let want = host(gt.get(vt.as_tensor()).unwrap_or_else(|| panic!("{name}: no taped gradient for {n}")));
@@ -58,8 +66,9 @@ fn adjoint_vs_tape(cfg: &ModelConfig, batch: &odegrud::data::batch::Batch, dims:
     worst
 }
 
-/// Measured 1.3e-3 to 1.4e-3 for ODE-GRU-D, 2.6e-3 to 3.3e-3 for Extended, 3e-7 to
-/// 1.4e-6 for ODE-RNN and the Latent ODEs (rk4 and dopri5 1e-4/1e-5, fused and taped).
+/// Measured (backward solve restarted from the forward states at every step): rk4
+/// 1.4e-3 for ODE-GRU-D and 3.2e-3 for Extended, dopri5 1e-4/1e-5 2.1e-4 and 1.9e-4;
+/// 3e-7 to 1.4e-6 for ODE-RNN and the Latent ODEs (both methods, fused and taped).
 const TOL: f64 = 1e-2;
 
 /// The ODE models that take `adjoint: true`, with `solver`, hidden 16, no dropout,
@@ -119,6 +128,7 @@ fn ode_grud_adjoint_difference_shrinks_with_the_tolerance() {
         worst.push(adjoint_vs_tape(&cfg, &batch, &dims));
         eprintln!("ode_grud dopri5 rtol={rtol:e}: worst gradient difference {:.2e}", worst.last().unwrap());
     }
-    // Measured 5.3e-3 and 1.2e-4 (46 times smaller for a 100 times tighter tolerance).
+    // Measured 4.1e-3 and 1.2e-5 (330 times smaller for a 100 times tighter tolerance;
+    // 5.3e-3 and 1.2e-4 before the backward solve restarted from the forward states).
     assert!(worst[1] < worst[0] / 10.0, "{worst:?}");
 }

@@ -302,6 +302,24 @@ fn the_runner_and_the_staleness_check_watch_the_same_code() {
     assert_eq!(line, format!("STUDY_CODE_PATHS=\"{}\"", odegrud::study::staleness::CODE_PATHS.join(" ")));
 }
 
+/// The runner skips the adjoint-only files for exactly the paths the staleness check does:
+/// every file under the code paths, and near misses.
+#[test]
+fn the_runner_and_the_staleness_check_agree_on_the_adjoint_only_files() {
+    let mut paths: Vec<String> = git_output(&["ls-files", "src"]).lines().map(str::to_string).collect();
+    paths.extend(["src/ode/adjoint_new.rs", "src/ode/sub/adjoint.rs", "src/models/adjoint.rs", "src/train/x_adjoint.rs", "src/models/ode/x_adjoint.rs"].map(String::from));
+    let script_text = format!(
+        "source scripts/study_lib.sh; for f in {}; do study_is_adjoint_only \"$f\" && echo \"$f\"; done",
+        paths.join(" ")
+    );
+    let out = Command::new("bash").args(["-c", &script_text]).current_dir(repo_root()).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let by_shell: Vec<&str> = std::str::from_utf8(&out.stdout).unwrap().lines().collect();
+    let by_rust: Vec<&str> = paths.iter().map(String::as_str).filter(|p| odegrud::study::staleness::is_adjoint_only(p)).collect();
+    assert_eq!(by_shell, by_rust);
+    assert!(by_rust.contains(&"src/ode/adjoint.rs") && by_rust.contains(&"src/models/ode/x_adjoint.rs") && !by_rust.contains(&"src/train/x_adjoint.rs"));
+}
+
 /// The README's study tables are the committed `results/study/<problem>_summary.md`, verbatim,
 /// so that the front page cannot drift from the records.
 #[test]

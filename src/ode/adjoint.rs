@@ -10,21 +10,36 @@
 //! gradient, which candle's own `cat`/`reshape` backward hands on to `y0` and to
 //! each parameter; the rest of the model's tape is unchanged.
 //!
-//! Memory: the forward solve keeps only its end state; the backward solve keeps one
-//! right-hand-side evaluation's graph at a time. Cost: the backward solve evaluates
-//! the right-hand side and its vector-Jacobian product at every stage, and
-//! reconstructs y(t) by integrating backwards, which is inexact for stiff or
-//! chaotic dynamics (see `docs/ode.md`).
+//! Memory: the forward solve keeps its state at each step ([`checkpoints`]) and no tape;
+//! the backward solve keeps one right-hand-side evaluation's graph at a time. Cost: the
+//! backward solve evaluates the right-hand side and its vector-Jacobian product at every
+//! stage, and reconstructs y(t) over each forward step by integrating backwards from that
+//! step's stored end state (see `docs/ode.md`).
 
+use std::cell::Cell;
 use std::sync::Arc;
 
 use candle_core::{CpuStorage, CustomOp1, DType, Layout, Shape, Tensor};
 
 use super::adjoint_backward::{integrate_adjoint, AdjointGradients};
+// Declared here rather than in `mod.rs`: private to the adjoint op.
+#[path = "adjoint_checkpoints.rs"]
+pub(crate) mod checkpoints;
+use checkpoints::{Checkpoints, StepLog};
 use super::config::SolverConfig;
 use super::error::SolveError;
 use super::rows::solve_rows;
 use super::solve::Solution;
+
+thread_local! {
+    static ADJOINT_SOLVES: Cell<usize> = const { Cell::new(0) };
+}
+
+/// How many adjoint solves this thread has run ([`solve_rows_adjoint`] calls): lets a test
+/// show that a model without `solver.adjoint` never reaches the adjoint code.
+pub fn adjoint_solves() -> usize {
+    ADJOINT_SOLVES.with(Cell::get)
+}
 
 /// A batched, row-wise right-hand side (as [`super::RowwiseRhs`]) written as a
 /// function of explicit parameter tensors, so that the adjoint can differentiate
@@ -80,13 +95,19 @@ pub fn solve_rows_adjoint(
             ),
         });
     }
+    ADJOINT_SOLVES.with(|n| n.set(n.get() + 1));
     let detached: Vec<Tensor> = params.iter().map(Tensor::detach).collect();
-    let forward = |tau: &[f64], factor: &[f64], y: &Tensor| f.eval_rows(&detached, tau, factor, y);
+    let log = StepLog::new(cfg.method);
+    let forward = |tau: &[f64], factor: &[f64], y: &Tensor| {
+        log.record(tau.first().copied().unwrap_or(0.0), y);
+        f.eval_rows(&detached, tau, factor, y)
+    };
     let sol = solve_rows(cfg, &forward, &y0.detach(), lengths)?;
     if lengths.iter().all(|x| *x == 0.0) {
         // solve_rows returned y0 itself: keep it on the tape as the identity.
         return Ok(Solution { y: y0.clone(), stats: sol.stats });
     }
+    let checkpoints = log.checkpoints(&sol.stats)?;
     let packed = pack_inputs(y0, params)?;
     let op = AdjointSolveOp {
         cfg: cfg.clone(),
@@ -94,6 +115,7 @@ pub fn solve_rows_adjoint(
         params: detached,
         y0_shape: y0.shape().clone(),
         y1: sol.y.detach(),
+        checkpoints,
         lengths: lengths.to_vec(),
     };
     let y = packed.apply_op1(op)?;
@@ -119,6 +141,8 @@ struct AdjointSolveOp {
     y0_shape: Shape,
     /// The forward solve's end state (detached), shape `y0_shape`.
     y1: Tensor,
+    /// The forward solve's state at each step, where the backward solve restarts y.
+    checkpoints: Checkpoints,
     lengths: Vec<f64>,
 }
 
@@ -139,12 +163,13 @@ impl CustomOp1 for AdjointSolveOp {
 
     fn bwd(&self, _packed: &Tensor, _y1: &Tensor, grad_y1: &Tensor) -> candle_core::Result<Option<Tensor>> {
         let AdjointGradients { y0, params, .. } =
-            integrate_adjoint(&self.cfg, self.f.as_ref(), &self.params, &self.y1, &grad_y1.detach(), &self.lengths)
+            integrate_adjoint(&self.cfg, self.f.as_ref(), &self.params, &self.y1, &grad_y1.detach(), &self.checkpoints, &self.lengths)
                 .map_err(|e| {
                     candle_core::Error::Msg(format!(
-                        "the adjoint's backward solve failed: {e}. The adjoint reconstructs y(t) by solving \
-                         backwards, which diverges when the dynamics contract strongly over a solve (long gaps, \
-                         stiff right-hand sides); set model.solver.adjoint: false (see docs/ode.md)"
+                        "the adjoint's backward solve failed: {e}. It reconstructs y(t) over each forward step by \
+                         solving backwards from the step's end, which can still overflow when the dynamics contract \
+                         very strongly within one step (stiff right-hand sides): tighten rtol/atol or lower max_step, \
+                         or set model.solver.adjoint: false (see docs/ode.md)"
                     ))
                 })?;
         let mut parts = vec![y0.flatten_all()?];

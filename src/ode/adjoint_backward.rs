@@ -10,6 +10,9 @@
 //! ```
 //!
 //! solved from tau = 1 down to 0, which gives a(0) = dL/dy0 and g(0) = dL/dtheta.
+//! The solve runs one forward step at a time, last first, and starts each with y set
+//! to the forward solve's stored state at that step's end ([`Checkpoints`]), so the
+//! backward reconstruction of y never runs longer than one forward step.
 //! The vector-Jacobian products come from candle's autograd on a one-evaluation
 //! graph: F(tau, y) rebuilt with y and theta as fresh variables, then backward of
 //! sum(F * a). The three parts travel as one flat vector so that the ordinary
@@ -18,6 +21,7 @@
 use candle_core::{Shape, Tensor, Var};
 
 use super::adaptive::{integrate_adaptive, AdaptiveLimits};
+use super::adjoint::checkpoints::Checkpoints;
 use super::adjoint::AdjointRhs;
 use super::config::{Method, SolverConfig};
 use super::controller::StepController;
@@ -38,62 +42,84 @@ pub struct AdjointGradients {
 
 /// Solves the adjoint system of the row-wise solve `f` (see [`super::solve_rows`])
 /// backwards from its end state `y1` (B, ...) with `grad_y1` = dL/dy1 (same shape).
-/// `params` are the parameter values of the forward solve, `lengths` its row
-/// durations; fixed-step methods take each row's forward steps in reverse order,
-/// dopri5 an adaptive solve with the forward solve's tolerances and limits.
+/// `params` are the parameter values of the forward solve, `checkpoints` its state at
+/// each step, `lengths` its row durations; fixed-step methods take each row's forward
+/// steps in reverse order, dopri5 an adaptive solve over each forward step with the
+/// forward solve's tolerances and limits.
 pub fn integrate_adjoint(
     cfg: &SolverConfig,
     f: &dyn AdjointRhs,
     params: &[Tensor],
     y1: &Tensor,
     grad_y1: &Tensor,
+    checkpoints: &Checkpoints,
     lengths: &[f64],
 ) -> Result<AdjointGradients, SolveError> {
     let system = AugmentedSystem::new(f, params, y1.shape())?;
-    let zeros: Vec<Tensor> = params.iter().map(|p| p.zeros_like()).collect::<candle_core::Result<_>>()?;
-    let state = system.pack(&y1.detach(), &grad_y1.to_dtype(y1.dtype())?, &zeros)?;
-    let (state, stats) = match cfg.method {
-        Method::Dopri5 => backward_adaptive(cfg, &system, &state, y1.dim(0)?)?,
-        Method::Euler | Method::Midpoint | Method::Rk4 => backward_fixed(cfg, &system, &state, lengths)?,
+    let mut a = grad_y1.to_dtype(y1.dtype())?;
+    let mut g: Vec<Tensor> = params.iter().map(|p| p.zeros_like()).collect::<candle_core::Result<_>>()?;
+    let mut stats = SolveStats::default();
+    let solver = cfg.method.name();
+    let steps: Vec<(Tensor, BackwardStep)> = match (cfg.method, checkpoints) {
+        (Method::Dopri5, Checkpoints::Adaptive { spans, ends }) => {
+            ends.iter().zip(spans).map(|(y, &(t0, t1))| (y.clone(), BackwardStep::Adaptive { t0, t1 })).collect()
+        }
+        (Method::Euler | Method::Midpoint | Method::Rk4, Checkpoints::Fixed { starts }) => {
+            // Iteration k ends where iteration k + 1 starts; the last ends at y1.
+            starts.iter().skip(1).chain(std::iter::once(y1)).enumerate().map(|(k, y)| (y.clone(), BackwardStep::Fixed { k })).collect()
+        }
+        _ => return Err(SolveError::InvalidInput { solver, reason: format!("{solver} got another method's checkpoints") }),
     };
-    let (_, a0, g0) = system.unpack(&state)?;
-    Ok(AdjointGradients { y0: a0, params: g0, stats })
+    let counts = row_step_counts(cfg, lengths);
+    for (y_end, step) in steps.iter().rev() {
+        let state = system.pack(&y_end.detach(), &a, &g)?;
+        let (state, s) = match step {
+            BackwardStep::Fixed { k } => backward_fixed_step(cfg, &system, &state, &counts, *k)?,
+            BackwardStep::Adaptive { t0, t1 } => backward_adaptive_step(cfg, &system, &state, y1.dim(0)?, *t0, *t1)?,
+        };
+        stats += s;
+        if let Some(kind) = non_finite(&state)? {
+            let t = match step {
+                BackwardStep::Fixed { k } => *k as f64 / steps.len() as f64,
+                BackwardStep::Adaptive { t0, .. } => *t0,
+            };
+            return Err(SolveError::NonFinite { solver, t, what: "adjoint state", kind });
+        }
+        let (_, a_start, g_start) = system.unpack(&state)?;
+        (a, g) = (a_start, g_start);
+    }
+    Ok(AdjointGradients { y0: a, params: g, stats })
+}
+
+/// One forward step to retrace backwards.
+enum BackwardStep {
+    /// Iteration k of a fixed-step solve, which ran [k, k + 1].
+    Fixed { k: usize },
+    /// An accepted dopri5 step over tau in [t0, t1].
+    Adaptive { t0: f64, t1: f64 },
 }
 
 /// Fixed-step methods: iteration k of the forward solve ran [k, k + 1]; the
-/// backward solve takes the same step from k + 1 to k (h = -1), last iteration first.
-fn backward_fixed(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, lengths: &[f64]) -> Result<(Tensor, SolveStats), SolveError> {
-    let solver = cfg.method.name();
+/// backward solve takes the same step from k + 1 to k (h = -1).
+fn backward_fixed_step(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, counts: &[usize], k: usize) -> Result<(Tensor, SolveStats), SolveError> {
     let tab = cfg.method.tableau();
-    let counts = row_step_counts(cfg, lengths);
-    let iterations = counts.iter().copied().max().unwrap_or(0);
-    let mut state = state.clone();
-    let mut stats = SolveStats::default();
-    for k in (0..iterations).rev() {
-        let factor = iteration_factors(&counts, k);
-        let stage = |kappa: f64, s: &Tensor| system.eval(&iteration_times(&counts, k, kappa), &factor, s);
-        let step = rk_step(&tab, &stage, (k + 1) as f64, &state, -1.0, None)?;
-        stats.nfe += step.nfe;
-        stats.accepted += 1;
-        if let Some(kind) = non_finite(&step.y)? {
-            return Err(SolveError::NonFinite { solver, t: k as f64 / iterations as f64, what: "adjoint state", kind });
-        }
-        state = step.y;
-    }
-    Ok((state, stats))
+    let factor = iteration_factors(counts, k);
+    let stage = |kappa: f64, s: &Tensor| system.eval(&iteration_times(counts, k, kappa), &factor, s);
+    let step = rk_step(&tab, &stage, (k + 1) as f64, state, -1.0, None)?;
+    Ok((step.y, SolveStats { nfe: step.nfe, accepted: 1, ..SolveStats::default() }))
 }
 
 /// dopri5: the forward solve shared one step sequence over tau in [0, 1] (factor 1
-/// for every row). Backwards, s = -tau runs from -1 to 0 with dY/ds = -G(-s, Y),
-/// which the forward-only adaptive loop can solve.
-fn backward_adaptive(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, rows: usize) -> Result<(Tensor, SolveStats), SolveError> {
+/// for every row). Backwards over the step [t0, t1], s = -tau runs from -t1 to -t0
+/// with dY/ds = -G(-s, Y), which the forward-only adaptive loop can solve.
+fn backward_adaptive_step(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, rows: usize, t0: f64, t1: f64) -> Result<(Tensor, SolveStats), SolveError> {
     let tab = cfg.method.tableau();
     let (rtol, atol) = (cfg.rtol.unwrap_or(1e-3), cfg.atol.unwrap_or(1e-4));
     let ctrl = StepController::new(rtol, atol, tab.error_order.expect("dopri5 has an error estimator"));
     let limits = AdaptiveLimits { max_steps: cfg.max_steps, min_step: cfg.min_step };
     let ones = vec![1.0; rows];
     let reversed = |s: f64, y: &Tensor| system.eval(&vec![-s; rows], &ones, y)?.neg();
-    let sol = integrate_adaptive(&tab, &ctrl, limits, &reversed, state, -1.0, 0.0)?;
+    let sol = integrate_adaptive(&tab, &ctrl, limits, &reversed, state, -t1, -t0)?;
     Ok((sol.y, sol.stats))
 }
 

@@ -22,6 +22,9 @@ pub struct RunRecord {
     pub summary: RunSummary,
     /// `training.epochs` of the run's config: the epoch cap.
     pub epoch_cap: usize,
+    /// `model.solver.adjoint` of the run's config (false for models without a solver):
+    /// whether the run executed the adjoint code ([`super::staleness::is_adjoint_only`]).
+    pub adjoint: bool,
     /// The test fold's predictions, record order as written.
     pub predictions: Predictions,
 }
@@ -120,7 +123,8 @@ pub fn read_record(dir: &Path) -> Result<RunRecord> {
     if !dir.ends_with(&expected) {
         bail!("{} holds the run {}, which belongs in .../{}", dir.display(), summary.run, expected.display());
     }
-    Ok(RunRecord { entry, epoch_cap: config.training.epochs, summary, predictions })
+    let adjoint = config.model.solver().is_some_and(|s| s.adjoint);
+    Ok(RunRecord { entry, epoch_cap: config.training.epochs, adjoint, summary, predictions })
 }
 
 /// Every record under `root` (`<problem>/<entry>/<fold-seed>/`), sorted by problem,

@@ -1,6 +1,8 @@
 //! The staleness check: a committed study table must equal the one rebuilt from the
 //! committed run records, and every run behind it must have been trained by a clean
 //! commit whose model, data, solver and training code (`CODE_PATHS`) equals HEAD's.
+//! The one exception is the adjoint code ([`is_adjoint_only`]): a run trained without
+//! `model.solver.adjoint` never executes it, so a change there leaves such a run current.
 //! `tests/study_staleness.rs` runs it on the repository; `odegrud study-tables --check`
 //! runs it by hand.
 
@@ -17,12 +19,24 @@ use super::tables::{build, files, table_paths};
 /// rebuild comparison instead.
 pub const CODE_PATHS: [&str; 5] = ["src/models", "src/data", "src/ode", "src/train", "src/util"];
 
+/// True for the files under `CODE_PATHS` that only `model.solver.adjoint: true` executes:
+/// `src/ode/adjoint*.rs` (the adjoint op, its backward solve and checkpoints) and
+/// `src/models/**/*_adjoint.rs` (the models' right-hand sides as `AdjointRhs`). The models
+/// reach them only through `solve_rows_adjoint`, which `tests/ode_adjoint_models.rs` checks
+/// is never called without `adjoint` (`crate::ode::adjoint::adjoint_solves`).
+pub fn is_adjoint_only(path: &str) -> bool {
+    let Some(name) = path.rsplit('/').next() else { return false };
+    let in_ode = path.strip_prefix("src/ode/").is_some_and(|rest| !rest.contains('/'));
+    (in_ode && name.starts_with("adjoint") && name.ends_with(".rs")) || (path.starts_with("src/models/") && name.ends_with("_adjoint.rs"))
+}
+
 fn git(repo: &Path, args: &[&str]) -> Result<std::process::Output> {
     Command::new("git").arg("-C").arg(repo).args(args).output().with_context(|| format!("cannot run git in {}", repo.display()))
 }
 
-/// Why `commit` is stale against HEAD of `repo`, or `None` when its code equals HEAD's.
-pub fn stale_reason(repo: &Path, commit: &str) -> Result<Option<String>> {
+/// Why a run trained at `commit` is stale against HEAD of `repo`, or `None` when the code
+/// it executes equals HEAD's; `adjoint`: whether the run used `model.solver.adjoint`.
+pub fn stale_reason(repo: &Path, commit: &str, adjoint: bool) -> Result<Option<String>> {
     if commit.ends_with("-dirty") {
         return Ok(Some(format!("{commit} was built from a tree with uncommitted changes: the code that made it is unknown")));
     }
@@ -39,7 +53,7 @@ pub fn stale_reason(repo: &Path, commit: &str) -> Result<Option<String>> {
     if !diff.status.success() {
         bail!("git diff {commit} HEAD failed: {}", String::from_utf8_lossy(&diff.stderr));
     }
-    let files = String::from_utf8_lossy(&diff.stdout).lines().map(str::to_string).collect::<Vec<_>>();
+    let files = String::from_utf8_lossy(&diff.stdout).lines().filter(|f| adjoint || !is_adjoint_only(f)).map(str::to_string).collect::<Vec<_>>();
     Ok((!files.is_empty()).then(|| format!("commit {commit} differs from HEAD in {}: retrain these runs at HEAD", files.join(", "))))
 }
 
@@ -51,8 +65,8 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
     let mut failures = Vec::new();
     // Every table's files, drawn once: compared here, and the list of what may be in the folder.
     let outputs: Vec<Vec<(std::path::PathBuf, String)>> = tables.iter().map(|t| files(t, tables_dir)).collect::<Result<_>>()?;
-    // Each commit is checked once, however many rows it trained.
-    let mut verdicts: std::collections::HashMap<String, Option<String>> = std::collections::HashMap::new();
+    // Each (commit, adjoint) is checked once, however many rows it trained.
+    let mut verdicts: std::collections::HashMap<(String, bool), Option<String>> = std::collections::HashMap::new();
     for (t, outputs) in tables.iter().zip(&outputs) {
         for (path, fresh) in outputs {
             match std::fs::read_to_string(path) {
@@ -62,11 +76,13 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
             }
         }
         for row in &t.rows {
+            let adjoint = records.iter().any(|r| r.summary.problem == t.problem && r.entry == row.entry && r.adjoint);
             for commit in &row.commits {
-                if !verdicts.contains_key(commit) {
-                    verdicts.insert(commit.clone(), stale_reason(repo, commit)?);
+                let key = (commit.clone(), adjoint);
+                if !verdicts.contains_key(&key) {
+                    verdicts.insert(key.clone(), stale_reason(repo, commit, adjoint)?);
                 }
-                if let Some(why) = &verdicts[commit] {
+                if let Some(why) = &verdicts[&key] {
                     failures.push(format!("{} row {}: {why}", table_paths(tables_dir, &t.problem).0.display(), row.entry));
                 }
             }
@@ -87,4 +103,19 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
         bail!("stale or unmatched study tables:\n- {}", failures.join("\n- "));
     }
     Ok(tables.into_iter().map(|t| t.problem).collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::is_adjoint_only;
+
+    #[test]
+    fn only_the_adjoint_files_are_adjoint_only() {
+        for f in ["src/ode/adjoint.rs", "src/ode/adjoint_backward.rs", "src/ode/adjoint_checkpoints.rs", "src/models/layers/mlp_adjoint.rs", "src/models/ode/poisson_adjoint.rs"] {
+            assert!(is_adjoint_only(f), "{f}");
+        }
+        for f in ["src/ode/config.rs", "src/ode/rows.rs", "src/models/ode/ode_grud.rs", "src/models/layers/mlp.rs", "src/train/adjoint.rs", "src/ode/sub/adjoint.rs", "src/models/adjoint.rs"] {
+            assert!(!is_adjoint_only(f), "{f}");
+        }
+    }
 }
