@@ -18,6 +18,9 @@ models=${*:-ode_grud ext_ode_grud latent_ode_rnn}
 source scripts/common.sh
 cargo build --release --quiet
 runs=checkpoints/adjoint_training
+# A copy, so that a rebuild while this runs cannot swap the binary between runs.
+mkdir -p "$runs"
+cp target/release/odegrud "$runs/odegrud"
 out=results/adjoint_training.md
 mkdir -p "$runs" results
 {
@@ -35,7 +38,7 @@ for model in $models; do
   for seed in $seeds; do
     for adjoint in false true; do
       name="$model-seed$seed-adjoint_$adjoint"
-      target/release/odegrud train --config "configs/mortality/$model.yaml" --fold 0 --seed "$seed" --out "$runs" \
+      "$runs/odegrud" train --config "configs/mortality/$model.yaml" --fold 0 --seed "$seed" --out "$runs" \
         --set "output.run_name=$name" --set "training.epochs=$epochs" \
         --set "model.solver={method: dopri5, rtol: 1.0e-3, atol: 1.0e-4, adjoint: $adjoint}" \
         >"$runs/$name.log" 2>&1 || { echo "FAILED $name, see $runs/$name.log" >&2; echo "| $model | $seed | $adjoint | failed: $(tail -n 1 "$runs/$name.log") | | | |" >>"$out"; continue; }
