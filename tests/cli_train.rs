@@ -68,3 +68,34 @@ fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
     assert!(page.starts_with("<!DOCTYPE html>") && page.contains("mortality-grud-fold0-seed0"));
     assert!(page.contains("label prevalence:"), "the data report comes from the cache beside the runs");
 }
+
+/// `bench-train` measures memory from the end of data loading: its line holds the resident
+/// size then, the peak since, and their difference, which is what the training added.
+#[test]
+fn bench_train_reports_the_training_memory_apart_from_the_data() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (records, outcomes) = write_synthetic_set(tmp.path(), 60, 2);
+    let config = tmp.path().join("ode_rnn.yaml");
+    std::fs::write(
+        &config,
+        "data:\n  set: x\n  problem: mortality\nmodel:\n  kind: ode_rnn\n  hidden: 8\noptimizer:\n  lr: 0.01\ntraining:\n  epochs: 1\n  batch_size: 16\n",
+    )
+    .unwrap();
+    let result = Command::new(env!("CARGO_BIN_EXE_odegrud"))
+        .current_dir(tmp.path())
+        .args(["bench-train", "--epochs", "1", "--config"])
+        .arg(&config)
+        .arg("--records")
+        .arg(&records)
+        .arg("--outcomes")
+        .arg(&outcomes)
+        .output()
+        .unwrap();
+    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+    let stdout = String::from_utf8_lossy(&result.stdout);
+    let line: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
+    let (start, peak, training) = (line["rss_at_start_mib"].as_f64().unwrap(), line["peak_rss_mib"].as_f64().unwrap(), line["training_rss_mib"].as_f64().unwrap());
+    assert!(start > 0.0 && peak >= start, "{line}");
+    assert!((training - (peak - start)).abs() < 1e-9, "{line}");
+    assert!(line["peak_rss_reset_after_loading"].is_boolean(), "{line}");
+}

@@ -1,4 +1,10 @@
 //! `odegrud bench-train`: training throughput of a config, as one JSON line.
+//!
+//! Memory: loading and preparing a data set can peak above what training itself needs
+//! (set-a at 1-minute resolution: about 400 MiB), which would hide the training's peak.
+//! So the process's peak RSS is reset once the data are loaded, where the kernel allows
+//! it, and the line reports `rss_at_start_mib` (resident then), `peak_rss_mib` (the peak
+//! since) and `training_rss_mib` (their difference: what the training added).
 
 use std::path::PathBuf;
 
@@ -8,7 +14,10 @@ use super::data_args::DataArgs;
 use crate::train::bench::measure_throughput;
 use crate::train::config::ExperimentConfig;
 use crate::train::session::load_data;
+use crate::util::mem::{current_rss_bytes, reset_peak_rss};
 use crate::util::stack::with_big_stack;
+
+const MIB: f64 = 1024.0 * 1024.0;
 
 #[derive(Debug, clap::Args)]
 pub struct BenchTrainArgs {
@@ -29,7 +38,13 @@ pub fn run(args: BenchTrainArgs) -> Result<()> {
     let cfg = ExperimentConfig::load(&args.config, &args.overrides)?;
     let data = load_data(&cfg, &args.data)?;
     let epochs = args.epochs;
+    let peak_reset = reset_peak_rss();
+    let at_start = current_rss_bytes().unwrap_or(0) as f64 / MIB;
     let report = with_big_stack(move || measure_throughput(&cfg, &data, epochs))?;
-    println!("{}", serde_json::to_string(&report)?);
+    let mut line = serde_json::to_value(&report)?;
+    line["peak_rss_reset_after_loading"] = peak_reset.into();
+    line["rss_at_start_mib"] = at_start.into();
+    line["training_rss_mib"] = (report.peak_rss_mib - at_start).into();
+    println!("{line}");
     Ok(())
 }
