@@ -123,3 +123,63 @@ impl StepLog {
         Ok(Checkpoints::Adaptive { spans, ends })
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ode::config::SolverConfig;
+    use crate::ode::rows::solve_rows;
+    use crate::ode::step::rk_step;
+    use candle_core::Device;
+
+    /// dy/dt = -k (y - cos t) over [0, 20] (k = 50): dopri5 runs along its stability limit
+    /// and rejects trial steps, so the log must tell accepted trials from rejected ones.
+    fn f(tau: f64, y: &Tensor) -> candle_core::Result<Tensor> {
+        let (k, length) = (50.0, 20.0);
+        ((y - (tau * length).cos())? * (-k * length))?.contiguous()
+    }
+
+    #[test]
+    fn dopri5_checkpoints_are_the_accepted_steps_of_the_forward_solve() {
+        let cfg = SolverConfig::dopri5(1e-6, 1e-8);
+        let y0 = Tensor::new(&[[1.0f64], [-0.5]], &Device::Cpu).unwrap();
+        let log = StepLog::new(cfg.method);
+        let rhs = |tau: &[f64], _factor: &[f64], y: &Tensor| {
+            log.record(tau[0], y);
+            f(tau[0], y)
+        };
+        let sol = solve_rows(&cfg, &rhs, &y0, &[20.0, 20.0]).unwrap();
+        assert!(sol.stats.rejected > 0, "the problem should make dopri5 reject steps: {:?}", sol.stats);
+        let Checkpoints::Adaptive { spans, ends } = log.checkpoints(&sol.stats).unwrap() else { panic!("dopri5 gives adaptive checkpoints") };
+        assert_eq!((spans.len(), spans[0].0, spans.last().unwrap().1), (sol.stats.accepted, 0.0, 1.0));
+        assert!(spans.windows(2).all(|w| w[0].1 == w[1].0), "the accepted steps tile [0, 1]");
+        assert_eq!(ends.last().unwrap().to_vec2::<f64>().unwrap(), sol.y.to_vec2::<f64>().unwrap());
+        // Each step, retaken from the previous checkpoint, lands on its own.
+        let tab = cfg.method.tableau();
+        let one = |t: f64, y: &Tensor| f(t, y);
+        let mut start = y0.clone();
+        for (&(t0, t1), end) in spans.iter().zip(&ends) {
+            let step = rk_step(&tab, &one, t0, &start, t1 - t0, None).unwrap();
+            let diff = (step.y - end).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f64>().unwrap();
+            assert!(diff < 1e-12, "step [{t0}, {t1}]: {diff:e}");
+            start = end.clone();
+        }
+    }
+
+    #[test]
+    fn fixed_step_checkpoints_are_each_iterations_start() {
+        let cfg = SolverConfig::bounded(Method::Rk4, 0.04);
+        let y0 = Tensor::new(&[[1.0f64], [-0.5]], &Device::Cpu).unwrap();
+        let log = StepLog::new(cfg.method);
+        let rhs = |tau: &[f64], factor: &[f64], y: &Tensor| {
+            log.record(tau[0], y);
+            (f(tau[0], y)? * factor[0])?.contiguous()
+        };
+        // One row: the iterations are its own steps.
+        let sol = solve_rows(&cfg, &rhs, &y0.narrow(0, 0, 1).unwrap(), &[0.4]).unwrap();
+        let Checkpoints::Fixed { starts } = log.checkpoints(&sol.stats).unwrap() else { panic!("rk4 gives fixed checkpoints") };
+        assert_eq!(starts.len(), 10);
+        assert_eq!(starts[0].to_vec2::<f64>().unwrap(), vec![vec![1.0]]);
+        assert!(starts.windows(2).all(|w| w[0].to_vec2::<f64>().unwrap() != w[1].to_vec2::<f64>().unwrap()), "one start per iteration");
+    }
+}
