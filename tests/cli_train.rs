@@ -5,9 +5,20 @@
 
 mod common;
 
-use std::process::Command;
+use std::path::Path;
+use std::process::{Command, Output};
 
 use common::write_synthetic_set;
+
+/// Runs `odegrud COMMAND... --config CONFIG --records R --outcomes O [--out OUT]` in `cwd`.
+fn odegrud_on_data(cwd: &Path, command: &[&str], config: &Path, records: &Path, outcomes: &Path, out: Option<&Path>) -> Output {
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_odegrud"));
+    cmd.current_dir(cwd).args(command).arg("--config").arg(config).arg("--records").arg(records).arg("--outcomes").arg(outcomes);
+    if let Some(dir) = out {
+        cmd.arg("--out").arg(dir);
+    }
+    cmd.output().unwrap()
+}
 
 #[test]
 fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
@@ -23,18 +34,7 @@ fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
     let cwd = tmp.path().join("cwd");
     let out = tmp.path().join("runs");
     std::fs::create_dir_all(&cwd).unwrap();
-    let result = Command::new(env!("CARGO_BIN_EXE_odegrud"))
-        .current_dir(&cwd)
-        .args(["train", "--config"])
-        .arg(&config)
-        .arg("--records")
-        .arg(&records)
-        .arg("--outcomes")
-        .arg(&outcomes)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
+    let result = odegrud_on_data(&cwd, &["train"], &config, &records, &outcomes, Some(&out));
     let stderr = String::from_utf8_lossy(&result.stderr);
     assert!(result.status.success(), "{stderr}");
     let epochs: Vec<&str> = stderr.lines().filter(|l| l.starts_with("epoch ")).collect();
@@ -81,16 +81,7 @@ fn bench_train_reports_the_training_memory_apart_from_the_data() {
         "data:\n  set: x\n  problem: mortality\nmodel:\n  kind: ode_rnn\n  hidden: 8\noptimizer:\n  lr: 0.01\ntraining:\n  epochs: 1\n  batch_size: 16\n",
     )
     .unwrap();
-    let result = Command::new(env!("CARGO_BIN_EXE_odegrud"))
-        .current_dir(tmp.path())
-        .args(["bench-train", "--epochs", "1", "--config"])
-        .arg(&config)
-        .arg("--records")
-        .arg(&records)
-        .arg("--outcomes")
-        .arg(&outcomes)
-        .output()
-        .unwrap();
+    let result = odegrud_on_data(tmp.path(), &["bench-train", "--epochs", "1"], &config, &records, &outcomes, None);
     assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
     let stdout = String::from_utf8_lossy(&result.stdout);
     let line: serde_json::Value = serde_json::from_str(stdout.lines().last().unwrap()).unwrap();
