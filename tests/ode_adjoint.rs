@@ -147,11 +147,11 @@ fn dopri5_adjoint_error_shrinks_with_the_tolerance() {
         let exact_err = gradient_error(&adj, (&gy0, &ga));
         let tape_err = gradient_error(&adj, (&tape.1, &tape.2));
         eprintln!("dopri5 rtol={rtol:e}: |adjoint - exact| = {exact_err:.3e}, |adjoint - tape| = {tape_err:.3e}");
-        // C * rtol relative to the gradients' size: measured C = 1.8, 1.3, 1.5.
+        // C * rtol relative to the gradients' size: measured C = 0.81, 0.24, 0.21.
         let bound = 4.0 * scale * rtol;
         assert!(exact_err < bound, "rtol={rtol}: {exact_err:e} >= {bound:e}");
         assert!(tape_err < bound, "rtol={rtol}: {tape_err:e} >= {bound:e}");
-        // A 100 times tighter tolerance: measured 147 and 86 times smaller errors.
+        // A 100 times tighter tolerance: measured 341 and 115 times smaller errors.
         assert!(exact_err < last / 20.0, "rtol={rtol}: {exact_err:e} after {last:e}");
         last = exact_err;
     }

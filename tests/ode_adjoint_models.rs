@@ -67,7 +67,7 @@ fn adjoint_vs_tape(cfg: &ModelConfig, batch: &odegrud::data::batch::Batch, dims:
 }
 
 /// Measured (backward solve restarted from the forward states at every step): rk4
-/// 1.4e-3 for ODE-GRU-D and 3.2e-3 for Extended, dopri5 1e-4/1e-5 2.1e-4 and 1.9e-4;
+/// 1.4e-3 for ODE-GRU-D and 3.2e-3 for Extended, dopri5 1e-4/1e-5 2.8e-4 and 2.1e-4;
 /// 3e-7 to 1.4e-6 for ODE-RNN and the Latent ODEs (both methods, fused and taped).
 const TOL: f64 = 1e-2;
 
@@ -128,7 +128,7 @@ fn ode_grud_adjoint_difference_shrinks_with_the_tolerance() {
         worst.push(adjoint_vs_tape(&cfg, &batch, &dims));
         eprintln!("ode_grud dopri5 rtol={rtol:e}: worst gradient difference {:.2e}", worst.last().unwrap());
     }
-    // Measured 4.1e-3 and 1.2e-5 (330 times smaller for a 100 times tighter tolerance;
+    // Measured 4.6e-3 and 1.8e-5 (265 times smaller for a 100 times tighter tolerance;
     // 5.3e-3 and 1.2e-4 before the backward solve restarted from the forward states).
     assert!(worst[1] < worst[0] / 10.0, "{worst:?}");
 }

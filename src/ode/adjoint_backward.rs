@@ -111,7 +111,11 @@ fn backward_fixed_step(cfg: &SolverConfig, system: &AugmentedSystem, state: &Ten
 
 /// dopri5: the forward solve shared one step sequence over tau in [0, 1] (factor 1
 /// for every row). Backwards over the step [t0, t1], s = -tau runs from -t1 to -t0
-/// with dY/ds = -G(-s, Y), which the forward-only adaptive loop can solve.
+/// with dY/ds = -G(-s, Y). The span is first tried as one step: its y-part is the
+/// forward flow over a step the forward solve accepted, so one step usually meets the
+/// tolerance (7 evaluations, against about 20 for an adaptive solve that starts from
+/// Hairer's initial step); when its error estimate does not, the forward-only adaptive
+/// loop solves the span.
 fn backward_adaptive_step(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, rows: usize, t0: f64, t1: f64) -> Result<(Tensor, SolveStats), SolveError> {
     let tab = cfg.method.tableau();
     let (rtol, atol) = (cfg.rtol.unwrap_or(1e-3), cfg.atol.unwrap_or(1e-4));
@@ -119,8 +123,17 @@ fn backward_adaptive_step(cfg: &SolverConfig, system: &AugmentedSystem, state: &
     let limits = AdaptiveLimits { max_steps: cfg.max_steps, min_step: cfg.min_step };
     let ones = vec![1.0; rows];
     let reversed = |s: f64, y: &Tensor| system.eval(&vec![-s; rows], &ones, y)?.neg();
+    let whole = rk_step(&tab, &reversed, -t1, state, t1 - t0, None)?;
+    let norm = ctrl.error_norm(whole.err.as_ref().expect("dopri5 has an error estimator"), state, &whole.y)?;
+    let mut stats = SolveStats { nfe: whole.nfe, ..SolveStats::default() };
+    if norm.is_finite() && norm <= 1.0 {
+        stats.accepted = 1;
+        return Ok((whole.y, stats));
+    }
+    stats.rejected = 1;
     let sol = integrate_adaptive(&tab, &ctrl, limits, &reversed, state, -t1, -t0)?;
-    Ok((sol.y, sol.stats))
+    stats += sol.stats;
+    Ok((sol.y, stats))
 }
 
 /// The augmented right-hand side G(tau, [y, a, g]) = [F, -(dF/dy)^T a, -(dF/dtheta)^T a]
