@@ -4,7 +4,8 @@
 # with and without `model.solver.adjoint`, for a few epochs and several seeds, and writes
 # results/adjoint_training.md: best validation AUROC, the epoch-0 training loss (the first
 # gradients' effect) and s/epoch for each (model, seed, adjoint). The seeds show the noise
-# a difference is read against. Run folders go to checkpoints/adjoint_training/.
+# a difference is read against. Run folders go to checkpoints/adjoint_training/<commit>-<EPOCHS>epochs/
+# (a rerun at another commit trains afresh; at the same commit finished runs are reused).
 #
 # Usage: scripts/adjoint_training.sh [EPOCHS] [SEEDS] [MODELS...]
 #   EPOCHS: default 5; SEEDS: default "0 1" (quoted list)
@@ -17,7 +18,7 @@ shift 2 || shift $# || true
 models=${*:-ode_grud ext_ode_grud latent_ode_rnn}
 source scripts/common.sh
 cargo build --release --quiet
-runs=checkpoints/adjoint_training
+runs=checkpoints/adjoint_training/$(git rev-parse --short HEAD)-${epochs}epochs
 # A copy, so that a rebuild while this runs cannot swap the binary between runs.
 mkdir -p "$runs"
 cp target/release/odegrud "$runs/odegrud"
@@ -38,7 +39,7 @@ for model in $models; do
   for seed in $seeds; do
     for adjoint in false true; do
       name="$model-seed$seed-adjoint_$adjoint"
-      "$runs/odegrud" train --config "configs/mortality/$model.yaml" --fold 0 --seed "$seed" --out "$runs" \
+      [ -f "$runs/$name/summary.json" ] || "$runs/odegrud" train --config "configs/mortality/$model.yaml" --fold 0 --seed "$seed" --out "$runs" \
         --set "output.run_name=$name" --set "training.epochs=$epochs" \
         --set "model.solver={method: dopri5, rtol: 1.0e-3, atol: 1.0e-4, adjoint: $adjoint}" \
         >"$runs/$name.log" 2>&1 || { echo "FAILED $name, see $runs/$name.log" >&2; echo "| $model | $seed | $adjoint | failed: $(tail -n 1 "$runs/$name.log") | | | |" >>"$out"; continue; }
