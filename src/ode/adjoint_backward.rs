@@ -44,8 +44,9 @@ pub struct AdjointGradients {
 /// backwards from its end state `y1` (B, ...) with `grad_y1` = dL/dy1 (same shape).
 /// `params` are the parameter values of the forward solve, `checkpoints` its state at
 /// each step, `lengths` its row durations; fixed-step methods take each row's forward
-/// steps in reverse order, dopri5 an adaptive solve over each forward step with the
-/// forward solve's tolerances and limits.
+/// steps in reverse order, dopri5 one step over each forward step's span, or an adaptive
+/// solve of it with the forward solve's tolerances and limits where one step is not
+/// accurate enough.
 pub fn integrate_adjoint(
     cfg: &SolverConfig,
     f: &dyn AdjointRhs,
