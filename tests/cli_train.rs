@@ -5,10 +5,20 @@
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use common::write_synthetic_set;
+
+/// A synthetic set of `n` records under `dir` and a config `<kind>.yaml` for it (hidden 8,
+/// lr 0.01, then `training`): (records, outcomes, config).
+fn synthetic_set_and_config(dir: &Path, n: usize, kind: &str, training: &str) -> (PathBuf, PathBuf, PathBuf) {
+    let (records, outcomes) = write_synthetic_set(dir, n, 2);
+    let config = dir.join(format!("{kind}.yaml"));
+    let yaml = format!("data:\n  set: x\n  problem: mortality\nmodel:\n  kind: {kind}\n  hidden: 8\noptimizer:\n  lr: 0.01\n{training}");
+    std::fs::write(&config, yaml).unwrap();
+    (records, outcomes, config)
+}
 
 /// Runs `odegrud COMMAND... --config CONFIG --records R --outcomes O [--out OUT]` in `cwd`.
 fn odegrud_on_data(cwd: &Path, command: &[&str], config: &Path, records: &Path, outcomes: &Path, out: Option<&Path>) -> Output {
@@ -23,14 +33,7 @@ fn odegrud_on_data(cwd: &Path, command: &[&str], config: &Path, records: &Path, 
 #[test]
 fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
     let tmp = tempfile::tempdir().unwrap();
-    let (records, outcomes) = write_synthetic_set(tmp.path(), 80, 2);
-    let config = tmp.path().join("grud.yaml");
-    std::fs::write(
-        &config,
-        "data:\n  set: x\n  problem: mortality\nmodel:\n  kind: grud\n  hidden: 8\noptimizer:\n  lr: 0.01\n\
-         training:\n  epochs: 3\n  batch_size: 16\n  patience: 10\n",
-    )
-    .unwrap();
+    let (records, outcomes, config) = synthetic_set_and_config(tmp.path(), 80, "grud", "training:\n  epochs: 3\n  batch_size: 16\n  patience: 10\n");
     let cwd = tmp.path().join("cwd");
     let out = tmp.path().join("runs");
     std::fs::create_dir_all(&cwd).unwrap();
@@ -74,13 +77,7 @@ fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
 #[test]
 fn bench_train_reports_the_training_memory_apart_from_the_data() {
     let tmp = tempfile::tempdir().unwrap();
-    let (records, outcomes) = write_synthetic_set(tmp.path(), 60, 2);
-    let config = tmp.path().join("ode_rnn.yaml");
-    std::fs::write(
-        &config,
-        "data:\n  set: x\n  problem: mortality\nmodel:\n  kind: ode_rnn\n  hidden: 8\noptimizer:\n  lr: 0.01\ntraining:\n  epochs: 1\n  batch_size: 16\n",
-    )
-    .unwrap();
+    let (records, outcomes, config) = synthetic_set_and_config(tmp.path(), 60, "ode_rnn", "training:\n  epochs: 1\n  batch_size: 16\n");
     let result = odegrud_on_data(tmp.path(), &["bench-train", "--epochs", "1"], &config, &records, &outcomes, None);
     assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
     let stdout = String::from_utf8_lossy(&result.stdout);
