@@ -16,7 +16,8 @@ mkdir -p results
   echo "# ODE-GRU-D models train on set-a with rk4 and dopri5, hourly and at 1 minute"
   echo
   echo "Made by \`scripts/check_ode_training.sh $batches\` at commit $(git rev-parse --short HEAD): $batches training batches of 64 (mortality, fold 0) per row;"
-  echo "a non-finite loss would have stopped the run with an error."
+  echo "a non-finite loss would have stopped the run with an error. Peak RSS: the peak during training (bench-train"
+  echo "resets it once the data are loaded, so it includes the resident data but not the loading)."
   echo
   echo "| model | resolution | solver | samples/s | RHS evals | peak RSS MiB |"
   echo "|---|---|---|---|---|---|"
