@@ -274,3 +274,27 @@ fn the_backward_solve_of_a_contracting_flow_restarts_from_the_forward_states() {
         assert!((gk - want_k).abs() < tol * want_k.abs(), "{cfg:?}: dL/dk {gk} vs {want_k}");
     }
 }
+
+/// dy/dtau = -L_b factor_b y: a right-hand side without parameters (the op then has y0 as
+/// its only input); dL/dy0 of sum(y(L)) is exp(-L).
+struct Decay {
+    lengths: Vec<f64>,
+}
+
+impl AdjointRhs for Decay {
+    fn eval_rows(&self, _params: &[Tensor], _tau: &[f64], factor: &[f64], y: &Tensor) -> candle_core::Result<Tensor> {
+        let scale: Vec<f64> = self.lengths.iter().zip(factor).map(|(l, f)| -l * f).collect();
+        y.broadcast_mul(&Tensor::from_vec(scale, (y.dim(0)?, 1), y.device())?)
+    }
+}
+
+#[test]
+fn a_right_hand_side_without_parameters_gets_the_initial_state_gradient() {
+    let lengths = [1.5, 0.25];
+    let y0 = Var::from_tensor(&tensor(&[1.0, -2.0], &[2, 1])).unwrap();
+    let sol = solve_rows_adjoint(&SolverConfig::dopri5(1e-8, 1e-9), Arc::new(Decay { lengths: lengths.to_vec() }), &[], &y0, &lengths).unwrap();
+    let grads = sol.y.sum_all().unwrap().backward().unwrap();
+    let got = to_vec(grads.get(&y0).unwrap());
+    let want: Vec<f64> = lengths.iter().map(|l: &f64| (-l).exp()).collect();
+    assert!(max_err(&got, &want) < 1e-7, "{got:?} vs {want:?}");
+}

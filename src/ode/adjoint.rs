@@ -3,12 +3,13 @@
 //!
 //! [`solve_rows_adjoint`] runs the forward solve of [`solve_rows`] on detached
 //! tensors, so nothing inside the solve stays on candle's tape, and puts one node on
-//! the tape: a [`CustomOp1`] whose input is the solve's inputs packed into one
-//! vector (`y0` and every parameter tensor, flattened) and whose output is the end
-//! state. When candle's backward reaches that node, the op integrates the adjoint
-//! system backwards in time ([`super::adjoint_backward`]) and returns the packed
-//! gradient, which candle's own `cat`/`reshape` backward hands on to `y0` and to
-//! each parameter; the rest of the model's tape is unchanged.
+//! the tape: a custom op whose inputs are `y0` and the parameter tensors (as they are,
+//! so that the tape holds no copy of them per solve; from the third parameter on they
+//! are flattened into one vector, candle's custom ops taking three inputs) and whose
+//! output is the end state. When candle's backward reaches that node, the op
+//! integrates the adjoint system backwards in time ([`super::adjoint_backward`]) and
+//! returns the gradients of its inputs, which candle hands on to `y0` and to each
+//! parameter; the rest of the model's tape is unchanged.
 //!
 //! Memory: the forward solve keeps its state at each step ([`checkpoints`]) and no tape;
 //! the backward solve keeps one right-hand-side evaluation's graph at a time. Cost: the
@@ -19,7 +20,7 @@
 use std::cell::Cell;
 use std::sync::Arc;
 
-use candle_core::{CpuStorage, CustomOp1, DType, Layout, Shape, Tensor};
+use candle_core::{CpuStorage, CustomOp1, CustomOp2, CustomOp3, DType, Layout, Shape, Tensor};
 
 use super::adjoint_backward::{integrate_adjoint, AdjointGradients};
 // Declared here rather than in `mod.rs`: private to the adjoint op.
@@ -108,7 +109,6 @@ pub fn solve_rows_adjoint(
         return Ok(Solution { y: y0.clone(), stats: sol.stats });
     }
     let checkpoints = log.checkpoints(&sol.stats)?;
-    let packed = pack_inputs(y0, params)?;
     let op = AdjointSolveOp {
         cfg: cfg.clone(),
         f,
@@ -118,21 +118,28 @@ pub fn solve_rows_adjoint(
         checkpoints,
         lengths: lengths.to_vec(),
     };
-    let y = packed.apply_op1(op)?;
+    let y = match params {
+        [] => y0.apply_op1(op)?,
+        [p] => y0.apply_op2(p, op)?,
+        [p, q] => y0.apply_op3(p, q, op)?,
+        [p, rest @ ..] => y0.apply_op3(p, &flat_cat(rest)?, op)?,
+    };
     Ok(Solution { y, stats: sol.stats })
 }
 
-/// `y0` and every parameter, flattened and concatenated: (N,), on the tape.
-fn pack_inputs(y0: &Tensor, params: &[Tensor]) -> candle_core::Result<Tensor> {
-    let mut parts = vec![y0.flatten_all()?];
-    for p in params {
-        parts.push(p.flatten_all()?);
-    }
+/// The parameters after the first, flattened and concatenated (N,): the third input of the
+/// op when there are three or more. Candle's custom ops take at most three tensors, and
+/// passing y0 and the first two parameters as they are keeps the tape from holding a copy
+/// of them per solve (for the fused models, whose parameters are one or two packed
+/// tensors, nothing is copied).
+fn flat_cat(params: &[Tensor]) -> candle_core::Result<Tensor> {
+    let parts = params.iter().map(Tensor::flatten_all).collect::<candle_core::Result<Vec<_>>>()?;
     Tensor::cat(&parts, 0)
 }
 
 /// The tape node of one adjoint solve: its forward returns the precomputed end
-/// state, its backward solves the adjoint system.
+/// state, its backward solves the adjoint system. Its inputs are y0 and the
+/// parameters (see [`flat_cat`]); its output has y0's shape.
 struct AdjointSolveOp {
     cfg: SolverConfig,
     f: Arc<dyn AdjointRhs>,
@@ -146,12 +153,9 @@ struct AdjointSolveOp {
     lengths: Vec<f64>,
 }
 
-impl CustomOp1 for AdjointSolveOp {
-    fn name(&self) -> &'static str {
-        "ode-adjoint-solve"
-    }
-
-    fn cpu_fwd(&self, _packed: &CpuStorage, _layout: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+impl AdjointSolveOp {
+    /// The end state as the op's output storage.
+    fn end_state(&self) -> candle_core::Result<(CpuStorage, Shape)> {
         let flat = self.y1.flatten_all()?;
         let storage = match flat.dtype() {
             DType::F32 => CpuStorage::F32(flat.to_vec1::<f32>()?),
@@ -161,7 +165,8 @@ impl CustomOp1 for AdjointSolveOp {
         Ok((storage, self.y0_shape.clone()))
     }
 
-    fn bwd(&self, _packed: &Tensor, _y1: &Tensor, grad_y1: &Tensor) -> candle_core::Result<Option<Tensor>> {
+    /// dL/dy0 and dL/dtheta (one per parameter) from dL/dy1, by the backward solve.
+    fn gradients(&self, grad_y1: &Tensor) -> candle_core::Result<(Tensor, Vec<Tensor>)> {
         let AdjointGradients { y0, params, .. } =
             integrate_adjoint(&self.cfg, self.f.as_ref(), &self.params, &self.y1, &grad_y1.detach(), &self.checkpoints, &self.lengths)
                 .map_err(|e| {
@@ -172,10 +177,63 @@ impl CustomOp1 for AdjointSolveOp {
                          or set model.solver.adjoint: false (see docs/ode.md)"
                     ))
                 })?;
-        let mut parts = vec![y0.flatten_all()?];
-        for g in &params {
-            parts.push(g.flatten_all()?);
-        }
-        Ok(Some(Tensor::cat(&parts, 0)?))
+        Ok((y0, params))
+    }
+}
+
+impl CustomOp1 for AdjointSolveOp {
+    fn name(&self) -> &'static str {
+        "ode-adjoint-solve"
+    }
+
+    fn cpu_fwd(&self, _y0: &CpuStorage, _layout: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        self.end_state()
+    }
+
+    fn bwd(&self, _y0: &Tensor, _y1: &Tensor, grad_y1: &Tensor) -> candle_core::Result<Option<Tensor>> {
+        Ok(Some(self.gradients(grad_y1)?.0))
+    }
+}
+
+impl CustomOp2 for AdjointSolveOp {
+    fn name(&self) -> &'static str {
+        "ode-adjoint-solve"
+    }
+
+    fn cpu_fwd(&self, _y0: &CpuStorage, _l0: &Layout, _p: &CpuStorage, _lp: &Layout) -> candle_core::Result<(CpuStorage, Shape)> {
+        self.end_state()
+    }
+
+    fn bwd(&self, _y0: &Tensor, _p: &Tensor, _y1: &Tensor, grad_y1: &Tensor) -> candle_core::Result<(Option<Tensor>, Option<Tensor>)> {
+        let (y0, mut params) = self.gradients(grad_y1)?;
+        Ok((Some(y0), Some(params.remove(0))))
+    }
+}
+
+impl CustomOp3 for AdjointSolveOp {
+    fn name(&self) -> &'static str {
+        "ode-adjoint-solve"
+    }
+
+    fn cpu_fwd(
+        &self,
+        _y0: &CpuStorage,
+        _l0: &Layout,
+        _p: &CpuStorage,
+        _lp: &Layout,
+        _q: &CpuStorage,
+        _lq: &Layout,
+    ) -> candle_core::Result<(CpuStorage, Shape)> {
+        self.end_state()
+    }
+
+    fn bwd(&self, _y0: &Tensor, _p: &Tensor, _q: &Tensor, _y1: &Tensor, grad_y1: &Tensor) -> candle_core::Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
+        let (y0, params) = self.gradients(grad_y1)?;
+        let (first, rest) = params.split_first().expect("a three-input adjoint op has at least two parameters");
+        let third = match rest {
+            [q] => q.clone(),
+            _ => flat_cat(rest)?,
+        };
+        Ok((Some(y0), Some(first.clone()), Some(third)))
     }
 }
