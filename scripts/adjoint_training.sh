@@ -23,7 +23,7 @@ runs=checkpoints/adjoint_training/$(git rev-parse --short HEAD)-${epochs}epochs
 mkdir -p "$runs"
 cp target/release/odegrud "$runs/odegrud"
 out=results/adjoint_training.md
-mkdir -p "$runs" results
+mkdir -p results
 {
   echo "# Training with adjoint gradients against taped training"
   echo

@@ -36,6 +36,12 @@ fn max_err(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max)
 }
 
+/// Each row's duration times its factor, (B, 1): the scale of a row-wise right-hand side.
+fn row_scale(lengths: &[f64], factor: &[f64], y: &Tensor) -> candle_core::Result<Tensor> {
+    let scale: Vec<f64> = lengths.iter().zip(factor).map(|(l, f)| l * f).collect();
+    Tensor::from_vec(scale, (y.dim(0)?, 1), y.device())
+}
+
 /// dy/dtau = L_b * factor_b * (y A^T) for row b: the linear system over each row's
 /// duration, in the row-wise form [`solve_rows`] expects. params = [A (2, 2)].
 struct Linear {
@@ -44,8 +50,7 @@ struct Linear {
 
 impl Linear {
     fn eval(&self, a: &Tensor, factor: &[f64], y: &Tensor) -> candle_core::Result<Tensor> {
-        let scale: Vec<f64> = self.lengths.iter().zip(factor).map(|(l, f)| l * f).collect();
-        let scale = Tensor::from_vec(scale, (y.dim(0)?, 1), y.device())?;
+        let scale = row_scale(&self.lengths, factor, y)?;
         y.matmul(&a.t()?)?.broadcast_mul(&scale)
     }
 }
@@ -180,8 +185,7 @@ struct Tanh {
 
 impl Tanh {
     fn eval(&self, w: &Tensor, bias: &Tensor, factor: &[f64], y: &Tensor) -> candle_core::Result<Tensor> {
-        let scale: Vec<f64> = self.lengths.iter().zip(factor).map(|(l, f)| l * f).collect();
-        let scale = Tensor::from_vec(scale, (y.dim(0)?, 1), y.device())?;
+        let scale = row_scale(&self.lengths, factor, y)?;
         y.matmul(&w.t()?)?.broadcast_add(bias)?.tanh()?.broadcast_mul(&scale)
     }
 }
@@ -238,8 +242,7 @@ struct Attractor {
 
 impl AdjointRhs for Attractor {
     fn eval_rows(&self, params: &[Tensor], _tau: &[f64], factor: &[f64], y: &Tensor) -> candle_core::Result<Tensor> {
-        let scale: Vec<f64> = self.lengths.iter().zip(factor).map(|(l, f)| l * f).collect();
-        let scale = Tensor::from_vec(scale, (y.dim(0)?, 1), y.device())?;
+        let scale = row_scale(&self.lengths, factor, y)?;
         let (k, c) = (&params[0], &params[1]);
         y.broadcast_sub(c)?.broadcast_mul(k)?.neg()?.broadcast_mul(&scale)
     }
@@ -283,8 +286,7 @@ struct Decay {
 
 impl AdjointRhs for Decay {
     fn eval_rows(&self, _params: &[Tensor], _tau: &[f64], factor: &[f64], y: &Tensor) -> candle_core::Result<Tensor> {
-        let scale: Vec<f64> = self.lengths.iter().zip(factor).map(|(l, f)| -l * f).collect();
-        y.broadcast_mul(&Tensor::from_vec(scale, (y.dim(0)?, 1), y.device())?)
+        y.broadcast_mul(&row_scale(&self.lengths, factor, y)?)?.neg()
     }
 }
 

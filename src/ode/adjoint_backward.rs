@@ -30,6 +30,7 @@ use super::finite::non_finite;
 use super::rows::{iteration_factors, iteration_times, row_step_counts};
 use super::solve::SolveStats;
 use super::step::rk_step;
+use super::tableau::ButcherTableau;
 
 /// What the backward solve hands back: dL/dy0 (y0's shape), dL/dtheta (one per
 /// parameter, its shape) and the backward solve's work.
@@ -71,13 +72,10 @@ pub fn integrate_adjoint(
         }
         _ => return Err(SolveError::InvalidInput { solver, reason: format!("{solver} got another method's checkpoints") }),
     };
-    let counts = row_step_counts(cfg, lengths);
+    let retrace = Retrace::new(cfg, &system, lengths, y1.dim(0)?);
     for (y_end, step) in steps.iter().rev() {
         let state = system.pack(&y_end.detach(), &a, &g)?;
-        let (state, s) = match step {
-            BackwardStep::Fixed { k } => backward_fixed_step(cfg, &system, &state, &counts, *k)?,
-            BackwardStep::Adaptive { t0, t1 } => backward_adaptive_step(cfg, &system, &state, y1.dim(0)?, *t0, *t1)?,
-        };
+        let (state, s) = retrace.step(&state, step)?;
         stats += s;
         if let Some(kind) = non_finite(&state)? {
             let t = match step {
@@ -100,41 +98,67 @@ enum BackwardStep {
     Adaptive { t0: f64, t1: f64 },
 }
 
-/// Fixed-step methods: iteration k of the forward solve ran [k, k + 1]; the
-/// backward solve takes the same step from k + 1 to k (h = -1).
-fn backward_fixed_step(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, counts: &[usize], k: usize) -> Result<(Tensor, SolveStats), SolveError> {
-    let tab = cfg.method.tableau();
-    let factor = iteration_factors(counts, k);
-    let stage = |kappa: f64, s: &Tensor| system.eval(&iteration_times(counts, k, kappa), &factor, s);
-    let step = rk_step(&tab, &stage, (k + 1) as f64, state, -1.0, None)?;
-    Ok((step.y, SolveStats { nfe: step.nfe, accepted: 1, ..SolveStats::default() }))
+/// What every backward step of one solve shares, made once per backward pass.
+struct Retrace<'a> {
+    system: &'a AugmentedSystem<'a>,
+    tab: ButcherTableau,
+    /// Fixed-step methods: each row's forward step count.
+    counts: Vec<usize>,
+    /// dopri5: the forward solve's error control and limits.
+    ctrl: Option<(StepController, AdaptiveLimits)>,
+    rows: usize,
 }
 
-/// dopri5: the forward solve shared one step sequence over tau in [0, 1] (factor 1
-/// for every row). Backwards over the step [t0, t1], s = -tau runs from -t1 to -t0
-/// with dY/ds = -G(-s, Y). The span is first tried as one step: its y-part is the
-/// forward flow over a step the forward solve accepted, so one step usually meets the
-/// tolerance (7 evaluations, against about 20 for an adaptive solve that starts from
-/// Hairer's initial step); when its error estimate does not, the forward-only adaptive
-/// loop solves the span.
-fn backward_adaptive_step(cfg: &SolverConfig, system: &AugmentedSystem, state: &Tensor, rows: usize, t0: f64, t1: f64) -> Result<(Tensor, SolveStats), SolveError> {
-    let tab = cfg.method.tableau();
-    let (rtol, atol) = (cfg.rtol.unwrap_or(1e-3), cfg.atol.unwrap_or(1e-4));
-    let ctrl = StepController::new(rtol, atol, tab.error_order.expect("dopri5 has an error estimator"));
-    let limits = AdaptiveLimits { max_steps: cfg.max_steps, min_step: cfg.min_step };
-    let ones = vec![1.0; rows];
-    let reversed = |s: f64, y: &Tensor| system.eval(&vec![-s; rows], &ones, y)?.neg();
-    let whole = rk_step(&tab, &reversed, -t1, state, t1 - t0, None)?;
-    let norm = ctrl.error_norm(whole.err.as_ref().expect("dopri5 has an error estimator"), state, &whole.y)?;
-    let mut stats = SolveStats { nfe: whole.nfe, ..SolveStats::default() };
-    if norm.is_finite() && norm <= 1.0 {
-        stats.accepted = 1;
-        return Ok((whole.y, stats));
+impl<'a> Retrace<'a> {
+    fn new(cfg: &SolverConfig, system: &'a AugmentedSystem<'a>, lengths: &[f64], rows: usize) -> Self {
+        let tab = cfg.method.tableau();
+        let ctrl = tab.error_order.map(|order| {
+            let (rtol, atol) = (cfg.rtol.unwrap_or(1e-3), cfg.atol.unwrap_or(1e-4));
+            (StepController::new(rtol, atol, order), AdaptiveLimits { max_steps: cfg.max_steps, min_step: cfg.min_step })
+        });
+        Self { system, tab, counts: row_step_counts(cfg, lengths), ctrl, rows }
     }
-    stats.rejected = 1;
-    let sol = integrate_adaptive(&tab, &ctrl, limits, &reversed, state, -t1, -t0)?;
-    stats += sol.stats;
-    Ok((sol.y, stats))
+
+    /// The augmented state at the start of `step` from `state` at its end.
+    fn step(&self, state: &Tensor, step: &BackwardStep) -> Result<(Tensor, SolveStats), SolveError> {
+        match *step {
+            BackwardStep::Fixed { k } => self.fixed(state, k),
+            BackwardStep::Adaptive { t0, t1 } => self.adaptive(state, t0, t1),
+        }
+    }
+
+    /// Fixed-step methods: iteration k of the forward solve ran [k, k + 1]; the
+    /// backward solve takes the same step from k + 1 to k (h = -1).
+    fn fixed(&self, state: &Tensor, k: usize) -> Result<(Tensor, SolveStats), SolveError> {
+        let factor = iteration_factors(&self.counts, k);
+        let stage = |kappa: f64, s: &Tensor| self.system.eval(&iteration_times(&self.counts, k, kappa), &factor, s);
+        let step = rk_step(&self.tab, &stage, (k + 1) as f64, state, -1.0, None)?;
+        Ok((step.y, SolveStats { nfe: step.nfe, accepted: 1, ..SolveStats::default() }))
+    }
+
+    /// dopri5: the forward solve shared one step sequence over tau in [0, 1] (factor 1
+    /// for every row). Backwards over the step [t0, t1], s = -tau runs from -t1 to -t0
+    /// with dY/ds = -G(-s, Y). The span is first tried as one step: its y-part is the
+    /// forward flow over a step the forward solve accepted, so one step usually meets the
+    /// tolerance (7 evaluations, against about 20 for an adaptive solve that starts from
+    /// Hairer's initial step); when its error estimate does not, the forward-only adaptive
+    /// loop solves the span.
+    fn adaptive(&self, state: &Tensor, t0: f64, t1: f64) -> Result<(Tensor, SolveStats), SolveError> {
+        let (ctrl, limits) = self.ctrl.as_ref().expect("dopri5 has an error estimator");
+        let ones = vec![1.0; self.rows];
+        let reversed = |s: f64, y: &Tensor| self.system.eval(&vec![-s; self.rows], &ones, y)?.neg();
+        let whole = rk_step(&self.tab, &reversed, -t1, state, t1 - t0, None)?;
+        let norm = ctrl.error_norm(whole.err.as_ref().expect("dopri5 has an error estimator"), state, &whole.y)?;
+        let mut stats = SolveStats { nfe: whole.nfe, ..SolveStats::default() };
+        if norm.is_finite() && norm <= 1.0 {
+            stats.accepted = 1;
+            return Ok((whole.y, stats));
+        }
+        stats.rejected = 1;
+        let sol = integrate_adaptive(&self.tab, ctrl, *limits, &reversed, state, -t1, -t0)?;
+        stats += sol.stats;
+        Ok((sol.y, stats))
+    }
 }
 
 /// The augmented right-hand side G(tau, [y, a, g]) = [F, -(dF/dy)^T a, -(dF/dtheta)^T a]

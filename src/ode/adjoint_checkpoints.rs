@@ -72,7 +72,7 @@ impl StepLog {
             // A trial's calls are stages 2..=s (the first reuses the last one's FSAL value).
             index >= ADAPTIVE_PROLOGUE && (index - ADAPTIVE_PROLOGUE) % (self.tableau.stages() - 1) == self.tableau.stages() - 2
         } else {
-            index % self.tableau.stages() == 0
+            index.is_multiple_of(self.tableau.stages())
         };
         calls.push(Call { t, y: keep.then(|| y.clone()) });
     }

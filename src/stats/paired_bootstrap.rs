@@ -249,7 +249,7 @@ mod tests {
         let mut rng = Rng::new(3);
         for _ in 0..20 {
             let w = resample(&u.labels, 1, &mut rng);
-            let drawn: Vec<usize> = w.iter().enumerate().flat_map(|(i, &c)| std::iter::repeat(i).take(c as usize)).collect();
+            let drawn: Vec<usize> = w.iter().enumerate().flat_map(|(i, &c)| std::iter::repeat_n(i, c as usize)).collect();
             let y: Vec<f64> = drawn.iter().map(|&i| u.labels[i]).collect();
             let p: Vec<f64> = drawn.iter().map(|&i| u.a[i]).collect();
             let (fast, plain) = (ranked.auroc(&w, 0).unwrap(), auroc(&p, &y).unwrap());

@@ -25,7 +25,7 @@ pub const CODE_PATHS: [&str; 5] = ["src/models", "src/data", "src/ode", "src/tra
 /// reach them only through `solve_rows_adjoint`, which `tests/ode_adjoint_models.rs` checks
 /// is never called without `adjoint` (`crate::ode::adjoint::adjoint_solves`).
 pub fn is_adjoint_only(path: &str) -> bool {
-    let Some(name) = path.rsplit('/').next() else { return false };
+    let name = path.rsplit('/').next().unwrap_or(path);
     let in_ode = path.strip_prefix("src/ode/").is_some_and(|rest| !rest.contains('/'));
     (in_ode && name.starts_with("adjoint") && name.ends_with(".rs")) || (path.starts_with("src/models/") && name.ends_with("_adjoint.rs"))
 }
