@@ -6,8 +6,12 @@
 # Finished runs (OUT/RUN/summary.json) are skipped, interrupted ones continue (--resume);
 # stop it any time (Ctrl-C) and run it again. Then it collects the finished runs into
 # RECORDS and rebuilds the tables in TABLES from those records alone.
+# After a code change, it first trains one witness run per stale entry (OUT/witness/) and
+# compares it with the committed record (`odegrud study-witness`): an entry whose witness
+# reproduces its record exactly keeps its records; only the others are trained again.
 #
-# Usage: scripts/study.sh            train what is missing, collect, rebuild the tables
+# Usage: scripts/study.sh            witnesses, then train what is missing, collect, rebuild the tables
+#        scripts/study.sh --witness  only the witnesses (RECORDS/witnesses.tsv; commit it)
 #        scripts/study.sh --list     print the pending runs (one line each) and exit
 #        scripts/study.sh --run LINE...  train one run line (what a Slurm task does)
 #        scripts/study.sh --prepare  write the data caches the pending runs need (before a Slurm array)
@@ -42,12 +46,39 @@ case "${1:-}" in
     # of a study spread over several sessions is read from here.
     printf '%s\t%s\t%s\t%s\t%s\n' "$1" "$t0" "$(date +%s)" "$(( $(date +%s) - t0 ))" "$(git rev-parse --short HEAD)" >>"$OUT/logs/run_times.tsv"
     echo "done $1"; exit 0 ;;
-  ""|--collect) ;;
-  *) sed -n '2,22p' "$0" >&2; exit 2 ;;
+  --witness-run)
+    shift
+    mkdir -p "$OUT/witness" "$OUT/logs"
+    [ -e "$OUT/witness/cache" ] || ln -s ../cache "$OUT/witness/cache"
+    rm -rf "${OUT:?}/witness/$1"
+    cmd=$(study_train_command "$ODEGRUD" "$OUT/witness" "$@")
+    eval "$cmd" >"$OUT/logs/witness-$1.log" 2>&1 || { echo "FAILED witness $1, see $OUT/logs/witness-$1.log" >&2; exit 1; }
+    verdict=$("$ODEGRUD" study-witness --run "$OUT/witness/$1" --records "$RECORDS") || exit 1
+    echo "$verdict"
+    # A run that differs is a finished run at HEAD: the study keeps it instead of training it again.
+    [[ $verdict == *": differs "* ]] && [ ! -e "$OUT/$1" ] && mv "$OUT/witness/$1" "$OUT/$1"
+    exit 0 ;;
+  ""|--collect|--witness) ;;
+  *) sed -n '2,26p' "$0" >&2; exit 2 ;;
 esac
 
 [ -x "$ODEGRUD" ] || cargo build --release
 all=$(study_all_runs)
+
+# Witnesses first: one run per stale entry, from a clean tree only (a witness must name
+# the code that made it).
+if [ "${1:-}" != --collect ]; then
+  witnesses=$(study_witness_runs "$RECORDS" "$(study_pending_runs "$OUT" "$RECORDS")")
+  if [ -n "$witnesses" ] && [ -n "$(git status --porcelain --untracked-files=no)" ]; then
+    echo "study: $(echo "$witnesses" | grep -c .) stale entries could be witnessed, but the tree has uncommitted changes: commit, rebuild, and run again" >&2
+    [ "${1:-}" = --witness ] && exit 1
+  elif [ -n "$witnesses" ]; then
+    echo "study: $(echo "$witnesses" | grep -c .) witness runs (one per stale entry), $JOBS at a time" >&2
+    study_prepare_caches "$ODEGRUD" "$OUT" "$witnesses"
+    echo "$witnesses" | tr '\n' '\0' | xargs -0 -P "$JOBS" -I{} bash -c 'scripts/study.sh --witness-run {}'
+  fi
+  [ "${1:-}" = --witness ] && exit 0
+fi
 [ "${1:-}" = --collect ] && pending="" || pending=$(study_pending_runs "$OUT" "$RECORDS")
 [ "${1:-}" = --collect ] || echo "study: $(echo "$all" | grep -c .) runs, $(echo "$pending" | grep -c . || true) to train, $JOBS at a time; logs in $OUT/logs/" >&2
 

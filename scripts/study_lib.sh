@@ -99,22 +99,53 @@ study_pending_runs() {  # OUT RECORDS
   done
 }
 
-# Whether run RUN has a committed record under RECORDS made by a clean commit whose code
-# (STUDY_CODE_PATHS, less the adjoint-only files for a run without adjoint) equals HEAD's.
+# Whether run RUN has a committed record under RECORDS that is current: made by a clean
+# commit whose code (STUDY_CODE_PATHS, less the adjoint-only files for a run without
+# adjoint) equals HEAD's, or vouched for by a witness (RECORDS/witnesses.tsv, written by
+# `odegrud study-witness`): a run of the same entry, retrained at a commit whose code equals
+# HEAD's, that reproduced its record made at the same commit exactly.
 study_record_is_current() {  # RECORDS RUN
   [ -n "$1" ] || return 1
-  local run=$2 problem rest entry fold seed summary commit
+  local run=$2 summary commit adjoint witness
+  summary=$(study_record_summary "$1" "$run")
+  [ -f "$summary" ] || return 1
+  commit=$(study_record_commit "$summary")
+  adjoint=$(study_record_adjoint "$summary")
+  study_code_unchanged_since "$commit" "$adjoint" && return 0
+  for witness in $(study_witness_commits "$1" "$run" "$commit" same); do
+    study_code_unchanged_since "$witness" "$adjoint" && return 0
+  done
+  return 1
+}
+
+# RECORDS/<problem>/<entry>/fold<k>-seed<s>/summary.json of run RUN.
+study_record_summary() {  # RECORDS RUN
+  local run=$2 problem rest entry fold seed
   problem=${run%%-*}; rest=${run#*-}
   seed=${rest##*-seed}; rest=${rest%-seed*}
   fold=${rest##*-fold}; entry=${rest%-fold*}
-  summary="$1/$problem/$entry/fold$fold-seed$seed/summary.json"
-  [ -f "$summary" ] || return 1
-  commit=$(grep -o '"git_commit": *"[^"]*"' "$summary" | head -n 1 | sed 's/.*: *"\(.*\)"/\1/')
+  echo "$1/$problem/$entry/fold$fold-seed$seed/summary.json"
+}
+
+# The git commit a summary.json records.
+study_record_commit() {  # SUMMARY
+  grep -o '"git_commit": *"[^"]*"' "$1" | head -n 1 | sed 's/.*: *"\(.*\)"/\1/'
+}
+
+# "1" when the run may have used the adjoint (its resolved config says so, or is missing:
+# then every file counts), else "".
+study_record_adjoint() {  # SUMMARY
+  local config=${1%/summary.json}/config.yaml
+  [ -f "$config" ] && ! grep -Eq '^ *adjoint: *true' "$config" && return 0
+  echo 1
+}
+
+# Whether COMMIT is a clean, known commit whose code equals HEAD's (the adjoint-only files
+# count only when ADJOINT is non-empty).
+study_code_unchanged_since() {  # COMMIT ADJOINT
+  local commit=$1 adjoint=$2 file
   case $commit in ""|unknown|*-dirty) return 1 ;; esac
   git cat-file -e "$commit^{commit}" 2>/dev/null || return 1
-  local config=${summary%/summary.json}/config.yaml adjoint=1 file
-  # Without the resolved config the run may have used the adjoint: every file counts.
-  [ -f "$config" ] && ! grep -Eq '^ *adjoint: *true' "$config" && adjoint=""
   # shellcheck disable=SC2086
   while read -r file; do
     [ -z "$file" ] && continue
@@ -122,6 +153,37 @@ study_record_is_current() {  # RECORDS RUN
     return 1
   done < <(git diff --name-only "$commit" HEAD -- $STUDY_CODE_PATHS)
   return 0
+}
+
+# The witness commits of RUN's entry whose verdict on a record made at COMMIT was VERDICT.
+study_witness_commits() {  # RECORDS RUN COMMIT VERDICT
+  local file=$1/witnesses.tsv run=$2 problem rest entry
+  [ -f "$file" ] || return 0
+  problem=${run%%-*}; rest=${run#*-}; entry=${rest%-fold*}
+  awk -F'\t' -v p="$problem" -v e="$entry" -v c="$3" -v v="$4" 'NR > 1 && $1 == p && $2 == e && $4 == c && $6 == v { print $5 }' "$file"
+}
+
+# The witness runs to train: of the pending lines whose run has a committed (stale) record,
+# the first of each (problem, entry, record commit), unless a witness at HEAD's code
+# already found that entry changed (then all its runs are trained again instead).
+study_witness_runs() {  # RECORDS PENDING_LINES
+  local line run summary commit adjoint key seen=" " w changed
+  [ -n "$2" ] || return 0
+  while read -r line; do
+    run=${line%% *}
+    summary=$(study_record_summary "$1" "$run")
+    [ -f "$summary" ] || continue
+    commit=$(study_record_commit "$summary")
+    adjoint=$(study_record_adjoint "$summary")
+    key="${run%-fold*}@$commit"
+    [[ $seen == *" $key "* ]] && continue
+    seen="$seen$key "
+    changed=""
+    for w in $(study_witness_commits "$1" "$run" "$commit" differs); do
+      study_code_unchanged_since "$w" "$adjoint" && changed=1
+    done
+    [ -z "$changed" ] && echo "$line"
+  done <<<"$2"
 }
 
 # The train command of one run line, continuing it when it has a checkpoint.

@@ -30,6 +30,8 @@ enum Command {
     Collect(cli::collect::CollectArgs),
     /// Rebuild the study tables from the committed run records, or --check them.
     StudyTables(cli::study_tables::StudyTablesArgs),
+    /// Compare a run retrained at a later commit with its study record (scripts/study.sh --witness).
+    StudyWitness(cli::study_witness::StudyWitnessArgs),
     /// One self-contained HTML report (tables and pictures) of a folder of runs or one run.
     Report(cli::report::ReportArgs),
 }
@@ -47,6 +49,7 @@ fn main() {
         Command::Report(args) => cli::report::run(args),
         Command::Collect(args) => cli::collect::run(args),
         Command::StudyTables(args) => cli::study_tables::run(args),
+        Command::StudyWitness(args) => cli::study_witness::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -11,6 +11,7 @@ use std::process::Command;
 use odegrud::study::record::{collect_run, read_records};
 use odegrud::study::staleness::check;
 use odegrud::study::tables::{build, markdown, table_paths, write};
+use odegrud::study::witness::witness_run;
 use odegrud::train::metrics::{binary_metrics, TaskMetrics};
 use odegrud::train::predictions::Predictions;
 use odegrud::train::provenance::Provenance;
@@ -292,6 +293,76 @@ fn committed_current_records_count_as_finished_and_stale_ones_do_not() {
     for pending in ["mortality-grud-fold1-seed0 ", "mortality-grud-fold2-seed0 ", "mortality-ode_grud-fold0-seed0 "] {
         assert!(local.contains(pending), "{pending} has a dirty, unknown or stale record and must be trained again");
     }
+}
+
+/// After a code change a row stays current when a witness, retrained at a commit whose code
+/// equals HEAD's, reproduced one of its runs exactly; a witness that differs, or one made by
+/// code that differs from HEAD's, vouches for nothing.
+#[test]
+fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let (repo, old, mid) = scratch_repo(dir.path());
+    let records = collected(dir.path(), &old);
+    let tables_dir = dir.path().join("study");
+    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    let witness = |name: &str, entry: &str, strength: f64, commit: &str, epochs: usize| {
+        witness_run(&write_run(&dir.path().join(name), entry, 0, 0, strength, commit, epochs), &records).unwrap()
+    };
+    let (w, diffs) = witness("w1", "grud", 1.0, &mid, 3);
+    assert!(w.same && diffs.is_empty() && w.record_commit == old && w.witness_commit == mid, "{w:?} {diffs:?}");
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(!err.contains("row grud:") && err.contains("row ode_grud:") && err.contains("scripts/study.sh --witness"), "{err}");
+
+    let (w, diffs) = witness("w2", "ode_grud", 2.0, &mid, 4);
+    assert!(!w.same, "a different model is no witness");
+    assert!(diffs.iter().any(|d| d.contains("predictions")) && diffs.iter().any(|d| d.starts_with("epochs_run: 5 in the record, 4 now")), "{diffs:?}");
+    let (w, _) = witness("w3", "ode_grud", 3.0, &old, 5);
+    assert!(w.same, "the record's own commit reproduces it");
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains("row ode_grud:"), "neither a differing witness nor one at stale code vouches: {err}");
+
+    witness("w4", "ode_grud", 3.0, &mid, 5);
+    check(&repo, &records, &tables_dir).unwrap();
+    let dirty = write_run(&dir.path().join("w5"), "grud", 0, 0, 1.0, &format!("{mid}-dirty"), 3);
+    let err = format!("{:#}", witness_run(&dirty, &records).unwrap_err());
+    assert!(err.contains("uncommitted code"), "{err}");
+}
+
+/// The shell runner reads the witnesses as the staleness check does: a stale record counts
+/// as finished when a witness at HEAD's code reproduced its entry; the witness runs to train
+/// are one per stale entry, none for an entry a witness already found changed.
+#[test]
+fn the_runner_trusts_a_witness_at_heads_code_and_plans_one_witness_per_stale_entry() {
+    let dir = tempfile::tempdir().unwrap();
+    let (repo, old, mid) = scratch_repo(dir.path());
+    let records = dir.path().join("records");
+    for fold in [0, 1] {
+        let d = records.join(format!("mortality/ode_grud/fold{fold}-seed0"));
+        std::fs::create_dir_all(&d).unwrap();
+        std::fs::write(d.join("summary.json"), format!("{{\n  \"git_commit\": \"{old}\"\n}}\n")).unwrap();
+    }
+    let lines = "mortality-ode_grud-fold0-seed0 c 0 0\nmortality-ode_grud-fold1-seed0 c 1 0\nmortality-grud-fold0-seed0 c 0 0";
+    let shell = |body: &str| {
+        let lib = repo_root().join("scripts/study_lib.sh");
+        let text = format!("source {}; R={}; {body}", lib.display(), records.display());
+        let out = Command::new("bash").args(["-c", &text]).current_dir(&repo).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    };
+    let current = "study_record_is_current $R mortality-ode_grud-fold1-seed0 && echo current || echo stale";
+    assert_eq!(shell(current), "stale");
+    assert_eq!(shell(&format!("study_witness_runs $R \"{lines}\"")), "mortality-ode_grud-fold0-seed0 c 0 0", "one witness per stale entry, none without a record");
+    let tsv = |rows: &[(&str, &str)]| {
+        let body: String = rows.iter().map(|(commit, verdict)| format!("mortality\tode_grud\tfold0-seed0\t{old}\t{commit}\t{verdict}\n")).collect();
+        std::fs::write(records.join("witnesses.tsv"), format!("problem\tentry\trun\trecord_commit\twitness_commit\tverdict\n{body}")).unwrap();
+    };
+    tsv(&[(&old, "same")]);
+    assert_eq!(shell(current), "stale", "a witness at stale code vouches for nothing");
+    tsv(&[(&mid, "differs")]);
+    assert_eq!(shell(current), "stale");
+    assert_eq!(shell(&format!("study_witness_runs $R \"{lines}\"")), "", "the entry changed: no second witness");
+    tsv(&[(&old, "same"), (&mid, "same")]);
+    assert_eq!(shell(current), "current");
 }
 
 /// The runner's idea of "the code that makes a run stale" is the staleness check's.

@@ -9,5 +9,6 @@ pub mod predict;
 pub mod prepare;
 pub mod report;
 pub mod study_tables;
+pub mod study_witness;
 pub mod summarize;
 pub mod train;

@@ -5,3 +5,4 @@
 pub mod record;
 pub mod staleness;
 pub mod tables;
+pub mod witness;

@@ -56,7 +56,7 @@ pub fn entry_of(summary: &RunSummary) -> Result<String> {
 }
 
 /// The predictions CSV with a `seed` column after `fold`.
-fn with_seed_column(csv: &str, seed: u64) -> String {
+pub(crate) fn with_seed_column(csv: &str, seed: u64) -> String {
     let mut out = String::with_capacity(csv.len() + csv.len() / 8);
     for (i, line) in csv.lines().enumerate() {
         let cells: Vec<&str> = line.splitn(3, ',').collect();

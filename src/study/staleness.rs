@@ -3,6 +3,8 @@
 //! commit whose model, data, solver and training code (`CODE_PATHS`) equals HEAD's.
 //! The one exception is the adjoint code ([`is_adjoint_only`]): a run trained without
 //! `model.solver.adjoint` never executes it, so a change there leaves such a run current.
+//! A row whose code did change stays current when a witness ([`super::witness`]) retrained
+//! one of its runs at a commit whose code equals HEAD's and reproduced the record exactly.
 //! `tests/study_staleness.rs` runs it on the repository; `odegrud study-tables --check`
 //! runs it by hand.
 
@@ -13,6 +15,7 @@ use anyhow::{bail, Context, Result};
 
 use super::record::read_records;
 use super::tables::{build, files, table_paths};
+use super::witness::{read_witnesses, Witness};
 
 /// The code whose change makes a trained run stale (model, data, solver, training and the
 /// kernels and RNG they use). Table code (`src/stats`, `src/study`) is covered by the
@@ -57,16 +60,39 @@ pub fn stale_reason(repo: &Path, commit: &str, adjoint: bool) -> Result<Option<S
     Ok((!files.is_empty()).then(|| format!("commit {commit} differs from HEAD in {}: retrain these runs at HEAD", files.join(", "))))
 }
 
+/// Verdicts by (commit, adjoint), each asked of git once however many rows share it.
+type Verdicts = std::collections::HashMap<(String, bool), Option<String>>;
+
+/// Why a run made at `commit` is stale (`None`: current), asked of git at most once.
+fn verdict(verdicts: &mut Verdicts, repo: &Path, commit: &str, adjoint: bool) -> Result<Option<String>> {
+    let key = (commit.to_string(), adjoint);
+    if !verdicts.contains_key(&key) {
+        let why = stale_reason(repo, commit, adjoint)?;
+        verdicts.insert(key.clone(), why);
+    }
+    Ok(verdicts[&key].clone())
+}
+
+/// The first of `witnesses` trained at a commit whose code equals HEAD's.
+fn first_current<'a>(verdicts: &mut Verdicts, repo: &Path, witnesses: impl Iterator<Item = &'a Witness>, adjoint: bool) -> Result<Option<&'a Witness>> {
+    for w in witnesses {
+        if verdict(verdicts, repo, &w.witness_commit, adjoint)?.is_none() {
+            return Ok(Some(w));
+        }
+    }
+    Ok(None)
+}
+
 /// Checks the tables under `tables_dir` against the records under `runs_root` and HEAD
 /// of `repo`; returns the problems checked. Every failure is listed in the error.
 pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<String>> {
     let records = read_records(runs_root)?;
+    let witnesses = read_witnesses(runs_root)?;
     let tables = build(&records)?;
     let mut failures = Vec::new();
     // Every table's files, drawn once: compared here, and the list of what may be in the folder.
     let outputs: Vec<Vec<(std::path::PathBuf, String)>> = tables.iter().map(|t| files(t, tables_dir)).collect::<Result<_>>()?;
-    // Each (commit, adjoint) is checked once, however many rows it trained.
-    let mut verdicts: std::collections::HashMap<(String, bool), Option<String>> = std::collections::HashMap::new();
+    let mut verdicts = Verdicts::new();
     for (t, outputs) in tables.iter().zip(&outputs) {
         for (path, fresh) in outputs {
             match std::fs::read_to_string(path) {
@@ -78,13 +104,16 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
         for row in &t.rows {
             let adjoint = records.iter().any(|r| r.summary.problem == t.problem && r.entry == row.entry && r.adjoint);
             for commit in &row.commits {
-                let key = (commit.clone(), adjoint);
-                if !verdicts.contains_key(&key) {
-                    verdicts.insert(key.clone(), stale_reason(repo, commit, adjoint)?);
+                let Some(why) = verdict(&mut verdicts, repo, commit, adjoint)? else { continue };
+                let witnessed = witnesses.iter().filter(|w| w.same && w.problem == t.problem && w.entry == row.entry && &w.record_commit == commit);
+                if first_current(&mut verdicts, repo, witnessed, adjoint)?.is_some() {
+                    continue; // a witness at HEAD's code reproduced one of the row's runs
                 }
-                if let Some(why) = &verdicts[&key] {
-                    failures.push(format!("{} row {}: {why}", table_paths(tables_dir, &t.problem).0.display(), row.entry));
-                }
+                failures.push(format!(
+                    "{} row {}: {why} (or show that the code at HEAD reproduces one of them: `scripts/study.sh --witness`)",
+                    table_paths(tables_dir, &t.problem).0.display(),
+                    row.entry
+                ));
             }
         }
     }

@@ -1,0 +1,198 @@
+//! Witness runs: after a code change, one run of a study entry is trained again at the new
+//! commit and compared with its committed record. When everything the run produced is
+//! identical (epochs, best epoch and validation AUROC, every test metric, the right-hand-side
+//! evaluations and every test probability to the last digit), the change did not touch that
+//! entry's arithmetic, and its records made at the older commit stay current
+//! ([`super::staleness`]); when anything differs, every run of the entry is trained again.
+//!
+//! Why one run is enough evidence: the trainer is bit-reproducible on one machine (same
+//! seed, same data order, same kernels), so a change that alters any operation an entry
+//! executes alters its first run's losses and so its predictions. What a witness cannot
+//! see is code an entry reaches only on other folds or seeds; the study's configs share
+//! every code path across folds and seeds. A witness is tied to the machine kind: on
+//! another CPU the matrix kernels differ slightly and the witness reports a difference,
+//! which retrains the entry (the safe side).
+//!
+//! The verdicts are kept in `<records>/witnesses.tsv`, one line per witness run:
+//! `problem  entry  run  record_commit  witness_commit  verdict` (`same` or `differs`).
+
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context, Result};
+use serde_json::Value;
+
+use super::record::{entry_of, record_dir, with_seed_column};
+use crate::train::predictions::run_predictions_path;
+use crate::train::report::read_summary;
+
+/// The witness file's name inside the records root.
+pub const WITNESS_FILE: &str = "witnesses.tsv";
+const HEADER: &str = "problem\tentry\trun\trecord_commit\twitness_commit\tverdict";
+
+/// One witness verdict: the run `run` (`fold<k>-seed<s>`) of `problem`/`entry`, whose
+/// committed record was trained at `record_commit`, trained again at `witness_commit`.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Witness {
+    pub problem: String,
+    pub entry: String,
+    pub run: String,
+    pub record_commit: String,
+    pub witness_commit: String,
+    /// Whether the retrained run reproduced the record exactly.
+    pub same: bool,
+}
+
+impl Witness {
+    fn line(&self) -> String {
+        let verdict = if self.same { "same" } else { "differs" };
+        format!("{}\t{}\t{}\t{}\t{}\t{verdict}", self.problem, self.entry, self.run, self.record_commit, self.witness_commit)
+    }
+}
+
+/// `<root>/witnesses.tsv`.
+pub fn witness_path(root: &Path) -> PathBuf {
+    root.join(WITNESS_FILE)
+}
+
+/// Every witness under the records root `root`; empty when it has no witness file.
+/// A malformed line is an error naming the file and line.
+pub fn read_witnesses(root: &Path) -> Result<Vec<Witness>> {
+    let path = witness_path(root);
+    let Ok(text) = std::fs::read_to_string(&path) else { return Ok(Vec::new()) };
+    let mut out = Vec::new();
+    for (i, line) in text.lines().enumerate() {
+        if i == 0 && line == HEADER || line.trim().is_empty() {
+            continue;
+        }
+        let cells: Vec<&str> = line.split('\t').collect();
+        let same = match cells.get(5) {
+            Some(&"same") => true,
+            Some(&"differs") => false,
+            _ => bail!("{} line {}: expected 6 tab-separated cells ({HEADER}) ending in `same` or `differs`", path.display(), i + 1),
+        };
+        if cells.len() != 6 {
+            bail!("{} line {}: {} cells where 6 were expected ({HEADER})", path.display(), i + 1, cells.len());
+        }
+        let [problem, entry, run, record_commit, witness_commit] = [0, 1, 2, 3, 4].map(|k| cells[k].to_string());
+        out.push(Witness { problem, entry, run, record_commit, witness_commit, same });
+    }
+    Ok(out)
+}
+
+/// The summary fields a retrained run must reproduce (times and memory may differ).
+const REPRODUCED: [&str; 9] = ["run", "model", "problem", "fold", "seed", "epochs_run", "best_epoch", "best_val_auroc", "test"];
+
+/// What differs between the committed record `record` and the run folder `run` of the same
+/// name: the reproduced summary fields, the right-hand-side evaluations, the resolved
+/// config less its `output` section, and the test predictions (byte for byte).
+pub fn differences(record: &Path, run: &Path) -> Result<Vec<String>> {
+    let mut out = Vec::new();
+    let (old, new) = (json(&record.join("summary.json"))?, json(&run.join("summary.json"))?);
+    for key in REPRODUCED.iter().copied().chain(std::iter::once("mean_epoch_nfe")) {
+        if old.get(key) != new.get(key) {
+            out.push(format!("{key}: {} in the record, {} now", shown(old.get(key)), shown(new.get(key))));
+        }
+    }
+    if config_without_output(&record.join("config.yaml"))? != config_without_output(&run.join("config.yaml"))? {
+        out.push("the resolved config (outside `output`) differs: the witness must run the record's command".into());
+    }
+    let seed = new.get("seed").and_then(Value::as_u64).unwrap_or(0);
+    let now = std::fs::read_to_string(run_predictions_path(run)).with_context(|| format!("cannot read {}", run_predictions_path(run).display()))?;
+    let committed = std::fs::read_to_string(record.join("predictions.csv")).with_context(|| format!("cannot read {}", record.join("predictions.csv").display()))?;
+    if with_seed_column(&now, seed) != committed {
+        out.push("the test predictions differ".into());
+    }
+    Ok(out)
+}
+
+/// Compares the finished run folder `run` with its committed record under `root`, appends
+/// the verdict to `<root>/witnesses.tsv` and returns it with the differences found.
+/// Refuses a run built from uncommitted code (its commit would not name the code).
+pub fn witness_run(run: &Path, root: &Path) -> Result<(Witness, Vec<String>)> {
+    let summary = read_summary(&run.join("summary.json"))?;
+    let provenance = summary.provenance.as_ref().with_context(|| format!("{} records no commit: retrain it with this odegrud", run.display()))?;
+    if provenance.is_dirty() || provenance.git_commit == "unknown" {
+        bail!("{} was trained from uncommitted code ({}): commit, rebuild and train the witness again", run.display(), provenance.git_commit);
+    }
+    let entry = entry_of(&summary).with_context(|| format!("in {}", run.join("summary.json").display()))?;
+    let record = record_dir(root, &summary.problem, &entry, summary.fold, summary.seed);
+    let committed = read_summary(&record.join("summary.json")).with_context(|| format!("{} has no committed record to witness", summary.run))?;
+    let record_commit = committed.provenance.map(|p| p.git_commit).unwrap_or_else(|| "unknown".into());
+    let diffs = differences(&record, run)?;
+    let witness = Witness {
+        problem: summary.problem.clone(),
+        entry,
+        run: format!("fold{}-seed{}", summary.fold, summary.seed),
+        record_commit,
+        witness_commit: provenance.git_commit.clone(),
+        same: diffs.is_empty(),
+    };
+    append(root, &witness)?;
+    Ok((witness, diffs))
+}
+
+/// Appends one line (and the header to a new file) in one write, so that parallel
+/// witnesses do not interleave.
+fn append(root: &Path, witness: &Witness) -> Result<()> {
+    let path = witness_path(root);
+    std::fs::create_dir_all(root).with_context(|| format!("cannot create {}", root.display()))?;
+    let header = if path.is_file() { String::new() } else { format!("{HEADER}\n") };
+    let mut file = std::fs::OpenOptions::new().create(true).append(true).open(&path).with_context(|| format!("cannot open {}", path.display()))?;
+    file.write_all(format!("{header}{}\n", witness.line()).as_bytes()).with_context(|| format!("cannot write {}", path.display()))
+}
+
+fn json(path: &Path) -> Result<Value> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| format!("{} is not JSON", path.display()))
+}
+
+fn shown(v: Option<&Value>) -> String {
+    v.map_or_else(|| "nothing".into(), Value::to_string)
+}
+
+/// The resolved config's lines outside its top-level `output:` section (where the run
+/// folder is named, which a witness changes).
+fn config_without_output(path: &Path) -> Result<Vec<String>> {
+    let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let mut inside = false;
+    let mut kept = Vec::new();
+    for line in text.lines() {
+        let top_level = !line.starts_with([' ', '\t']) && !line.trim().is_empty();
+        if top_level {
+            inside = line.trim_end() == "output:";
+        }
+        if !inside {
+            kept.push(line.to_string());
+        }
+    }
+    Ok(kept)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_malformed_witness_line_names_its_line() {
+        let dir = tempfile::tempdir().unwrap();
+        std::fs::write(witness_path(dir.path()), format!("{HEADER}\nmortality\tgrud\tfold0-seed0\ta\tb\tsame\nmortality\tgrud\tfold0-seed0\ta\tb\tmaybe\n")).unwrap();
+        let err = format!("{:#}", read_witnesses(dir.path()).unwrap_err());
+        assert!(err.contains("witnesses.tsv line 3"), "{err}");
+        std::fs::write(witness_path(dir.path()), format!("{HEADER}\nmortality\tgrud\tfold0-seed0\ta\tb\tsame\n")).unwrap();
+        let w = read_witnesses(dir.path()).unwrap();
+        assert_eq!(w.len(), 1);
+        assert!(w[0].same && w[0].record_commit == "a" && w[0].witness_commit == "b");
+    }
+
+    #[test]
+    fn the_output_section_is_left_out_of_the_config_comparison() {
+        let dir = tempfile::tempdir().unwrap();
+        let (a, b) = (dir.path().join("a.yaml"), dir.path().join("b.yaml"));
+        std::fs::write(&a, "model:\n  hidden: 64\noutput:\n  dir: checkpoints/study\ntraining:\n  epochs: 60\n").unwrap();
+        std::fs::write(&b, "model:\n  hidden: 64\noutput:\n  dir: checkpoints/witness\ntraining:\n  epochs: 60\n").unwrap();
+        assert_eq!(config_without_output(&a).unwrap(), config_without_output(&b).unwrap());
+        std::fs::write(&b, "model:\n  hidden: 64\noutput:\n  dir: checkpoints/witness\ntraining:\n  epochs: 61\n").unwrap();
+        assert_ne!(config_without_output(&a).unwrap(), config_without_output(&b).unwrap());
+    }
+}
