@@ -36,9 +36,7 @@ fn assert_bit_exact(a: &PreparedData, b: &PreparedData) {
         assert_eq!(s.record_id, t.record_id);
         assert_eq!(bits(&s.times), bits(&t.times));
         assert_eq!(bits(&s.x), bits(&t.x));
-        assert_eq!(bits(&s.m), bits(&t.m));
-        assert_eq!(bits(&s.delta), bits(&t.delta));
-        assert_eq!(bits(&s.x_last), bits(&t.x_last));
+        assert_eq!(s.m, t.m);
     }
     assert_eq!(bits(&a.labels.concat()), bits(&b.labels.concat()));
     assert_eq!(bits(&a.statics.concat()), bits(&b.statics.concat()));
@@ -64,7 +62,7 @@ fn round_trip_is_bit_exact() {
     let (r, o) = write_set(dir.path(), 40);
     let s = PrepSettings { resolution_minutes: 1, seed: 9, ..Default::default() };
     let d = PreparedData::prepare(&r, &o, &s).unwrap();
-    assert!(d.sequences.iter().any(|s| s.x_last.iter().any(|v| v.is_nan())));
+    assert!(d.sequences.iter().any(|s| s.carried().x_last.iter().any(|v| v.is_nan())));
     assert!(d.statics.iter().any(|s| s[2].is_nan()));
     let path = dir.path().join("cache").join("c.h5");
     d.save_h5(&path).unwrap();

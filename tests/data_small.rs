@@ -39,7 +39,8 @@ fn parse(id: u32, lines: &[&str]) -> odegrud::data::ParsedRecord {
 
 fn at(seq: &odegrud::data::Sequence, step: usize, c: usize) -> (f32, f32, f32, f32) {
     let k = step * channels::NUM_CHANNELS + c;
-    (seq.x[k], seq.m[k], seq.delta[k], seq.x_last[k])
+    let carried = seq.carried();
+    (seq.x[k], f32::from(seq.m[k]), carried.delta[k], carried.x_last[k])
 }
 
 /// Writes `set-t/` with the given (id, text) files and `Outcomes-t.txt` with the given rows.
@@ -271,8 +272,8 @@ fn records_with_no_series_stay_in() {
     assert_eq!(at(s30, 0, AGE).1, 1.0);
     let s31 = &d.sequences[1];
     assert_eq!(s31.times, vec![0.0]);
-    assert!(s31.m.iter().all(|&v| v == 0.0));
-    assert!(s31.x_last.iter().all(|v| v.is_nan()));
+    assert!(s31.m.iter().all(|&v| v == 0));
+    assert!(s31.carried().x_last.iter().all(|v| v.is_nan()));
     assert!(d.sequences[2].has_series());
 }
 

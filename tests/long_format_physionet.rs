@@ -53,9 +53,7 @@ fn assert_same_pipeline(native: &PreparedData, long: &PreparedData) {
         assert_eq!(id, b.record_id);
         same_bits(&a.times, &b.times, &format!("record {id}: times"));
         same_bits(&a.x, &b.x, &format!("record {id}: x"));
-        same_bits(&a.m, &b.m, &format!("record {id}: m"));
-        same_bits(&a.delta, &b.delta, &format!("record {id}: delta"));
-        same_bits(&a.x_last, &b.x_last, &format!("record {id}: x_last"));
+        assert_eq!(a.m, b.m, "record {id}: m");
     }
     assert_eq!(native.labels, long.labels, "labels");
     assert_eq!(native.label_names, long.label_names);

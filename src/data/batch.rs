@@ -6,7 +6,7 @@
 
 use candle_core::{DType, Device, Tensor};
 
-use super::{Normalizer, Sequence};
+use super::{Carried, Normalizer, Sequence};
 
 /// Which channels of the prepared data a model sees, and how they are normalised.
 #[derive(Debug, Clone)]
@@ -170,6 +170,7 @@ impl StepBuffers {
     fn fill_row(&mut self, row: usize, seq: &Sequence, d_all: usize, view: &ChannelView) {
         let d = view.width();
         let len = seq.len();
+        let Carried { delta, x_last } = seq.carried();
         for t in 0..self.x.len() {
             if t >= len {
                 // Padding: keep the last time and the last delta so that decays stay put.
@@ -183,13 +184,13 @@ impl StepBuffers {
                 let src = t * d_all + c;
                 let dst = row * d + j;
                 let (mean, std) = (view.mean[j], view.std[j]);
-                let observed = seq.m[src] > 0.5;
+                let observed = seq.observed(src);
                 self.m[t][dst] = if observed { 1.0 } else { 0.0 };
                 self.x[t][dst] = if observed { (seq.x[src] - mean) / std } else { 0.0 };
-                let last = seq.x_last[src];
+                let last = x_last[src];
                 self.x_last[t][dst] = if last.is_nan() { 0.0 } else { (last - mean) / std };
                 self.x_last_missing[t][dst] = if observed { 0.0 } else { self.x_last[t][dst] };
-                self.delta[t][dst] = seq.delta[src];
+                self.delta[t][dst] = delta[src];
             }
         }
     }

@@ -2,7 +2,8 @@
 //!
 //! Layout (N records, S steps in all, D = 41 channels; see docs/data.md):
 //! - `offsets` (N+1,) int64: record i's steps are rows `offsets[i]..offsets[i+1]`.
-//! - `times` (S,) f32 hours; `x`, `m`, `delta`, `x_last` (S, D) f32 (x_last NaN = never observed).
+//! - `times` (S,) f32 hours; `x` (S, D) f32; `m` (S, D) uint8 (1 observed, 0 not). GRU-D's
+//!   delta and last values are not stored: they follow from these (`Sequence::carried`).
 //! - `record_ids` (N,) uint32; `labels` (N, K) f32; `statics` (N, P) f32 (NaN = not recorded);
 //!   `outcomes` (N, 5) f32 [SAPS-I, SOFA, Length_of_stay, Survival, In-hospital_death]
 //!   (PhysioNet; (0, 5) for a dataset card). PhysioNet: K = 4, P = 4.
@@ -18,8 +19,9 @@ use hdf5::types::VarLenUnicode;
 use hdf5::{Group, H5Type, Location};
 use std::path::Path;
 
-/// Bumped whenever the layout or the preparation rules change.
-pub const FORMAT_VERSION: u32 = 2;
+/// Bumped whenever the layout or the preparation rules change (3: `m` as uint8, no
+/// `delta` or `x_last`; an older cache is rebuilt on first use).
+pub const FORMAT_VERSION: u32 = 3;
 /// The `format` attribute of every odegrud cache.
 pub const FORMAT_NAME: &str = "odegrud-physionet2012";
 
@@ -97,7 +99,7 @@ fn get_attr_str(l: &Location, name: &str) -> Result<String> {
 }
 
 /// sha256 over everything a cache stores besides its own header: per record the id, the
-/// step count and the times, x, m, delta and x_last values (f32 bits, native byte order), the
+/// step count, the times and x values (f32 bits, native byte order) and the mask bytes, the
 /// labels, statics and outcomes, the channel names, each fold's indices and statistics,
 /// and the report as stored (`report_json`). Written as the `content_sha256` attribute and
 /// recomputed on load.
@@ -118,9 +120,9 @@ pub fn content_sha256(d: &PreparedData, report_json: &str) -> String {
     for s in &d.sequences {
         h.update(s.record_id.to_le_bytes());
         h.update((s.len() as u64).to_le_bytes());
-        for part in [&s.times, &s.x, &s.m, &s.delta, &s.x_last] {
-            floats(&mut h, part);
-        }
+        floats(&mut h, &s.times);
+        floats(&mut h, &s.x);
+        h.update(&s.m);
     }
     for (l, st) in d.labels.iter().zip(&d.statics) {
         floats(&mut h, l);
@@ -152,23 +154,18 @@ fn write_file(d: &PreparedData, path: &Path) -> Result<()> {
     let mut offsets = Vec::with_capacity(n + 1);
     offsets.push(0i64);
     let s_total: usize = d.sequences.iter().map(|s| s.len()).sum();
-    let (mut times, mut x, mut m, mut delta, mut xl) =
-        (Vec::with_capacity(s_total), Vec::with_capacity(s_total * dd), Vec::with_capacity(s_total * dd), Vec::with_capacity(s_total * dd), Vec::with_capacity(s_total * dd));
+    let (mut times, mut x, mut m) = (Vec::with_capacity(s_total), Vec::with_capacity(s_total * dd), Vec::with_capacity(s_total * dd));
     for s in &d.sequences {
         ensure!(s.x.len() == s.len() * dd, "record {}: x has {} values for {} steps", s.record_id, s.x.len(), s.len());
         times.extend_from_slice(&s.times);
         x.extend_from_slice(&s.x);
         m.extend_from_slice(&s.m);
-        delta.extend_from_slice(&s.delta);
-        xl.extend_from_slice(&s.x_last);
         offsets.push(times.len() as i64);
     }
     write_ds(&f, "offsets", &offsets, &[n + 1])?;
     write_ds(&f, "times", &times, &[s_total])?;
     write_ds(&f, "x", &x, &[s_total, dd])?;
     write_ds(&f, "m", &m, &[s_total, dd])?;
-    write_ds(&f, "delta", &delta, &[s_total, dd])?;
-    write_ds(&f, "x_last", &xl, &[s_total, dd])?;
     let ids: Vec<u32> = d.sequences.iter().map(|s| s.record_id).collect();
     write_ds(&f, "record_ids", &ids, &[n])?;
     write_ds(&f, "labels", &d.labels.concat(), &[n, d.label_names.len()])?;
@@ -277,9 +274,8 @@ fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
     ensure!(offsets[0] == 0 && offsets.windows(2).all(|w| w[0] < w[1]), "offsets are not strictly increasing from 0");
     let times: Vec<f32> = read_ds(f, "times", &[s_total])?;
     let x: Vec<f32> = read_ds(f, "x", &[s_total, dd])?;
-    let m: Vec<f32> = read_ds(f, "m", &[s_total, dd])?;
-    let delta: Vec<f32> = read_ds(f, "delta", &[s_total, dd])?;
-    let xl: Vec<f32> = read_ds(f, "x_last", &[s_total, dd])?;
+    let m: Vec<u8> = read_ds(f, "m", &[s_total, dd])?;
+    ensure!(m.iter().all(|&v| v <= 1), "dataset m holds values other than 0 and 1");
     let sequences = (0..n)
         .map(|i| {
             let (a, b) = (offsets[i] as usize, offsets[i + 1] as usize);
@@ -288,8 +284,6 @@ fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
                 times: times[a..b].to_vec(),
                 x: x[a * dd..b * dd].to_vec(),
                 m: m[a * dd..b * dd].to_vec(),
-                delta: delta[a * dd..b * dd].to_vec(),
-                x_last: xl[a * dd..b * dd].to_vec(),
             }
         })
         .collect();

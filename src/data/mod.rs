@@ -34,7 +34,7 @@ pub use record::{parse_record_bytes, parse_record_text, LineIssue, LineIssues, O
 pub use report::PrepareReport;
 pub use source::{read_records, DataPaths, RecordSet};
 pub use split::FoldSplit;
-pub use tensorize::{sequence_from_record, Sequence};
+pub use tensorize::{sequence_from_record, Carried, Sequence};
 
 use anyhow::{Context, Result};
 use std::path::Path;

@@ -25,7 +25,7 @@ impl Normalizer {
         for s in seqs {
             for (xr, mr) in s.x.chunks_exact(d).zip(s.m.chunks_exact(d)) {
                 for c in 0..d {
-                    if mr[c] > 0.0 {
+                    if mr[c] != 0 {
                         let v = xr[c] as f64;
                         n[c] += 1.0;
                         sum[c] += v;

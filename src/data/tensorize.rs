@@ -1,4 +1,4 @@
-//! One record -> one irregular sequence (times, x, m, delta, x_last) at a time resolution.
+//! One record -> one irregular sequence (times, x, m; delta and x_last follow) at a time resolution.
 
 use super::channels::{self, NUM_CHANNELS};
 use super::record::{Observation, ParsedRecord};
@@ -13,11 +13,17 @@ pub struct Sequence {
     pub times: Vec<f32>,
     /// Raw values in natural units (the mean of a bin's values), 0.0 where unobserved.
     pub x: Vec<f32>,
-    /// 1.0 observed, 0.0 not.
-    pub m: Vec<f32>,
-    /// Hours since this channel was last observed (GRU-D eq. 4), 0 at step 0.
+    /// 1 observed, 0 not: one byte a value, since with x it is all a sequence keeps
+    /// (GRU-D's delta and last values follow from times, x and m: [`Self::carried`]).
+    pub m: Vec<u8>,
+}
+
+/// What a sequence carries forward from its observations, (L, D) each: GRU-D's delta
+/// (eq. 4: hours since the channel was last observed, 0 at step 0) and the last observed
+/// raw value at or before each step (NaN where never observed yet).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Carried {
     pub delta: Vec<f32>,
-    /// Last observed raw value at or before this step; NaN where never observed yet.
     pub x_last: Vec<f32>,
 }
 
@@ -30,13 +36,40 @@ impl Sequence {
     pub fn is_empty(&self) -> bool {
         self.times.is_empty()
     }
+    /// True when value `k` (step-major, `t * D + c`) is observed.
+    pub fn observed(&self, k: usize) -> bool {
+        self.m[k] != 0
+    }
     /// True when any of PhysioNet's 37 time series is observed at some step (D = 41 only).
     pub fn has_series(&self) -> bool {
-        self.m.chunks_exact(NUM_CHANNELS).any(|row| row[..channels::NUM_SERIES].iter().any(|&v| v > 0.0))
+        self.m.chunks_exact(NUM_CHANNELS).any(|row| row[..channels::NUM_SERIES].iter().any(|&v| v != 0))
     }
     /// Number of channels D.
     pub fn num_channels(&self) -> usize {
         self.x.len() / self.len().max(1)
+    }
+    /// Delta and the last observed values at every step, from times, x and m. Computed
+    /// when a batch is built rather than kept: at a 1-minute grid they would be half of
+    /// the data's memory.
+    pub fn carried(&self) -> Carried {
+        let (l, d) = (self.len(), self.num_channels());
+        let mut delta = vec![0f32; l * d];
+        let mut x_last = vec![f32::NAN; l * d];
+        for t in 0..l {
+            for c in 0..d {
+                let k = t * d + c;
+                if t > 0 {
+                    let gap = self.times[t] - self.times[t - 1];
+                    let prev = (t - 1) * d + c;
+                    delta[k] = if self.observed(prev) { gap } else { gap + delta[prev] };
+                    x_last[k] = x_last[prev];
+                }
+                if self.observed(k) {
+                    x_last[k] = self.x[k];
+                }
+            }
+        }
+        Carried { delta, x_last }
     }
 }
 
@@ -68,7 +101,7 @@ pub fn sequence_from_observations(record_id: u32, obs: &[Observation], d: usize,
     keyed.sort_by_key(|k| k.0);
     let mut bins: Vec<u32> = Vec::new();
     let mut x: Vec<f32> = Vec::new();
-    let mut m: Vec<f32> = Vec::new();
+    let mut m: Vec<u8> = Vec::new();
     let mut i = 0;
     while i < keyed.len() {
         let key = keyed[i].0;
@@ -83,36 +116,19 @@ pub fn sequence_from_observations(record_id: u32, obs: &[Observation], d: usize,
         if bins.last() != Some(&bin) {
             bins.push(bin);
             x.resize(x.len() + d, 0.0);
-            m.resize(m.len() + d, 0.0);
+            m.resize(m.len() + d, 0);
         }
         let row = (bins.len() - 1) * d;
         x[row + c] = (sum / n as f64) as f32;
-        m[row + c] = 1.0;
+        m[row + c] = 1;
     }
     if bins.is_empty() {
         bins.push(0);
         x.resize(d, 0.0);
-        m.resize(d, 0.0);
+        m.resize(d, 0);
     }
     let times: Vec<f32> = bins.iter().map(|&b| (b * res) as f32 / 60.0).collect();
-    let l = times.len();
-    let mut delta = vec![0f32; l * d];
-    let mut x_last = vec![f32::NAN; l * d];
-    for t in 0..l {
-        for c in 0..d {
-            let k = t * d + c;
-            if t > 0 {
-                let gap = times[t] - times[t - 1];
-                let prev = (t - 1) * d + c;
-                delta[k] = if m[prev] > 0.0 { gap } else { gap + delta[prev] };
-                x_last[k] = x_last[prev];
-            }
-            if m[k] > 0.0 {
-                x_last[k] = x[k];
-            }
-        }
-    }
-    Sequence { record_id, times, x, m, delta, x_last }
+    Sequence { record_id, times, x, m }
 }
 
 /// The static descriptors [Age, Gender, Height, ICUType] of a record in natural units,

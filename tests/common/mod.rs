@@ -13,39 +13,38 @@ use odegrud::util::rng::Rng;
 
 pub mod seta;
 
-/// A sequence from rows of (time, values) where `None` is unobserved; delta and
-/// x_last follow GRU-D eq. 4 (delta_1 = 0; x_last NaN before the first observation).
+/// A sequence from rows of (time, values) where `None` is unobserved. Its delta and
+/// x_last, computed here independently by GRU-D eq. 4 (delta_1 = 0; x_last NaN before the
+/// first observation), must be what [`Sequence::carried`] derives, bit for bit.
 pub fn sequence(id: u32, rows: &[(f32, Vec<Option<f32>>)]) -> Sequence {
     let d = rows[0].1.len();
-    let mut seq = Sequence {
-        record_id: id,
-        times: Vec::new(),
-        x: Vec::new(),
-        m: Vec::new(),
-        delta: Vec::new(),
-        x_last: Vec::new(),
-    };
+    let mut seq = Sequence { record_id: id, times: Vec::new(), x: Vec::new(), m: Vec::new() };
+    let (mut want_delta, mut want_last) = (Vec::new(), Vec::new());
     let mut last = vec![f32::NAN; d];
     let mut delta = vec![0f32; d];
-    let mut prev_m = vec![0f32; d];
+    let mut prev_m = vec![false; d];
     for (t, (time, vals)) in rows.iter().enumerate() {
         for j in 0..d {
             if t > 0 {
                 let gap = time - rows[t - 1].0;
-                delta[j] = if prev_m[j] > 0.0 { gap } else { gap + delta[j] };
+                delta[j] = if prev_m[j] { gap } else { gap + delta[j] };
             }
             let obs = vals[j];
             if let Some(v) = obs {
                 last[j] = v;
             }
             seq.x.push(obs.unwrap_or(0.0));
-            seq.m.push(if obs.is_some() { 1.0 } else { 0.0 });
-            seq.delta.push(delta[j]);
-            seq.x_last.push(last[j]);
-            prev_m[j] = if obs.is_some() { 1.0 } else { 0.0 };
+            seq.m.push(obs.is_some() as u8);
+            want_delta.push(delta[j]);
+            want_last.push(last[j]);
+            prev_m[j] = obs.is_some();
         }
         seq.times.push(*time);
     }
+    let carried = seq.carried();
+    let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&carried.delta), bits(&want_delta), "Sequence::carried's delta of record {id}");
+    assert_eq!(bits(&carried.x_last), bits(&want_last), "Sequence::carried's x_last of record {id}");
     seq
 }
 
