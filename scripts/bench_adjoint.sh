@@ -13,7 +13,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 batches=${1:-5}
 shift || true
-models=${*:-ode_rnn ode_grud ext_ode_grud latent_ode_rnn latent_ode_ode}
+models=${*:-ode_rnn ode_grud ext_ode_grud latent_ode_rnn latent_ode_ode latent_ode_poisson}
 source scripts/common.sh
 cargo build --release --quiet
 out=results/adjoint_cost.md
