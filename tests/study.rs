@@ -110,6 +110,25 @@ fn collected(dir: &Path, commit: &str) -> PathBuf {
     records
 }
 
+/// A scratch study: the repository of [`scratch_repo`] with its two commits, and the
+/// records and tables of [`collected`] runs.
+struct Scratch {
+    repo: PathBuf,
+    old: String,
+    mid: String,
+    records: PathBuf,
+    tables: PathBuf,
+}
+
+/// A scratch study whose runs were made at the commit `made_at(old, mid)` names, tables written.
+fn scratch_with_tables(dir: &Path, made_at: impl Fn(&str, &str) -> String) -> Scratch {
+    let (repo, old, mid) = scratch_repo(dir);
+    let records = collected(dir, &made_at(&old, &mid));
+    let tables = dir.join("study");
+    write(&build(&read_records(&records).unwrap()).unwrap(), &tables).unwrap();
+    Scratch { repo, old, mid, records, tables }
+}
+
 #[test]
 fn tables_paired_and_pooled_are_rebuilt_from_the_collected_records_alone() {
     let dir = tempfile::tempdir().unwrap();
@@ -150,10 +169,7 @@ fn tables_paired_and_pooled_are_rebuilt_from_the_collected_records_alone() {
 #[test]
 fn a_table_that_does_not_match_its_records_fails_the_check() {
     let dir = tempfile::tempdir().unwrap();
-    let (repo, _, current) = scratch_repo(dir.path());
-    let records = collected(dir.path(), &current);
-    let tables_dir = dir.path().join("study");
-    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    let Scratch { repo, records, tables: tables_dir, .. } = scratch_with_tables(dir.path(), |_, mid| mid.to_string());
     let (md, _) = table_paths(&tables_dir, "mortality");
     let text = std::fs::read_to_string(&md).unwrap();
     let edited = text.replacen("| grud | 4 |", "| grud | 5 |", 1);
@@ -171,18 +187,12 @@ fn a_table_that_does_not_match_its_records_fails_the_check() {
 #[test]
 fn a_row_trained_by_an_older_commit_or_a_dirty_tree_is_stale() {
     let dir = tempfile::tempdir().unwrap();
-    let (repo, old, _) = scratch_repo(dir.path());
-    let records = collected(dir.path(), &old);
-    let tables_dir = dir.path().join("study");
-    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    let Scratch { repo, old, records, tables: tables_dir, .. } = scratch_with_tables(dir.path(), |old, _| old.to_string());
     let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
     assert!(err.contains(&format!("row grud: commit {old} differs from HEAD in src/train/trainer.rs")), "{err}");
 
     let dirty = tempfile::tempdir().unwrap();
-    let (repo, _, current) = scratch_repo(dirty.path());
-    let records = collected(dirty.path(), &format!("{current}-dirty"));
-    let tables_dir = dirty.path().join("study");
-    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    let Scratch { repo, records, tables: tables_dir, .. } = scratch_with_tables(dirty.path(), |_, mid| format!("{mid}-dirty"));
     let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
     assert!(err.contains("uncommitted changes"), "{err}");
 }
@@ -301,10 +311,7 @@ fn committed_current_records_count_as_finished_and_stale_ones_do_not() {
 #[test]
 fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_runs() {
     let dir = tempfile::tempdir().unwrap();
-    let (repo, old, mid) = scratch_repo(dir.path());
-    let records = collected(dir.path(), &old);
-    let tables_dir = dir.path().join("study");
-    write(&build(&read_records(&records).unwrap()).unwrap(), &tables_dir).unwrap();
+    let Scratch { repo, old, mid, records, tables: tables_dir } = scratch_with_tables(dir.path(), |old, _| old.to_string());
     let witness = |name: &str, entry: &str, strength: f64, commit: &str, epochs: usize| {
         witness_run(&write_run(&dir.path().join(name), entry, 0, 0, strength, commit, epochs), &records).unwrap()
     };
