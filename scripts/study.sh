@@ -59,7 +59,7 @@ case "${1:-}" in
     [[ $verdict == *": differs "* ]] && [ ! -e "$OUT/$1" ] && mv "$OUT/witness/$1" "$OUT/$1"
     exit 0 ;;
   ""|--collect|--witness) ;;
-  *) sed -n '2,26p' "$0" >&2; exit 2 ;;
+  *) sed -n '2,23p' "$0" >&2; exit 2 ;;
 esac
 
 [ -x "$ODEGRUD" ] || cargo build --release
