@@ -87,3 +87,29 @@ fn bench_train_reports_the_training_memory_apart_from_the_data() {
     assert!((training - (peak - start)).abs() < 1e-9, "{line}");
     assert!(line["peak_rss_reset_after_loading"].is_boolean(), "{line}");
 }
+
+/// What the study's witnesses rely on (`src/study/witness.rs`): the same config, fold and
+/// seed trained twice give the same run to the last bit (predictions, metrics, epochs), for
+/// an ODE model and for the Latent ODE, which draws noise while training; another seed does not.
+#[test]
+fn the_same_run_trained_twice_is_the_same_to_the_last_bit() {
+    let tmp = tempfile::tempdir().unwrap();
+    for kind in ["ode_grud", "latent_ode"] {
+        let dir = tmp.path().join(kind);
+        let (records, outcomes, config) = synthetic_set_and_config(&dir, 60, kind, "training:\n  epochs: 2\n  batch_size: 16\n  patience: 10\n");
+        let train = |out: &str, seed: &str| {
+            let out = dir.join(out);
+            let result = odegrud_on_data(&dir, &["train", "--seed", seed], &config, &records, &outcomes, Some(&out));
+            assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+            // (The run folder is named by the model's variant, e.g. latent_ode_rnn.)
+            let run = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().path()).find(|p| p.join("summary.json").is_file()).expect("a finished run folder");
+            let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
+            let kept = ["epochs_run", "best_epoch", "best_val_auroc", "test", "mean_epoch_nfe"].map(|k| summary[k].clone());
+            (std::fs::read_to_string(run.join("predictions.csv")).unwrap(), kept)
+        };
+        let (first, again, other) = (train("a", "3"), train("b", "3"), train("c", "4"));
+        assert_eq!(first.0, again.0, "{kind}: the predictions of the same run differ");
+        assert_eq!(first.1, again.1, "{kind}: the summaries of the same run differ");
+        assert_ne!(first.0, other.0, "{kind}: another seed gave the same predictions");
+    }
+}
