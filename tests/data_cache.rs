@@ -135,3 +135,27 @@ fn corrupt_cache_is_reported_and_rebuilt() {
     let err = format!("{:#}", PreparedData::load_h5(&missing).unwrap_err());
     assert!(err.contains("none.h5") && err.contains("does not exist"), "{err}");
 }
+
+/// A cache written by an older format (version 2 kept delta and x_last, and m as float32)
+/// is refused by name and version on load and rebuilt by `load_or_prepare`, so that a
+/// user's existing caches keep working after an upgrade.
+#[test]
+fn a_cache_of_an_older_format_version_is_rebuilt() {
+    let dir = tempfile::tempdir().unwrap();
+    let (r, o) = write_set(dir.path(), 20);
+    let cache = dir.path().join("old.h5");
+    let s = PrepSettings::default();
+    let fresh = PreparedData::load_or_prepare(&r, &o, &cache, &s).unwrap();
+    {
+        let f = hdf5::File::open_rw(&cache).unwrap();
+        f.delete_attr("format_version").unwrap();
+        f.new_attr::<u32>().create("format_version").unwrap().write_scalar(&2u32).unwrap();
+    }
+    let err = format!("{:#}", PreparedData::load_h5(&cache).unwrap_err());
+    assert!(err.contains("old.h5") && err.contains("format version 2"), "{err}");
+    let ino = std::fs::metadata(&cache).unwrap().ino();
+    let rebuilt = PreparedData::load_or_prepare(&r, &o, &cache, &s).unwrap();
+    assert_ne!(std::fs::metadata(&cache).unwrap().ino(), ino, "rebuilt");
+    assert_bit_exact(&fresh, &rebuilt);
+    PreparedData::load_h5(&cache).unwrap();
+}
