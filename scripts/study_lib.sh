@@ -112,7 +112,11 @@ study_record_is_current() {  # RECORDS RUN
   commit=$(study_record_commit "$summary")
   adjoint=$(study_record_adjoint "$summary")
   study_code_unchanged_since "$commit" "$adjoint" && return 0
-  for witness in $(study_witness_commits "$1" "$run" "$commit" same); do
+  # A run that stopped at the epoch cap took a path its entry's other runs did not: only a
+  # witness of that run itself vouches for it.
+  local own=""
+  study_record_capped "$summary" && own=1
+  for witness in $(study_witness_commits "$1" "$run" "$commit" same "$own"); do
     study_code_unchanged_since "$witness" "$adjoint" && return 0
   done
   return 1
@@ -155,17 +159,29 @@ study_code_unchanged_since() {  # COMMIT ADJOINT
   return 0
 }
 
-# The witness commits of RUN's entry whose verdict on a record made at COMMIT was VERDICT.
-study_witness_commits() {  # RECORDS RUN COMMIT VERDICT
-  local file=$1/witnesses.tsv run=$2 problem rest entry
+# The witness commits of RUN's entry whose verdict on a record made at COMMIT was VERDICT;
+# with OWN non-empty, of RUN itself only.
+study_witness_commits() {  # RECORDS RUN COMMIT VERDICT [OWN]
+  local file=$1/witnesses.tsv run=$2 problem rest entry only=""
   [ -f "$file" ] || return 0
   problem=${run%%-*}; rest=${run#*-}; entry=${rest%-fold*}
-  awk -F'\t' -v p="$problem" -v e="$entry" -v c="$3" -v v="$4" 'NR > 1 && $1 == p && $2 == e && $4 == c && $6 == v { print $5 }' "$file"
+  [ -n "${5:-}" ] && only="fold${rest##*-fold}"  # fold<k>-seed<s>
+  awk -F'\t' -v p="$problem" -v e="$entry" -v c="$3" -v v="$4" -v r="$only" 'NR > 1 && $1 == p && $2 == e && $4 == c && $6 == v && (r == "" || $3 == r) { print $5 }' "$file"
+}
+
+# Whether the record SUMMARY stopped at its epoch cap (epochs_run >= its config's training.epochs).
+study_record_capped() {  # SUMMARY
+  local config=${1%/summary.json}/config.yaml ran cap
+  [ -f "$config" ] || return 1
+  ran=$(grep -o '"epochs_run": *[0-9]*' "$1" | head -n 1 | grep -o '[0-9]*$')
+  cap=$(awk '/^training:/ { t = 1; next } /^[^ #]/ { t = 0 } t && $1 == "epochs:" { print $2; exit }' "$config")
+  [ -n "$ran" ] && [ -n "$cap" ] && [ "$ran" -ge "$cap" ]
 }
 
 # The witness runs to train: of the pending lines whose run has a committed (stale) record,
-# the first of each (problem, entry, record commit), unless a witness at HEAD's code
-# already found that entry changed (then all its runs are trained again instead).
+# the first of each (problem, entry, record commit) and every run that stopped at the
+# epoch cap, unless a witness at HEAD's code already found that entry changed (then all
+# its runs are trained again instead).
 study_witness_runs() {  # RECORDS PENDING_LINES
   local line run summary commit adjoint key seen=" " w changed
   [ -n "$2" ] || return 0
@@ -176,6 +192,7 @@ study_witness_runs() {  # RECORDS PENDING_LINES
     commit=$(study_record_commit "$summary")
     adjoint=$(study_record_adjoint "$summary")
     key="${run%-fold*}@$commit"
+    study_record_capped "$summary" && key="$run@$commit"
     [[ $seen == *" $key "* ]] && continue
     seen="$seen$key "
     changed=""

@@ -306,8 +306,9 @@ fn committed_current_records_count_as_finished_and_stale_ones_do_not() {
 }
 
 /// After a code change a row stays current when a witness, retrained at a commit whose code
-/// equals HEAD's, reproduced one of its runs exactly; a witness that differs, or one made by
-/// code that differs from HEAD's, vouches for nothing.
+/// equals HEAD's, reproduced one of its runs exactly and each of its runs that stopped at
+/// the epoch cap is witnessed too; a witness that differs, or one made by code that differs
+/// from HEAD's, vouches for nothing.
 #[test]
 fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_runs() {
     let dir = tempfile::tempdir().unwrap();
@@ -328,7 +329,12 @@ fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_run
     let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
     assert!(err.contains("row ode_grud:"), "neither a differing witness nor one at stale code vouches: {err}");
 
+    // ode_grud's seed-0 runs stopped at the epoch cap (5 of 5): each needs its own witness.
     witness("w4", "ode_grud", 3.0, &mid, 5);
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains("row ode_grud: its run fold1-seed0 stopped at the epoch cap") && !err.contains("fold0-seed0"), "{err}");
+    let (w, _) = witness_run(&write_run(&dir.path().join("w6"), "ode_grud", 1, 0, 3.0, &mid, 5), &records).unwrap();
+    assert!(w.same && w.run == "fold1-seed0");
     check(&repo, &records, &tables_dir).unwrap();
     let dirty = write_run(&dir.path().join("w5"), "grud", 0, 0, 1.0, &format!("{mid}-dirty"), 3);
     let err = format!("{:#}", witness_run(&dirty, &records).unwrap_err());
@@ -336,8 +342,9 @@ fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_run
 }
 
 /// The shell runner reads the witnesses as the staleness check does: a stale record counts
-/// as finished when a witness at HEAD's code reproduced its entry; the witness runs to train
-/// are one per stale entry, none for an entry a witness already found changed.
+/// as finished when a witness at HEAD's code reproduced its entry (a run that stopped at the
+/// epoch cap: itself); the witness runs to train are one per stale entry and each capped
+/// run, none for an entry a witness already found changed.
 #[test]
 fn the_runner_trusts_a_witness_at_heads_code_and_plans_one_witness_per_stale_entry() {
     let dir = tempfile::tempdir().unwrap();
@@ -370,6 +377,17 @@ fn the_runner_trusts_a_witness_at_heads_code_and_plans_one_witness_per_stale_ent
     assert_eq!(shell(&format!("study_witness_runs $R \"{lines}\"")), "", "the entry changed: no second witness");
     tsv(&[(&old, "same"), (&mid, "same")]);
     assert_eq!(shell(current), "current");
+
+    // fold 1 stopped at its epoch cap (2 of 2): only its own witness vouches for it, and it
+    // is planned as a witness of its own.
+    let fold1 = records.join("mortality/ode_grud/fold1-seed0");
+    std::fs::write(fold1.join("summary.json"), format!("{{\n  \"epochs_run\": 2,\n  \"git_commit\": \"{old}\"\n}}\n")).unwrap();
+    std::fs::write(fold1.join("config.yaml"), "model:\n  kind: ode_grud\ntraining:\n  epochs: 2\n  patience: 10\n").unwrap();
+    assert_eq!(shell(current), "stale", "a capped run needs its own witness");
+    let pending = format!("echo \"{lines}\" | while read -r l; do study_record_is_current $R ${{l%% *}} || echo \"$l\"; done");
+    assert_eq!(shell(&format!("study_witness_runs $R \"$({pending})\"")), "mortality-ode_grud-fold1-seed0 c 1 0");
+    std::fs::write(fold1.join("config.yaml"), "model:\n  kind: ode_grud\ntraining:\n  epochs: 3\n").unwrap();
+    assert_eq!(shell(current), "current", "not capped: the entry's witness vouches");
 }
 
 /// The runner's idea of "the code that makes a run stale" is the staleness check's.

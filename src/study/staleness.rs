@@ -4,7 +4,8 @@
 //! The one exception is the adjoint code ([`is_adjoint_only`]): a run trained without
 //! `model.solver.adjoint` never executes it, so a change there leaves such a run current.
 //! A row whose code did change stays current when a witness ([`super::witness`]) retrained
-//! one of its runs at a commit whose code equals HEAD's and reproduced the record exactly.
+//! one of its runs at a commit whose code equals HEAD's and reproduced the record exactly,
+//! and every run of the row that stopped at the epoch cap is itself so witnessed.
 //! `tests/study_staleness.rs` runs it on the repository; `odegrud study-tables --check`
 //! runs it by hand.
 
@@ -105,15 +106,32 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
             let adjoint = records.iter().any(|r| r.summary.problem == t.problem && r.entry == row.entry && r.adjoint);
             for commit in &row.commits {
                 let Some(why) = verdict(&mut verdicts, repo, commit, adjoint)? else { continue };
-                let witnessed = witnesses.iter().filter(|w| w.same && w.problem == t.problem && w.entry == row.entry && &w.record_commit == commit);
-                if first_current(&mut verdicts, repo, witnessed, adjoint)?.is_some() {
-                    continue; // a witness at HEAD's code reproduced one of the row's runs
+                let table = table_paths(tables_dir, &t.problem).0;
+                let of_row = |w: &&Witness| w.same && w.problem == t.problem && w.entry == row.entry && &w.record_commit == commit;
+                if first_current(&mut verdicts, repo, witnesses.iter().filter(of_row), adjoint)?.is_none() {
+                    failures.push(format!(
+                        "{} row {}: {why} (or show that the code at HEAD reproduces one of them: `scripts/study.sh --witness`)",
+                        table.display(),
+                        row.entry
+                    ));
+                    continue;
                 }
-                failures.push(format!(
-                    "{} row {}: {why} (or show that the code at HEAD reproduces one of them: `scripts/study.sh --witness`)",
-                    table_paths(tables_dir, &t.problem).0.display(),
-                    row.entry
-                ));
+                // A witness vouches for the paths its run took; a run that stopped at the epoch
+                // cap took one the others did not, so it must be witnessed itself.
+                let capped = records.iter().filter(|r| {
+                    r.summary.problem == t.problem && r.entry == row.entry && r.hit_epoch_cap() && r.summary.provenance.as_ref().is_some_and(|p| &p.git_commit == commit)
+                });
+                for r in capped {
+                    let run = format!("fold{}-seed{}", r.summary.fold, r.summary.seed);
+                    let own = witnesses.iter().filter(|w| of_row(w) && w.run == run);
+                    if first_current(&mut verdicts, repo, own, adjoint)?.is_none() {
+                        failures.push(format!(
+                            "{} row {}: its run {run} stopped at the epoch cap, a path the witnessed runs did not take: witness it too (`scripts/study.sh --witness`)",
+                            table.display(),
+                            row.entry
+                        ));
+                    }
+                }
             }
         }
     }
