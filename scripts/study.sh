@@ -73,7 +73,7 @@ if [ "${1:-}" != --collect ]; then
     echo "study: $(echo "$witnesses" | grep -c .) stale entries could be witnessed, but the tree has uncommitted changes: commit, rebuild, and run again" >&2
     [ "${1:-}" = --witness ] && exit 1
   elif [ -n "$witnesses" ]; then
-    echo "study: $(echo "$witnesses" | grep -c .) witness runs (one per stale entry), $JOBS at a time" >&2
+    echo "study: $(echo "$witnesses" | grep -c .) witness runs (one per stale entry, and each run that stopped at the epoch cap), $JOBS at a time" >&2
     study_prepare_caches "$ODEGRUD" "$OUT" "$witnesses"
     echo "$witnesses" | tr '\n' '\0' | xargs -0 -P "$JOBS" -I{} bash -c 'scripts/study.sh --witness-run {}'
   fi
