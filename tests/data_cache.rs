@@ -25,6 +25,16 @@ fn write_set(dir: &Path, n: u32) -> (PathBuf, PathBuf) {
     (recs, out)
 }
 
+/// A set of `n` records under `dir` prepared into the cache `dir/name` with the default
+/// settings: (records, outcomes, cache, settings, data).
+fn prepared(dir: &Path, n: u32, name: &str) -> (PathBuf, PathBuf, PathBuf, PrepSettings, PreparedData) {
+    let (r, o) = write_set(dir, n);
+    let cache = dir.join(name);
+    let s = PrepSettings::default();
+    let d = PreparedData::load_or_prepare(&r, &o, &cache, &s).unwrap();
+    (r, o, cache, s, d)
+}
+
 fn bits(v: &[f32]) -> Vec<u32> {
     v.iter().map(|x| x.to_bits()).collect()
 }
@@ -76,10 +86,7 @@ fn round_trip_is_bit_exact() {
 #[test]
 fn cache_is_reused_when_unchanged_and_rebuilt_when_settings_or_inputs_change() {
     let dir = tempfile::tempdir().unwrap();
-    let (r, o) = write_set(dir.path(), 30);
-    let cache = dir.path().join("p.h5");
-    let s = PrepSettings::default();
-    let a = PreparedData::load_or_prepare(&r, &o, &cache, &s).unwrap();
+    let (r, o, cache, s, a) = prepared(dir.path(), 30, "p.h5");
     let ino = std::fs::metadata(&cache).unwrap().ino();
     let b = PreparedData::load_or_prepare(&r, &o, &cache, &s).unwrap();
     assert_eq!(std::fs::metadata(&cache).unwrap().ino(), ino, "reused, not rewritten");
@@ -142,10 +149,7 @@ fn corrupt_cache_is_reported_and_rebuilt() {
 #[test]
 fn a_cache_of_an_older_format_version_is_rebuilt() {
     let dir = tempfile::tempdir().unwrap();
-    let (r, o) = write_set(dir.path(), 20);
-    let cache = dir.path().join("old.h5");
-    let s = PrepSettings::default();
-    let fresh = PreparedData::load_or_prepare(&r, &o, &cache, &s).unwrap();
+    let (r, o, cache, s, fresh) = prepared(dir.path(), 20, "old.h5");
     {
         let f = hdf5::File::open_rw(&cache).unwrap();
         f.delete_attr("format_version").unwrap();
