@@ -65,10 +65,11 @@ esac
 [ -x "$ODEGRUD" ] || cargo build --release
 all=$(study_all_runs)
 
+[ "${1:-}" = --collect ] && pending="" || pending=$(study_pending_runs "$OUT" "$RECORDS")
 # Witnesses first: one run per stale entry, from a clean tree only (a witness must name
 # the code that made it).
 if [ "${1:-}" != --collect ]; then
-  witnesses=$(study_witness_runs "$RECORDS" "$(study_pending_runs "$OUT" "$RECORDS")")
+  witnesses=$(study_witness_runs "$RECORDS" "$pending")
   if [ -n "$witnesses" ] && [ -n "$(git status --porcelain --untracked-files=no)" ]; then
     echo "study: $(echo "$witnesses" | grep -c .) stale entries could be witnessed, but the tree has uncommitted changes: commit, rebuild, and run again" >&2
     [ "${1:-}" = --witness ] && exit 1
@@ -76,10 +77,11 @@ if [ "${1:-}" != --collect ]; then
     echo "study: $(echo "$witnesses" | grep -c .) witness runs (one per stale entry, and each run that stopped at the epoch cap), $JOBS at a time" >&2
     study_prepare_caches "$ODEGRUD" "$OUT" "$witnesses"
     echo "$witnesses" | tr '\n' '\0' | xargs -0 -P "$JOBS" -I{} bash -c 'scripts/study.sh --witness-run {}'
+    # What the witnesses vouched for (or trained) is no longer pending.
+    pending=$(study_pending_runs "$OUT" "$RECORDS")
   fi
   [ "${1:-}" = --witness ] && exit 0
 fi
-[ "${1:-}" = --collect ] && pending="" || pending=$(study_pending_runs "$OUT" "$RECORDS")
 [ "${1:-}" = --collect ] || echo "study: $(echo "$all" | grep -c .) runs, $(echo "$pending" | grep -c . || true) to train, $JOBS at a time; logs in $OUT/logs/" >&2
 
 # Prepare each (problem, resolution) cache once, before parallel runs race to write it.

@@ -122,13 +122,17 @@ study_record_is_current() {  # RECORDS RUN
   return 1
 }
 
+# The parts of a run name <problem>-<entry>-fold<k>-seed<s>: "PROBLEM ENTRY fold<k>-seed<s>".
+study_run_parts() {  # RUN
+  local rest=${1#*-}
+  echo "${1%%-*} ${rest%-fold*} fold${rest##*-fold}"
+}
+
 # RECORDS/<problem>/<entry>/fold<k>-seed<s>/summary.json of run RUN.
 study_record_summary() {  # RECORDS RUN
-  local run=$2 problem rest entry fold seed
-  problem=${run%%-*}; rest=${run#*-}
-  seed=${rest##*-seed}; rest=${rest%-seed*}
-  fold=${rest##*-fold}; entry=${rest%-fold*}
-  echo "$1/$problem/$entry/fold$fold-seed$seed/summary.json"
+  local problem entry run
+  read -r problem entry run <<<"$(study_run_parts "$2")"
+  echo "$1/$problem/$entry/$run/summary.json"
 }
 
 # The git commit a summary.json records.
@@ -162,10 +166,10 @@ study_code_unchanged_since() {  # COMMIT ADJOINT
 # The witness commits of RUN's entry whose verdict on a record made at COMMIT was VERDICT;
 # with OWN non-empty, of RUN itself only.
 study_witness_commits() {  # RECORDS RUN COMMIT VERDICT [OWN]
-  local file=$1/witnesses.tsv run=$2 problem rest entry only=""
+  local file=$1/witnesses.tsv problem entry run only=""
   [ -f "$file" ] || return 0
-  problem=${run%%-*}; rest=${run#*-}; entry=${rest%-fold*}
-  [ -n "${5:-}" ] && only="fold${rest##*-fold}"  # fold<k>-seed<s>
+  read -r problem entry run <<<"$(study_run_parts "$2")"
+  [ -n "${5:-}" ] && only=$run
   awk -F'\t' -v p="$problem" -v e="$entry" -v c="$3" -v v="$4" -v r="$only" 'NR > 1 && $1 == p && $2 == e && $4 == c && $6 == v && (r == "" || $3 == r) { print $5 }' "$file"
 }
 

@@ -23,6 +23,7 @@ use anyhow::{bail, Context, Result};
 use serde_json::Value;
 
 use super::record::{entry_of, record_dir, with_seed_column};
+use crate::train::config::{ExperimentConfig, OutputConfig};
 use crate::train::predictions::run_predictions_path;
 use crate::train::report::read_summary;
 
@@ -151,22 +152,13 @@ fn shown(v: Option<&Value>) -> String {
     v.map_or_else(|| "nothing".into(), Value::to_string)
 }
 
-/// The resolved config's lines outside its top-level `output:` section (where the run
-/// folder is named, which a witness changes).
-fn config_without_output(path: &Path) -> Result<Vec<String>> {
+/// The resolved config as the project parses it, its `output` section (where the run
+/// folder is named, which a witness changes) set to the default.
+fn config_without_output(path: &Path) -> Result<ExperimentConfig> {
     let text = std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
-    let mut inside = false;
-    let mut kept = Vec::new();
-    for line in text.lines() {
-        let top_level = !line.starts_with([' ', '\t']) && !line.trim().is_empty();
-        if top_level {
-            inside = line.trim_end() == "output:";
-        }
-        if !inside {
-            kept.push(line.to_string());
-        }
-    }
-    Ok(kept)
+    let mut config = ExperimentConfig::from_yaml(&text, &path.display().to_string(), &[])?;
+    config.output = OutputConfig::default();
+    Ok(config)
 }
 
 #[cfg(test)]
@@ -189,10 +181,12 @@ mod tests {
     fn the_output_section_is_left_out_of_the_config_comparison() {
         let dir = tempfile::tempdir().unwrap();
         let (a, b) = (dir.path().join("a.yaml"), dir.path().join("b.yaml"));
-        std::fs::write(&a, "model:\n  hidden: 64\noutput:\n  dir: checkpoints/study\ntraining:\n  epochs: 60\n").unwrap();
-        std::fs::write(&b, "model:\n  hidden: 64\noutput:\n  dir: checkpoints/witness\ntraining:\n  epochs: 60\n").unwrap();
+        let grud = std::fs::read_to_string(concat!(env!("CARGO_MANIFEST_DIR"), "/configs/mortality/grud.yaml")).unwrap();
+        assert!(grud.contains("  dir: checkpoints\n") && grud.contains("  epochs: 40\n"));
+        std::fs::write(&a, &grud).unwrap();
+        std::fs::write(&b, grud.replace("  dir: checkpoints\n", "  dir: checkpoints/witness\n")).unwrap();
         assert_eq!(config_without_output(&a).unwrap(), config_without_output(&b).unwrap());
-        std::fs::write(&b, "model:\n  hidden: 64\noutput:\n  dir: checkpoints/witness\ntraining:\n  epochs: 61\n").unwrap();
+        std::fs::write(&b, grud.replace("  dir: checkpoints\n", "  dir: checkpoints/witness\n").replace("  epochs: 40\n", "  epochs: 41\n")).unwrap();
         assert_ne!(config_without_output(&a).unwrap(), config_without_output(&b).unwrap());
     }
 }
