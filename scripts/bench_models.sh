@@ -68,18 +68,23 @@ lines = [
     "resolution, over GRU-D's at 1 minute). RHS evals are the ODE right-hand-side evaluations of the forward",
     "passes. `_taped` rows record every op on candle's tape (`model.fused=false`), the reference the fused",
     "kernels are tested against. Fixed-step ODE models use the shipped step policy (max_step 1 h for the",
-    "ODE-GRU-D models, 12 h for ODE-RNN and the Latent ODE).",
+    "ODE-GRU-D models, 12 h for ODE-RNN and the Latent ODE). GEMM GFLOP is the arithmetic of the fused",
+    "kernels' matrix products per epoch (2 m n k each, `gemm_gflop_per_epoch`; the taped rows' candle products",
+    "are not counted), and GFLOP/s that over the epoch's seconds: where a model's rate is below GRU-D's, the",
+    "rest of its time is per-op overhead and small products rather than arithmetic.",
     "",
-    "| model | s / epoch | median | x GRU-D | target | samples / s | RHS evals / epoch | peak RSS MiB |",
-    "|---|---|---|---|---|---|---|---|",
+    "| model | s / epoch | median | x GRU-D | target | samples / s | RHS evals / epoch | GEMM GFLOP | GFLOP/s | peak RSS MiB |",
+    "|---|---|---|---|---|---|---|---|---|---|",
 ]
+def gflop(r):
+    return r["gemm_gflop_per_epoch"]
 for name, r in parsed:
     base = by["grud@1min"] if name.endswith("@1min") else by["grud"]
     ratio = r["seconds"] / base["seconds"]
     t = targets.get(name)
     verdict = "" if t is None else (f"<= {t}: met" if ratio <= t else f"<= {t}: NOT met")
     s = r["seconds"] / int(epochs)
-    lines.append(f"| {name} | {s:.2f} | {median[name] / int(epochs):.2f} | {ratio:.2f} | {verdict} | {r['samples_per_sec']:.0f} | {r['nfe_per_epoch']:.0f} | {r['peak_rss_mib']:.0f} |")
+    lines.append(f"| {name} | {s:.2f} | {median[name] / int(epochs):.2f} | {ratio:.2f} | {verdict} | {r['samples_per_sec']:.0f} | {r['nfe_per_epoch']:.0f} | {gflop(r):.1f} | {gflop(r) / s:.1f} | {r['peak_rss_mib']:.0f} |")
 lines += [
     "",
     "The Latent ODE paper's PyTorch code trained ODE-RNN at about 4 samples/s on this kind of machine at",

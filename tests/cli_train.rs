@@ -73,7 +73,8 @@ fn a_piped_train_logs_each_epoch_and_keeps_its_cache_beside_the_output() {
 }
 
 /// `bench-train` measures memory from the end of data loading: its line holds the resident
-/// size then, the peak since, and their difference, which is what the training added.
+/// size then, the peak since, and their difference, which is what the training added, and
+/// the arithmetic of the fused kernels' matrix products per epoch.
 #[test]
 fn bench_train_reports_the_training_memory_apart_from_the_data() {
     let tmp = tempfile::tempdir().unwrap();
@@ -86,6 +87,8 @@ fn bench_train_reports_the_training_memory_apart_from_the_data() {
     assert!(start > 0.0 && peak >= start, "{line}");
     assert!((training - (peak - start)).abs() < 1e-9, "{line}");
     assert!(line["peak_rss_reset_after_loading"].is_boolean(), "{line}");
+    // ODE-RNN's fused right-hand sides and jumps run their products through util::gemm.
+    assert!(line["gemm_gflop_per_epoch"].as_f64().unwrap() > 0.0, "{line}");
 }
 
 /// What the study's witnesses rely on (`src/study/witness.rs`): the same config, fold and

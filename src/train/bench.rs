@@ -9,6 +9,7 @@ use super::optim::Adam;
 use super::trainer::{train_pass, RunData};
 use crate::data::PreparedData;
 use crate::models::Instance;
+use crate::util::gemm::flops_so_far;
 use crate::util::mem::peak_rss_bytes;
 
 /// One JSON line of `odegrud bench-train`.
@@ -24,6 +25,8 @@ pub struct ThroughputReport {
     pub threads: usize,
     /// Right-hand-side evaluations per epoch (forward passes; 0 for discrete models).
     pub nfe_per_epoch: f64,
+    /// GFLOP per epoch in the fused kernels' matrix products ([`crate::util::gemm::flops_so_far`]).
+    pub gemm_gflop_per_epoch: f64,
     pub peak_rss_mib: f64,
 }
 
@@ -34,6 +37,7 @@ pub fn measure_throughput(cfg: &ExperimentConfig, data: &PreparedData, epochs: u
     let inst = Instance::new(&cfg.model, &rd.card.dims, cfg.training.seed, &candle_core::Device::Cpu)?;
     let mut adam = Adam::new(inst.named_vars(), &cfg.optimizer)?;
     let (mut seconds, mut samples, mut nfe) = (0f64, 0usize, 0usize);
+    let flops_before = flops_so_far();
     for epoch in 0..epochs {
         let pass = train_pass(cfg, &rd, &inst, &mut adam, epoch, None, |_| {})?;
         seconds += pass.seconds;
@@ -50,6 +54,7 @@ pub fn measure_throughput(cfg: &ExperimentConfig, data: &PreparedData, epochs: u
         seconds,
         threads: cfg.training.threads,
         nfe_per_epoch: nfe as f64 / epochs.max(1) as f64,
+        gemm_gflop_per_epoch: (flops_so_far() - flops_before) as f64 / 1e9 / epochs.max(1) as f64,
         peak_rss_mib: peak_rss_bytes().unwrap_or(0) as f64 / (1024.0 * 1024.0),
     })
 }

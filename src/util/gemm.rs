@@ -1,6 +1,19 @@
 //! A bounds-checked, row-major f32 matrix product over the `gemm` crate (the
 //! kernels candle itself uses), for the fused recurrent kernels that work on plain
-//! slices.
+//! slices. Every product adds its 2 m n k flops to a process-wide count
+//! ([`flops_so_far`]), which `odegrud bench-train` reports per epoch: the measure of
+//! how much of a model's time is arithmetic and how much is per-op overhead.
+
+use std::sync::atomic::{AtomicU64, Ordering};
+
+/// 2 m n k summed over every [`matmul`] of the process (Relaxed: a statistic).
+static FLOPS: AtomicU64 = AtomicU64::new(0);
+
+/// Floating-point operations of all [`matmul`] calls so far (2 m n k each; candle's
+/// own matrix products, as in the taped paths and linear layers, are not counted).
+pub fn flops_so_far() -> u64 {
+    FLOPS.load(Ordering::Relaxed)
+}
 
 /// A row-major matrix operand inside a slice: `rows x cols` logical elements,
 /// element (i, j) at `data[i * stride + j]`, or at `data[j * stride + i]` when
@@ -59,6 +72,7 @@ pub fn matmul(out: &mut [f32], out_stride: usize, accumulate: bool, a: MatRef, b
     if m == 0 || n == 0 {
         return;
     }
+    FLOPS.fetch_add(2 * (m * n * k) as u64, Ordering::Relaxed);
     assert!((m - 1) * out_stride + n <= out.len(), "matmul: output does not fit its slice");
     if k == 0 {
         if !accumulate {
@@ -143,6 +157,16 @@ mod tests {
                 assert!((o - 2.0 * w).abs() < 1e-5, "accumulated {o} vs {}", 2.0 * w);
             }
         }
+    }
+
+    #[test]
+    fn every_product_adds_its_flops_to_the_count() {
+        let (a, b) = (vec![1.0f32; 3 * 4], vec![1.0f32; 4 * 5]);
+        let mut out = vec![0.0; 3 * 5];
+        let before = flops_so_far();
+        matmul(&mut out, 5, false, MatRef::new(&a, 3, 4), MatRef::new(&b, 4, 5), 1);
+        // Other tests may multiply at the same time: at least this product's 2 m n k.
+        assert!(flops_so_far() - before >= 2 * 3 * 4 * 5);
     }
 
     #[test]
