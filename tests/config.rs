@@ -110,12 +110,12 @@ fn model_keys_are_checked_against_the_kind() {
     assert!(err.contains("model.dropout"), "{err}");
     let err = load(BASE, &["data.resolution_minutes=90"]).unwrap_err();
     assert!(err.contains("resolution_minutes"), "{err}");
-    // `fused` is GRU-D's alone.
     assert_eq!(load(BASE, &["model.fused=false"]).unwrap().model, ModelConfig::Grud(GrudConfig { fused: false, ..Default::default() }));
+    // `interval` is ODE-GRU-D's alone.
     let gru_mean = BASE.replace("kind: grud", "kind: gru_mean
-  fused: true");
+  interval: gap");
     let err = load(&gru_mean, &[]).unwrap_err();
-    assert!(err.contains("model.fused") && err.contains("gru_mean"), "{err}");
+    assert!(err.contains("model.interval") && err.contains("gru_mean"), "{err}");
 }
 
 #[test]
@@ -181,14 +181,13 @@ fn imputation_baseline_configs_defaults_and_keys() {
         let cfg = load(&with_model(kind, &["hidden: 16"]), &[]).unwrap();
         assert_eq!(cfg.model.kind().name(), kind);
         assert_eq!(cfg.model.label(), kind);
-        let want = ImputedGruConfig { hidden: 16, dropout: 0.3 };
+        let want = ImputedGruConfig { hidden: 16, dropout: 0.3, fused: true };
         let got = match &cfg.model {
             ModelConfig::GruMean(c) | ModelConfig::GruForward(c) | ModelConfig::GruSimple(c) => c,
             other => panic!("{kind} parsed as {other:?}"),
         };
         assert_eq!(got, &want);
         assert_resolved_shows_every_key::<ImputedGruConfig>(&cfg);
-        assert_refused(kind, "fused: false", "fused");
         assert_refused(kind, "time_scale: 2.0", "time_scale");
     }
 }

@@ -11,7 +11,7 @@ use common::*;
 use odegrud::data::batch::Batch;
 use odegrud::models::grud::grud::GruD;
 use odegrud::models::layers::init::SeededInit;
-use odegrud::models::{Dims, GrudConfig};
+use odegrud::models::{Dims, GrudConfig, ImputedGruConfig, ModelConfig};
 use odegrud::util::rng::Rng;
 
 const CHANNELS: usize = 5;
@@ -148,4 +148,19 @@ fn f64_models_take_the_taped_path() {
     let taped = model.encode_taped(&batch).unwrap();
     let diff = (h - taped).unwrap().abs().unwrap().max_all().unwrap().to_scalar::<f64>().unwrap();
     assert_eq!(diff, 0.0);
+}
+
+/// GRU-Mean, -Forward and -Simple run their GRU as one fused scan
+/// (`src/models/layers/gru_scan_fused.rs`): the same loss, logits and every gradient as
+/// the step-by-step taped cell (`model.fused: false`), on a ragged real set-a batch.
+#[test]
+fn the_imputation_baselines_fused_scan_matches_their_taped_recurrence() {
+    let data = common::seta::prepared(60);
+    let batch = common::seta::batch(&data, 12, DType::F32);
+    assert!(batch.lengths.iter().any(|&l| l < batch.steps()), "the batch should be ragged");
+    let (fused, taped) = (ImputedGruConfig { hidden: 16, dropout: 0.2, fused: true }, ImputedGruConfig { hidden: 16, dropout: 0.2, fused: false });
+    for make in [ModelConfig::GruMean, ModelConfig::GruForward, ModelConfig::GruSimple] {
+        let (f, t) = (make(fused.clone()), make(taped.clone()));
+        assert_fused_matches_taped(&f, &t, &batch, &f.label(), 1e-4);
+    }
 }

@@ -18,11 +18,7 @@ fn host(t: &Tensor) -> Vec<f64> {
     t.to_dtype(DType::F64).unwrap().flatten_all().unwrap().to_vec1().unwrap()
 }
 
-/// max |a - b| / max |b|.
-fn rel_err(a: &[f64], b: &[f64]) -> f64 {
-    let scale = b.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-30);
-    a.iter().zip(b).fold(0f64, |m, (x, y)| m.max((x - y).abs())) / scale
-}
+use common::rel_err;
 
 /// `cfg` with its solver's `adjoint` set to `on`.
 fn with_adjoint(cfg: &ModelConfig, on: bool) -> ModelConfig {

@@ -11,12 +11,13 @@ mod common;
 
 use candle_core::{DType, Device, Tensor, Var};
 use odegrud::models::layers::fused_host::{pack, RowScale};
+use odegrud::models::layers::gru_scan_fused::fused_gru_scan;
 use odegrud::models::layers::gru_velocity_fused::fused_gru_velocity;
 use odegrud::models::layers::mlp_fused::{fused_tanh_mlp, MlpDims};
 use odegrud::models::layers::softplus_linear_fused::fused_softplus_linear;
 use odegrud::models::ode::decay_rate_fused::fused_decay_rate;
 use odegrud::models::{
-    Dims, EncoderKind, ExtOdeGrudConfig, Instance, IntervalMode, LatentOdeConfig, ModelConfig, OdeGrudConfig, OdeRnnConfig,
+    EncoderKind, ExtOdeGrudConfig, IntervalMode, LatentOdeConfig, ModelConfig, OdeGrudConfig, OdeRnnConfig,
 };
 use odegrud::ode::{Method, SolverConfig};
 use odegrud::util::rng::Rng;
@@ -33,11 +34,7 @@ fn host(t: &Tensor) -> Vec<f64> {
     t.to_dtype(DType::F64).unwrap().flatten_all().unwrap().to_vec1().unwrap()
 }
 
-/// max |a - b| / max |b|.
-fn rel_err(a: &[f64], b: &[f64]) -> f64 {
-    let scale = b.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-30);
-    a.iter().zip(b).fold(0f64, |m, (x, y)| m.max((x - y).abs())) / scale
-}
+use common::rel_err;
 
 /// Compares the fused op's output and the gradients of sum(out * w) with respect to
 /// `vars` against the f64 reference's.
@@ -88,6 +85,41 @@ fn gru_velocity_matches_the_taped_cell() {
             assert!(host(&f_out.get(row).unwrap()).iter().all(|v| *v == 0.0), "finished row {row} moved");
         }
     }
+}
+
+/// The GRU over a ragged sequence (rows end at different steps and keep their state
+/// on the padding) as one fused scan against the same recurrence in f64 candle ops.
+#[test]
+fn gru_scan_matches_the_taped_recurrence_on_ragged_rows() {
+    let (b, h, i, steps) = (6, 5, 4, 7);
+    let mut rng = Rng::new(3);
+    let inputs: Vec<Vec<f64>> = (0..steps).map(|_| random(&mut rng, &[b, i], 0.9)).collect();
+    // Row r is real for its first `lengths[r]` steps (one row never, one always).
+    let lengths = [7usize, 3, 0, 5, 1, 7];
+    let real = |k: usize| -> Vec<f64> { lengths.iter().map(|&l| if k < l { 1.0 } else { 0.0 }).collect() };
+    let shapes: [&[usize]; 4] = [&[3 * h, i], &[3 * h], &[2 * h, h], &[h, h]];
+    let params: Vec<Vec<f64>> = shapes.iter().map(|s| random(&mut rng, s, 0.5)).collect();
+    let make = |dtype| -> Vec<Var> { params.iter().zip(shapes).map(|(p, s)| var(p, s, dtype)).collect() };
+    let x = |k: usize, dtype| Tensor::from_vec(inputs[k].clone(), (b, i), &Device::Cpu).unwrap().to_dtype(dtype).unwrap();
+    let r_vars = make(DType::F64);
+    let p = |j: usize| r_vars[j].as_tensor();
+    let mut r_out = Tensor::zeros((b, h), DType::F64, &Device::Cpu).unwrap();
+    for k in 0..steps {
+        let pre = x(k, DType::F64).matmul(&p(0).t().unwrap()).unwrap().broadcast_add(p(1)).unwrap();
+        let rz = candle_nn::ops::sigmoid(&(pre.narrow(1, 0, 2 * h).unwrap() + r_out.matmul(&p(2).t().unwrap()).unwrap()).unwrap()).unwrap();
+        let (r, z) = (rz.narrow(1, 0, h).unwrap(), rz.narrow(1, h, h).unwrap());
+        let n = (pre.narrow(1, 2 * h, h).unwrap() + (r * &r_out).unwrap().matmul(&p(3).t().unwrap()).unwrap()).unwrap().tanh().unwrap();
+        let next = (&r_out + (z * (n - &r_out).unwrap()).unwrap()).unwrap();
+        let mask = Tensor::from_vec(real(k), (b, 1), &Device::Cpu).unwrap();
+        r_out = (&r_out + (next - &r_out).unwrap().broadcast_mul(&mask).unwrap()).unwrap();
+    }
+    let f_vars = make(DType::F32);
+    let [w_i, b_i, u_rz, u_n] = [0, 1, 2, 3].map(|j| f_vars[j].as_tensor());
+    let packed = pack(&[w_i, b_i, &Tensor::cat(&[u_rz, u_n], 0).unwrap()]).unwrap();
+    let masks = (0..steps).map(|k| RowScale::new(real(k).iter().map(|&v| v as f32).collect())).collect();
+    let f_out = fused_gru_scan((0..steps).map(|k| x(k, DType::F32)).collect(), masks, &packed, h).unwrap();
+    compare("gru scan", (&f_out, &f_vars), (&r_out, &r_vars), &random(&mut rng, &[b, h], 1.0));
+    assert!(host(&f_out.get(2).unwrap()).iter().all(|v| *v == 0.0), "a row with no real step left 0");
 }
 
 #[test]
@@ -205,26 +237,9 @@ fn every_ode_model_matches_its_taped_reference_through_whole_solves() {
     // The first 12 training records: ragged lengths, so padding is exercised.
     let batch = common::seta::batch(&data, 12, DType::F32);
     assert!(batch.lengths.iter().any(|&l| l < batch.steps()), "the batch should be ragged");
-    let dims = Dims { channels: batch.channels(), tasks: 1 };
     for solver in [SolverConfig::bounded(Method::Rk4, 1.0), SolverConfig::dopri5(1e-4, 1e-5)] {
         for cfg in ode_models(&solver) {
-            let name = format!("{} ({})", cfg.label(), solver.method);
-            let fused = Instance::new(&cfg, &dims, 5, &Device::Cpu).unwrap();
-            let taped = Instance::new(&taped(&cfg), &dims, 5, &Device::Cpu).unwrap();
-            let (lf, lt) = (common::loss_of(fused.model.as_ref(), &batch), common::loss_of(taped.model.as_ref(), &batch));
-            let err = rel_err(&host(&lf), &host(&lt));
-            assert!(err < 1e-4, "{name}: loss {} fused vs {} taped", host(&lf)[0], host(&lt)[0]);
-            let (ef, et) = (common::eval_logits(fused.model.as_ref(), &batch), common::eval_logits(taped.model.as_ref(), &batch));
-            let err = rel_err(&ef.concat(), &et.concat());
-            assert!(err < 1e-4, "{name}: logits differ by {err:e}");
-            let (gf, gt) = (lf.backward().unwrap(), lt.backward().unwrap());
-            for ((n, vf), (_, vt)) in fused.named_vars().iter().zip(taped.named_vars().iter()) {
-                let want = host(gt.get(vt.as_tensor()).unwrap_or_else(|| panic!("{name}: no taped gradient for {n}")));
-                let got = host(gf.get(vf.as_tensor()).unwrap_or_else(|| panic!("{name}: no fused gradient for {n}")));
-                let err = rel_err(&got, &want);
-                assert!(err < 2e-3, "{name}: gradient of {n} differs by {err:e}");
-            }
-            eprintln!("{name}: fused = taped");
+            common::assert_fused_matches_taped(&cfg, &taped(&cfg), &batch, &format!("{} ({})", cfg.label(), solver.method), 2e-3);
         }
     }
 }

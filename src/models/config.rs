@@ -135,9 +135,9 @@ impl ModelConfig {
     pub fn plain(kind: ModelKind, hidden: usize) -> Self {
         match kind {
             ModelKind::Grud => ModelConfig::Grud(GrudConfig { hidden, dropout: 0.0, ..Default::default() }),
-            ModelKind::GruMean => ModelConfig::GruMean(ImputedGruConfig { hidden, dropout: 0.0 }),
-            ModelKind::GruForward => ModelConfig::GruForward(ImputedGruConfig { hidden, dropout: 0.0 }),
-            ModelKind::GruSimple => ModelConfig::GruSimple(ImputedGruConfig { hidden, dropout: 0.0 }),
+            ModelKind::GruMean => ModelConfig::GruMean(ImputedGruConfig { hidden, dropout: 0.0, ..Default::default() }),
+            ModelKind::GruForward => ModelConfig::GruForward(ImputedGruConfig { hidden, dropout: 0.0, ..Default::default() }),
+            ModelKind::GruSimple => ModelConfig::GruSimple(ImputedGruConfig { hidden, dropout: 0.0, ..Default::default() }),
             ModelKind::OdeGrud => ModelConfig::OdeGrud(OdeGrudConfig { hidden, dropout: 0.0, ..Default::default() }),
             ModelKind::ExtOdeGrud => ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { hidden, dropout: 0.0, ..Default::default() }),
             ModelKind::OdeRnn => ModelConfig::OdeRnn(OdeRnnConfig { hidden, dropout: 0.0, ..Default::default() }),

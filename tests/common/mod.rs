@@ -139,6 +139,36 @@ pub fn eval_logits(model: &dyn Classifier, batch: &Batch) -> Vec<Vec<f64>> {
     model.forward(batch, &mut ctx).unwrap().logits.to_dtype(DType::F64).unwrap().to_vec2::<f64>().unwrap()
 }
 
+/// max |a - b| / max |b|.
+pub fn rel_err(a: &[f64], b: &[f64]) -> f64 {
+    let scale = b.iter().fold(0f64, |m, v| m.max(v.abs())).max(1e-30);
+    a.iter().zip(b).fold(0f64, |m, (x, y)| m.max((x - y).abs())) / scale
+}
+
+/// A model built from `fused` and from `taped` (the same config with `model.fused: false`)
+/// with the same seed gives the same training loss and evaluation logits (relative error
+/// under 1e-4) and the same gradient of every parameter (under `grad_tol`) on `batch`.
+pub fn assert_fused_matches_taped(fused: &odegrud::models::ModelConfig, taped: &odegrud::models::ModelConfig, batch: &Batch, name: &str, grad_tol: f64) {
+    let host = |t: &Tensor| -> Vec<f64> { t.to_dtype(DType::F64).unwrap().flatten_all().unwrap().to_vec1().unwrap() };
+    let dims = odegrud::models::Dims { channels: batch.channels(), tasks: batch.labels.dim(1).unwrap() };
+    let fused = Instance::new(fused, &dims, 5, &Device::Cpu).unwrap();
+    let taped = Instance::new(taped, &dims, 5, &Device::Cpu).unwrap();
+    let (lf, lt) = (loss_of(fused.model.as_ref(), batch), loss_of(taped.model.as_ref(), batch));
+    let err = rel_err(&host(&lf), &host(&lt));
+    assert!(err < 1e-4, "{name}: loss {} fused vs {} taped", host(&lf)[0], host(&lt)[0]);
+    let (ef, et) = (eval_logits(fused.model.as_ref(), batch), eval_logits(taped.model.as_ref(), batch));
+    let err = rel_err(&ef.concat(), &et.concat());
+    assert!(err < 1e-4, "{name}: logits differ by {err:e}");
+    let (gf, gt) = (lf.backward().unwrap(), lt.backward().unwrap());
+    for ((n, vf), (_, vt)) in fused.named_vars().iter().zip(taped.named_vars().iter()) {
+        let want = host(gt.get(vt.as_tensor()).unwrap_or_else(|| panic!("{name}: no taped gradient for {n}")));
+        let got = host(gf.get(vf.as_tensor()).unwrap_or_else(|| panic!("{name}: no fused gradient for {n}")));
+        let err = rel_err(&got, &want);
+        assert!(err < grad_tol, "{name}: gradient of {n} differs by {err:e}");
+    }
+    eprintln!("{name}: fused = taped");
+}
+
 /// Writes `n` synthetic PhysioNet-format records into `dir/set-x/` and
 /// `dir/Outcomes-x.txt`: deaths have a higher heart rate and lower GCS, so a model
 /// can learn something in a few epochs. Returns (records folder, outcomes file).

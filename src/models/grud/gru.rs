@@ -6,9 +6,9 @@ use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
-use crate::models::config::{check_hidden_and_dropout, default_dropout, default_hidden};
+use crate::models::config::{check_hidden_and_dropout, default_dropout, default_fused, default_hidden};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
-use crate::models::layers::gru_cell::{scan_steps, GruCell};
+use crate::models::layers::gru_cell::{CellVelocity, GruCell};
 use crate::models::layers::head::Head;
 
 /// `model:` of kinds `gru_mean`, `gru_forward` and `gru_simple` (one body, so one config).
@@ -21,11 +21,16 @@ pub struct ImputedGruConfig {
     /// Dropout before the output layer.
     #[serde(default = "default_dropout")]
     pub dropout: f64,
+    /// Run the GRU over the whole sequence as one fused op where it runs (f32 on the
+    /// CPU; default true); false records it step by step on the tape, the reference
+    /// the fused scan is tested against.
+    #[serde(default = "default_fused")]
+    pub fused: bool,
 }
 
 impl Default for ImputedGruConfig {
     fn default() -> Self {
-        Self { hidden: default_hidden(), dropout: default_dropout() }
+        Self { hidden: default_hidden(), dropout: default_dropout(), fused: default_fused() }
     }
 }
 
@@ -49,7 +54,8 @@ pub struct ImputedGru<I: Imputation> {
     imputation: I,
     cell: GruCell,
     head: Head,
-    hidden: usize,
+    /// `model.fused`: the GRU as one fused scan where it runs (f32 CPU).
+    fused: bool,
 }
 
 impl<I: Imputation> ImputedGru<I> {
@@ -59,14 +65,15 @@ impl<I: Imputation> ImputedGru<I> {
             imputation,
             cell: GruCell::new(width, cfg.hidden, vb.pp("cell"))?,
             head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
-            hidden: cfg.hidden,
+            fused: cfg.fused,
         })
     }
 }
 
 impl<I: Imputation> Classifier for ImputedGru<I> {
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
-        let h = scan_steps(batch, self.hidden, false, |t, h| self.cell.step(&self.imputation.input(batch, t)?, h))?;
+        let gru = CellVelocity::new(&self.cell, self.fused, &batch.x[0])?;
+        let h = gru.scan(batch, false, |t| self.imputation.input(batch, t))?;
         Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
     }
 }

@@ -13,6 +13,7 @@ use crate::data::batch::Batch;
 use super::activation::tanh;
 use super::fused_host::{fused_ops_supported, pack, RowScale};
 use super::gru_velocity_adjoint::GruVelocityAdjoint;
+use super::gru_scan_fused::fused_gru_scan;
 use super::gru_velocity_fused::{fused_gru_step, fused_gru_velocity};
 
 /// GRU cell with input width `input` and hidden width `hidden`.
@@ -162,18 +163,38 @@ impl<'a> CellVelocity<'a> {
     /// The discrete GRU update for a data input `u` (B, input) that needs no gradient:
     /// one fused op (input projection and update) or the taped cell.
     pub fn step(&self, u: &Tensor, h: &Tensor) -> Result<Tensor> {
-        let Some(recurrent) = &self.packed else {
-            return self.cell.step(u, h);
+        match self.step_packed()? {
+            Some(packed) => fused_gru_step(h, u, packed),
+            None => self.cell.step(u, h),
+        }
+    }
+
+    /// `[W_i; b_i; U_rz; U_n]` packed (once per forward pass) for the fused step and
+    /// scan; `None` on the taped path.
+    fn step_packed(&self) -> Result<Option<&Tensor>> {
+        let Some(recurrent) = &self.packed else { return Ok(None) };
+        if let Some(p) = self.step_packed.get() {
+            return Ok(Some(p));
+        }
+        let [w_i, b_i, _, _] = self.cell.params();
+        let p = pack(&[w_i, b_i, recurrent])?;
+        Ok(Some(self.step_packed.get_or_init(|| p)))
+    }
+
+    /// The GRU over the batch's steps from h = 0 (B, H), forwards or backwards in
+    /// time, with step t's data input `input(t)` (B, I) (not differentiated); padded
+    /// steps leave a row's state as it is. Returns the state after each sequence's
+    /// last step. Fused: one op over all steps ([`fused_gru_scan`], which keeps H floats
+    /// per row and step for its backward pass); taped: [`scan_steps`] with [`Self::step`].
+    pub fn scan(&self, batch: &Batch, backwards: bool, input: impl Fn(usize) -> Result<Tensor>) -> Result<Tensor> {
+        let packed = match self.step_packed()? {
+            Some(p) if batch.steps() > 0 => p,
+            _ => return scan_steps(batch, self.cell.hidden, backwards, |t, h| self.step(&input(t)?, h)),
         };
-        let packed = match self.step_packed.get() {
-            Some(p) => p,
-            None => {
-                let [w_i, b_i, _, _] = self.cell.params();
-                let p = pack(&[w_i, b_i, recurrent])?;
-                self.step_packed.get_or_init(|| p)
-            }
-        };
-        fused_gru_step(h, u, packed)
+        let order: Vec<usize> = if backwards { (0..batch.steps()).rev().collect() } else { (0..batch.steps()).collect() };
+        let inputs = order.iter().map(|&t| input(t)).collect::<Result<Vec<_>>>()?;
+        let real = order.iter().map(|&t| real_rows(batch, t)).collect();
+        fused_gru_scan(inputs, real, packed, self.cell.hidden)
     }
 
     /// The discrete GRU update h + z (h_tilde - h).
@@ -220,6 +241,14 @@ pub fn scan_steps_with(
         state = state.iter().zip(next).map(|(prev, new)| advance(batch, t, prev, new)).collect::<Result<Vec<_>>>()?;
     }
     Ok(state)
+}
+
+/// Which rows step `t` is real for, as a row scale (1 real, 0 padding; none when all are real).
+fn real_rows(batch: &Batch, t: usize) -> RowScale {
+    if batch.all_valid(t) {
+        return RowScale::none();
+    }
+    RowScale::new(batch.lengths.iter().map(|&l| if l > t { 1.0 } else { 0.0 }).collect())
 }
 
 /// The state after step `t`: `h_new` where the step is real, `h_prev` on padding.

@@ -33,7 +33,7 @@ use crate::util::gemm::{matmul, MatRef};
 const OP: &str = "fused-gru-velocity";
 
 /// What the backward pass needs from the forward pass (active rows only).
-struct Saved {
+pub(crate) struct Saved {
     active: ActiveRows,
     h: Vec<f32>,
     /// (B, 2H) the gates [r, z].
@@ -45,7 +45,7 @@ struct Saved {
 
 /// The op on (h (B, H), pre (B, 3H), u (3H, H) = [U_rz; U_n]) -> v (B, H).
 /// Rows whose scale is 0 are skipped (their velocity is 0).
-struct GruVelocityOp {
+pub(crate) struct GruVelocityOp {
     batch: usize,
     hidden: usize,
     scale: RowScale,
@@ -53,8 +53,13 @@ struct GruVelocityOp {
 }
 
 impl GruVelocityOp {
+    /// The op for a batch of `batch` rows of width `hidden`, rows scaled by `scale`.
+    pub(crate) fn new(batch: usize, hidden: usize, scale: RowScale) -> Self {
+        Self { batch, hidden, scale, saved: SavedForward::empty() }
+    }
+
     /// The forward pass on the active rows; `scale` is theirs, compacted.
-    fn forward(&self, active: ActiveRows, h: &[f32], pre: &[f32], u: &[f32]) -> (Vec<f32>, Saved) {
+    pub(crate) fn forward(&self, active: ActiveRows, h: &[f32], pre: &[f32], u: &[f32]) -> (Vec<f32>, Saved) {
         let (b, hd) = (active.count(), self.hidden);
         let scale = active.compact_scale(&self.scale);
         let (h, pre) = (active.gather(h, hd), active.gather(pre, 3 * hd));
@@ -91,7 +96,7 @@ impl GruVelocityOp {
     }
 
     /// (d h, d pre, d u) from d v.
-    fn backward(&self, saved: &Saved, u: &[f32], grad: &[f32]) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
+    pub(crate) fn backward(&self, saved: &Saved, u: &[f32], grad: &[f32]) -> (Vec<f32>, Vec<f32>, Vec<f32>) {
         let Saved { active, h, rz, rh, n } = saved;
         let (b, hd) = (active.count(), self.hidden);
         let scale = active.compact_scale(&self.scale);

@@ -9,6 +9,7 @@ pub mod fast_math;
 pub mod filter_linear;
 pub mod fused_host;
 pub mod gru_cell;
+pub mod gru_scan_fused;
 pub mod gru_velocity_adjoint;
 pub mod gru_velocity_fused;
 pub mod head;

@@ -27,7 +27,7 @@ use crate::models::config::{
 };
 use crate::models::layers::fused_host::{pack, RowScale};
 use crate::models::layers::softplus_linear_fused::fused_softplus_linear;
-use crate::models::layers::gru_cell::{scan_steps, CellVelocity, GruCell};
+use crate::models::layers::gru_cell::{CellVelocity, GruCell};
 use crate::models::layers::mlp::{MlpRhs, TanhMlp};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, solve_rows_adjoint, solve_scaled, SolveStats, SolverConfig};
@@ -164,7 +164,7 @@ impl LatentOdeConfig {
 pub const POISSON_WEIGHT: f64 = 0.1;
 
 enum Encoder {
-    Rnn { cell: GruCell, hidden: usize },
+    Rnn(GruCell),
     Ode(OdeRnnEncoder),
 }
 
@@ -217,7 +217,7 @@ impl LatentOde {
         let time_scale = cfg.time_scale;
         let fused = cfg.fused;
         let encoder = match cfg.encoder {
-            EncoderKind::Rnn => Encoder::Rnn { cell: GruCell::new(2 * d + 1, hidden, vb.pp("encoder").pp("cell"))?, hidden },
+            EncoderKind::Rnn => Encoder::Rnn(GruCell::new(2 * d + 1, hidden, vb.pp("encoder").pp("cell"))?),
             EncoderKind::Ode => {
                 Encoder::Ode(OdeRnnEncoder::new(2 * d, hidden, units, solver.clone(), time_scale, fused, &vb.pp("encoder"))?)
             }
@@ -245,13 +245,12 @@ impl LatentOde {
     fn encode(&self, batch: &Batch, stats: &mut SolveStats) -> Result<Tensor> {
         match &self.encoder {
             Encoder::Ode(enc) => enc.run(batch, &masked_inputs(batch)?, true, stats),
-            Encoder::Rnn { cell, hidden } => {
-                let jump = CellVelocity::new(cell, self.fused, &batch.x[0])?;
-                scan_steps(batch, *hidden, true, |t, h| {
+            Encoder::Rnn(cell) => {
+                let gru = CellVelocity::new(cell, self.fused, &batch.x[0])?;
+                gru.scan(batch, true, |t| {
                     let gap = batch.gap[t].affine(1.0 / self.time_scale, 0.0)?.unsqueeze(1)?;
                     // [x * m; m; gap], where x is already 0 where unobserved.
-                    let u = Tensor::cat(&[&batch.x[t], &batch.m[t], &gap], 1)?;
-                    jump.step(&u, h)
+                    Tensor::cat(&[&batch.x[t], &batch.m[t], &gap], 1)
                 })
             }
         }

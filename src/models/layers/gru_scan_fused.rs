@@ -1,0 +1,163 @@
+//! A GRU run over a whole sequence of data inputs as one candle op, with
+//! backpropagation through time that recomputes each step's gates instead of keeping
+//! them: the Latent ODE's RNN encoder (MODELS.md 2.6).
+//!
+//! Run step by step ([`super::gru_cell::scan_steps`] with [`super::gru_cell::CellVelocity::step`]),
+//! the tape keeps for every step its input, the op's copy of it, the gates
+//! `[r, z]`, `r * h`, the candidate, the new state and the padding's mask
+//! arithmetic: about 8H + 2I floats per row and step, the largest part of that
+//! model's training memory at 1-minute resolution (hundreds of steps), and the part
+//! the adjoint cannot remove since the encoder has no ODE. Here the forward pass keeps
+//! only the state before each step (H floats per row and step) and the inputs, which
+//! the caller holds anyway; the backward pass walks the steps in reverse, recomputes
+//! each step's gates from its saved state (one more forward product per step) and
+//! back-propagates through them with [`GruVelocityOp`]'s hand-derived backward.
+//!
+//! With rows b, the input part `pre_t = u_t W_i^T + b_i` and `v` the GRU velocity of
+//! [`super::gru_velocity_fused`], step t is
+//!
+//! ```text
+//! h_t' = h_t + v(h_t, pre_t)   where step t is real for row b,   h_t' = h_t on padding
+//! ```
+//!
+//! so the backward pass, from g = dL/dh_t', is `dL/dh_t = g + dv^T g` on real rows and
+//! g on padding, and the weight gradients are sums over the steps: `d W_i += d pre_t^T u_t`,
+//! `d b_i += sum_b d pre_t`, `d U += dv/dU^T g`. `tests/ode_fused.rs` checks the value and
+//! every parameter gradient against the taped scan, forwards and backwards in time, on
+//! ragged batches.
+
+use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
+
+use super::fused_host::{f32_operand, repeat_rows, tensor_f32, with_host_f32, ActiveRows, RowScale, SavedForward};
+use super::gru_velocity_fused::GruVelocityOp;
+use crate::util::gemm::{matmul, MatRef};
+
+const OP: &str = "fused-gru-scan";
+
+/// The scan over `steps` in processing order; the parameters `[W_i (3H, I); b_i (3H);
+/// U_rz (2H, H); U_n (H, H)]` packed are the op's one differentiated input.
+struct GruScanOp {
+    batch: usize,
+    hidden: usize,
+    input: usize,
+    /// The data input of each processed step, (B, I) each, in processing order.
+    inputs: Vec<Tensor>,
+    /// Which rows each processed step is real for (1) or padding (0); none when all are real.
+    real: Vec<RowScale>,
+    /// The state before each processed step, (B, H) each.
+    states: SavedForward<Vec<Vec<f32>>>,
+}
+
+/// The packed parameters split as `(W_i, b_i, U)`.
+struct Params<'a> {
+    w_i: &'a [f32],
+    b_i: &'a [f32],
+    u: &'a [f32],
+}
+
+impl GruScanOp {
+    fn param_count(&self) -> usize {
+        let hd = self.hidden;
+        3 * hd * self.input + 3 * hd + 3 * hd * hd
+    }
+
+    fn split<'a>(&self, packed: &'a [f32]) -> Params<'a> {
+        let (w_i, rest) = packed.split_at(3 * self.hidden * self.input);
+        let (b_i, u) = rest.split_at(3 * self.hidden);
+        Params { w_i, b_i, u }
+    }
+
+    /// `pre = u_t W_i^T + b_i` (B, 3H) for the data input `x` (B, I).
+    fn input_part(&self, p: &Params, x: &[f32]) -> Vec<f32> {
+        let mut pre = repeat_rows(p.b_i, self.batch);
+        matmul(&mut pre, 3 * self.hidden, true, MatRef::new(x, self.batch, self.input), MatRef::transpose_of(p.w_i, self.input, 3 * self.hidden), 1);
+        pre
+    }
+
+    /// The velocity op of step `k` (its padding rows inactive).
+    fn velocity(&self, k: usize) -> GruVelocityOp {
+        GruVelocityOp::new(self.batch, self.hidden, self.real[k].clone())
+    }
+
+    /// The state after every step, and the states before each.
+    fn run(&self, p: &Params) -> Result<(Vec<f32>, Vec<Vec<f32>>)> {
+        let mut h = vec![0f32; self.batch * self.hidden];
+        let mut states = Vec::with_capacity(self.inputs.len());
+        for (k, x) in self.inputs.iter().enumerate() {
+            let pre = with_host_f32(x, |x| self.input_part(p, x))?;
+            let velocity = self.velocity(k);
+            let (v, _) = velocity.forward(ActiveRows::of(&self.real[k], self.batch), &h, &pre, p.u);
+            let next: Vec<f32> = h.iter().zip(&v).map(|(h, v)| h + v).collect();
+            states.push(std::mem::replace(&mut h, next));
+        }
+        Ok((h, states))
+    }
+
+    /// d packed from dL/dh after the last step.
+    fn backward(&self, p: &Params, states: &[Vec<f32>], grad: &[f32]) -> Result<Vec<f32>> {
+        let (b, hd, i) = (self.batch, self.hidden, self.input);
+        let mut d_packed = vec![0f32; self.param_count()];
+        let (d_w_i, rest) = d_packed.split_at_mut(3 * hd * i);
+        let (d_b_i, d_u) = rest.split_at_mut(3 * hd);
+        let mut g = grad.to_vec();
+        for k in (0..self.inputs.len()).rev() {
+            let h = &states[k];
+            with_host_f32(&self.inputs[k], |x| {
+                let pre = self.input_part(p, x);
+                let velocity = self.velocity(k);
+                let (_, saved) = velocity.forward(ActiveRows::of(&self.real[k], b), h, &pre, p.u);
+                let (d_h, d_pre, d_u_k) = velocity.backward(&saved, p.u, &g);
+                g.iter_mut().zip(&d_h).for_each(|(g, d)| *g += d);
+                matmul(d_w_i, i, true, MatRef::transpose_of(&d_pre, 3 * hd, b), MatRef::new(x, b, i), 1);
+                super::fused_host::add_column_sums(d_b_i, &d_pre);
+                d_u.iter_mut().zip(&d_u_k).for_each(|(d, v)| *d += v);
+            })?;
+        }
+        Ok(d_packed)
+    }
+}
+
+impl CustomOp1 for GruScanOp {
+    fn name(&self) -> &'static str {
+        OP
+    }
+
+    fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
+        let packed = f32_operand(OP, "the packed parameters", storage, layout, self.param_count())?;
+        let (h, states) = self.run(&self.split(packed))?;
+        self.states.store(OP, states)?;
+        Ok((CpuStorage::F32(h), Shape::from((self.batch, self.hidden))))
+    }
+
+    fn bwd(&self, packed: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
+        let guard = self.states.lock(OP)?;
+        let states = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{OP}: backward before forward")))?;
+        let d_packed = with_host_f32(packed, |packed| with_host_f32(grad, |grad| self.backward(&self.split(packed), states, grad)))???;
+        Ok(Some(tensor_f32(d_packed, packed.dims())?))
+    }
+}
+
+/// The GRU `h' = h + z (h_tilde - h)` from h = 0 over the data inputs `inputs[k]`
+/// (B, I) each, not differentiated, taken in the order given; `real[k]` marks the rows
+/// for which step k is real (the others keep their state; [`RowScale::none`]: all real).
+/// `packed` is [`pack`](super::fused_host::pack) of `[W_i, b_i, U]` with U = [U_rz; U_n]
+/// (3H, H). Returns the state after the last step (B, H). f32 on the CPU.
+pub fn fused_gru_scan(inputs: Vec<Tensor>, real: Vec<RowScale>, packed: &Tensor, hidden: usize) -> Result<Tensor> {
+    let Some(first) = inputs.first() else { candle_core::bail!("{OP}: no steps") };
+    let (batch, input) = first.dims2()?;
+    if real.len() != inputs.len() {
+        candle_core::bail!("{OP}: {} masks for {} steps", real.len(), inputs.len());
+    }
+    if let Some(bad) = inputs.iter().find(|x| x.dims() != [batch, input]) {
+        candle_core::bail!("{OP}: a step's input is {:?}, the first {:?}", bad.dims(), first.dims());
+    }
+    for r in &real {
+        r.check(OP, batch)?;
+    }
+    let inputs = inputs.iter().map(Tensor::contiguous).collect::<Result<Vec<_>>>()?;
+    let op = GruScanOp { batch, hidden, input, inputs, real, states: SavedForward::empty() };
+    if packed.elem_count() != op.param_count() {
+        candle_core::bail!("{OP}: {} parameters for hidden {hidden} and input {input} (expected {})", packed.elem_count(), op.param_count());
+    }
+    packed.contiguous()?.apply_op1(op)
+}
