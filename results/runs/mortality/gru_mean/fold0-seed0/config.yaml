@@ -11,6 +11,7 @@ model:
   kind: gru_mean
   hidden: 64
   dropout: 0.3
+  fused: true
 optimizer:
   lr: 0.001
   weight_decay: 0.0
@@ -28,5 +29,5 @@ training:
   threads: 1
   max_batches_per_epoch: null
 output:
-  dir: checkpoints/study
+  dir: checkpoints/study/witness
   run_name: mortality-gru_mean-fold0-seed0

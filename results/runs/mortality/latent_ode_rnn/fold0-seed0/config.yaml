@@ -46,5 +46,5 @@ training:
   threads: 1
   max_batches_per_epoch: null
 output:
-  dir: checkpoints/study
+  dir: checkpoints/study/witness
   run_name: mortality-latent_ode_rnn-fold0-seed0

@@ -12,6 +12,7 @@ model:
   kind: gru_forward
   hidden: 64
   dropout: 0.3
+  fused: true
 optimizer:
   lr: 0.001
   weight_decay: 0.0
@@ -29,5 +30,5 @@ training:
   threads: 1
   max_batches_per_epoch: null
 output:
-  dir: checkpoints/study
+  dir: checkpoints/study/witness
   run_name: multitask-gru_forward-fold4-seed0

@@ -12,6 +12,7 @@ model:
   kind: gru_simple
   hidden: 64
   dropout: 0.3
+  fused: true
 optimizer:
   lr: 0.001
   weight_decay: 0.0

@@ -47,5 +47,5 @@ training:
   threads: 1
   max_batches_per_epoch: null
 output:
-  dir: checkpoints/study
+  dir: checkpoints/study/witness
   run_name: multitask-latent_ode_rnn-fold0-seed0
