@@ -230,3 +230,29 @@ fn same_seed_same_weights_and_different_seed_different_weights() {
     }
     assert_ne!(flat(&a, "front.cell.input.weight"), flat(&c, "front.cell.input.weight"));
 }
+
+/// The trainer gives a model that says it reads no carried values a batch built without
+/// them (`models::batch_for`): for those models the loss and logits on such a batch are
+/// the ones on a full batch, to the bit (a model that read delta or x_last_missing would
+/// fail here on the empty fields); the GRU-D family does read them.
+#[test]
+fn models_that_read_no_carried_values_give_the_same_results_without_them() {
+    let seqs = tiny_sequences();
+    let (full, lean) = (batch_of(&seqs, 1, DType::F32), batch_without_carried_of(&seqs, 1, DType::F32));
+    assert!(lean.delta.is_empty() && lean.x_last_missing.is_empty() && !full.delta.is_empty());
+    let dims = Dims { channels: 2, tasks: 1 };
+    let mut lean_kinds = Vec::new();
+    for kind in ModelKind::ALL {
+        let inst = Instance::new(&ModelConfig::plain(kind, 8), &dims, 5, &Device::Cpu).unwrap();
+        if inst.model.reads_carried() {
+            continue;
+        }
+        lean_kinds.push(kind.name());
+        let bits = |b: &odegrud::data::batch::Batch| -> Vec<u64> {
+            let loss = loss_of(inst.model.as_ref(), b).to_dtype(DType::F64).unwrap().to_vec0::<f64>().unwrap();
+            std::iter::once(loss).chain(eval_logits(inst.model.as_ref(), b).concat()).map(f64::to_bits).collect()
+        };
+        assert_eq!(bits(&lean), bits(&full), "{}", kind.name());
+    }
+    assert_eq!(lean_kinds, ["gru_mean", "ode_rnn", "latent_ode"]);
+}

@@ -44,12 +44,13 @@ pub struct Batch {
     pub x: Vec<Tensor>,
     /// T tensors of shape (B, D): 1 observed, 0 not.
     pub m: Vec<Tensor>,
-    /// T tensors of shape (B, D): hours since each channel was last observed.
+    /// T tensors of shape (B, D): hours since each channel was last observed; empty in a
+    /// batch built [`Batch::without_carried`].
     pub delta: Vec<Tensor>,
-    /// T tensors of shape (B, D): z-scored last observation, 0 (the mean) before the first.
-    pub x_last: Vec<Tensor>,
-    /// T tensors of shape (B, D): (1 - m) * x_last, the part imputation decays (data, so
-    /// computed here once instead of in every forward pass).
+    /// T tensors of shape (B, D): (1 - m) * x_last, with x_last the z-scored last
+    /// observation (0, the mean, before the first), the part imputation decays (data, so
+    /// computed here once instead of in every forward pass); empty in a batch built
+    /// [`Batch::without_carried`].
     pub x_last_missing: Vec<Tensor>,
     /// T tensors of shape (B,): hours since the previous step (0 at step 0 and on padding).
     pub gap: Vec<Tensor>,
@@ -67,12 +68,19 @@ pub struct Batch {
 
 impl Batch {
     /// Builds a batch from sequences and their (K-wide) label rows.
-    pub fn new(
-        seqs: &[&Sequence],
-        labels: &[Vec<f32>],
-        view: &ChannelView,
-        device: &Device,
-    ) -> candle_core::Result<Self> {
+    pub fn new(seqs: &[&Sequence], labels: &[Vec<f32>], view: &ChannelView, device: &Device) -> candle_core::Result<Self> {
+        Self::build(seqs, labels, view, device, true)
+    }
+
+    /// As [`Batch::new`] without GRU-D's carried values (`delta`, `x_last_missing` stay
+    /// empty), for models that read neither (ODE-RNN, the Latent ODE): at 1-minute
+    /// resolution they are two of a batch's largest tensors, and deriving them is part of
+    /// every batch's cost.
+    pub fn without_carried(seqs: &[&Sequence], labels: &[Vec<f32>], view: &ChannelView, device: &Device) -> candle_core::Result<Self> {
+        Self::build(seqs, labels, view, device, false)
+    }
+
+    fn build(seqs: &[&Sequence], labels: &[Vec<f32>], view: &ChannelView, device: &Device, carried: bool) -> candle_core::Result<Self> {
         let b = seqs.len();
         let d = view.width();
         let t_max = seqs.iter().map(|s| s.len()).max().unwrap_or(0).max(1);
@@ -80,7 +88,7 @@ impl Batch {
             .first()
             .map(|s| s.x.len() / s.len().max(1))
             .unwrap_or(d);
-        let mut steps = StepBuffers::new(t_max, b, d);
+        let mut steps = StepBuffers::new(t_max, b, d, carried);
         for (row, seq) in seqs.iter().enumerate() {
             steps.fill_row(row, seq, d_all, view);
         }
@@ -90,7 +98,6 @@ impl Batch {
             x: steps.tensors(&steps.x, d, device)?,
             m: steps.tensors(&steps.m, d, device)?,
             delta: steps.tensors(&steps.delta, d, device)?,
-            x_last: steps.tensors(&steps.x_last, d, device)?,
             x_last_missing: steps.tensors(&steps.x_last_missing, d, device)?,
             gap: steps.vectors(&steps.gap, device)?,
             time: steps.vectors(&steps.time, device)?,
@@ -128,7 +135,6 @@ impl Batch {
             x: conv(&self.x)?,
             m: conv(&self.m)?,
             delta: conv(&self.delta)?,
-            x_last: conv(&self.x_last)?,
             x_last_missing: conv(&self.x_last_missing)?,
             gap: conv(&self.gap)?,
             time: conv(&self.time)?,
@@ -140,12 +146,12 @@ impl Batch {
     }
 }
 
-/// Step-major host buffers: `x[t][row * d + j]`.
+/// Step-major host buffers: `x[t][row * d + j]`; `delta` and `x_last_missing` empty
+/// (no steps) when the batch is built without carried values.
 struct StepBuffers {
     x: Vec<Vec<f32>>,
     m: Vec<Vec<f32>>,
     delta: Vec<Vec<f32>>,
-    x_last: Vec<Vec<f32>>,
     x_last_missing: Vec<Vec<f32>>,
     gap: Vec<Vec<f32>>,
     time: Vec<Vec<f32>>,
@@ -153,14 +159,14 @@ struct StepBuffers {
 }
 
 impl StepBuffers {
-    fn new(t: usize, b: usize, d: usize) -> Self {
+    fn new(t: usize, b: usize, d: usize, carried: bool) -> Self {
         let zeros = |w: usize| vec![vec![0f32; b * w]; t];
+        let carried_zeros = |w: usize| if carried { zeros(w) } else { Vec::new() };
         Self {
             x: zeros(d),
             m: zeros(d),
-            delta: zeros(d),
-            x_last: zeros(d),
-            x_last_missing: zeros(d),
+            delta: carried_zeros(d),
+            x_last_missing: carried_zeros(d),
             gap: zeros(1),
             time: zeros(1),
             valid: zeros(1),
@@ -170,10 +176,10 @@ impl StepBuffers {
     fn fill_row(&mut self, row: usize, seq: &Sequence, d_all: usize, view: &ChannelView) {
         let d = view.width();
         let len = seq.len();
-        let Carried { delta, x_last } = seq.carried();
+        let carried = (!self.delta.is_empty()).then(|| seq.carried());
         for t in 0..self.x.len() {
             if t >= len {
-                // Padding: keep the last time and the last delta so that decays stay put.
+                // Padding: keep the last time so that time-based inputs stay put.
                 self.time[t][row] = seq.times.last().copied().unwrap_or(0.0);
                 continue;
             }
@@ -187,10 +193,12 @@ impl StepBuffers {
                 let observed = seq.observed(src);
                 self.m[t][dst] = if observed { 1.0 } else { 0.0 };
                 self.x[t][dst] = if observed { (seq.x[src] - mean) / std } else { 0.0 };
-                let last = x_last[src];
-                self.x_last[t][dst] = if last.is_nan() { 0.0 } else { (last - mean) / std };
-                self.x_last_missing[t][dst] = if observed { 0.0 } else { self.x_last[t][dst] };
-                self.delta[t][dst] = delta[src];
+                if let Some(Carried { delta, x_last }) = &carried {
+                    let last = x_last[src];
+                    let last = if last.is_nan() { 0.0 } else { (last - mean) / std };
+                    self.x_last_missing[t][dst] = if observed { 0.0 } else { last };
+                    self.delta[t][dst] = delta[src];
+                }
             }
         }
     }

@@ -58,6 +58,29 @@ impl ModelOutput {
 /// A sequence classifier.
 pub trait Classifier {
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput>;
+
+    /// Whether the forward pass reads GRU-D's carried values (`batch.delta`,
+    /// `batch.x_last_missing`); a model that does not is given batches built
+    /// [`Batch::without_carried`] ([`batch_for`]).
+    fn reads_carried(&self) -> bool {
+        true
+    }
+}
+
+/// The batch `model` reads: from `seqs` and their label rows, without the carried
+/// values when it reads none.
+pub fn batch_for(
+    model: &dyn Classifier,
+    seqs: &[&crate::data::Sequence],
+    labels: &[Vec<f32>],
+    view: &crate::data::batch::ChannelView,
+    device: &candle_core::Device,
+) -> Result<Batch> {
+    if model.reads_carried() {
+        Batch::new(seqs, labels, view, device)
+    } else {
+        Batch::without_carried(seqs, labels, view, device)
+    }
 }
 
 /// Builds the model a config names, creating its parameters through `vb`.

@@ -63,7 +63,6 @@ fn delta_batch(delta: Tensor, tasks: usize) -> candle_core::Result<Batch> {
     Ok(Batch {
         x: vec![zeros.clone()],
         m: vec![zeros.clone()],
-        x_last: vec![zeros.clone()],
         x_last_missing: vec![zeros],
         delta: vec![delta],
         gap: vec![column.clone()],

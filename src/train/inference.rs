@@ -5,9 +5,9 @@ use anyhow::Result;
 use candle_core::Device;
 
 use super::loss::probabilities;
-use crate::data::batch::{Batch, ChannelView};
+use crate::data::batch::ChannelView;
 use crate::data::Sequence;
-use crate::models::{Classifier, ForwardCtx};
+use crate::models::{batch_for, Classifier, ForwardCtx};
 use crate::util::rng::Rng;
 
 /// Probabilities (N, K) row-major for `seqs`, in the order given.
@@ -26,7 +26,7 @@ pub fn predict(
     let mut rng = Rng::new(0); // unused: dropout is off at inference
     for chunk in order.chunks(batch_size) {
         let batch_seqs: Vec<&Sequence> = chunk.iter().map(|&i| seqs[i]).collect();
-        let batch = Batch::new(&batch_seqs, &dummy_labels[..chunk.len()], view, device)?;
+        let batch = batch_for(model, &batch_seqs, &dummy_labels[..chunk.len()], view, device)?;
         let mut ctx = ForwardCtx { train: false, rng: &mut rng, epoch: 0 };
         let logits = model.forward(&batch, &mut ctx)?.logits;
         let probs = probabilities(&logits)?;

@@ -26,9 +26,9 @@ use super::predictions::{run_predictions_path, Predictions};
 use super::provenance::Provenance;
 use crate::plots::training::{curves_svg, CurveMarks};
 use crate::plots::{run_title, write_svg_file};
-use crate::data::batch::{Batch, ChannelView};
+use crate::data::batch::ChannelView;
 use crate::data::{PreparedData, Sequence};
-use crate::models::{Dims, ForwardCtx, Instance};
+use crate::models::{batch_for, Dims, ForwardCtx, Instance};
 use crate::ode::SolveStats;
 use crate::util::atomic::write_atomic;
 use crate::util::mem::peak_rss_bytes;
@@ -317,7 +317,7 @@ pub fn train_pass(
     let mut pass = PassStats::default();
     let n_batches = batches_per_epoch(cfg, order.len());
     for (b, idx) in order.chunks(cfg.training.batch_size).take(n_batches).enumerate() {
-        let batch = Batch::new(&rd.seqs(idx), &rd.labels(idx), &rd.view, &device)?;
+        let batch = batch_for(inst.model.as_ref(), &rd.seqs(idx), &rd.labels(idx), &rd.view, &device)?;
         let mut ctx = ForwardCtx { train: true, rng: &mut dropout_rng, epoch };
         let out = inst.model.forward(&batch, &mut ctx)?;
         pass.solver += out.stats;

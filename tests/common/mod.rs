@@ -68,6 +68,14 @@ pub fn batch_of(seqs: &[Sequence], tasks: usize, dtype: DType) -> Batch {
     Batch::new(&refs, &labels, &identity_view(d), &Device::Cpu).unwrap().to_dtype(dtype).unwrap()
 }
 
+/// As [`batch_of`], built [`Batch::without_carried`] (no delta, no x_last_missing).
+pub fn batch_without_carried_of(seqs: &[Sequence], tasks: usize, dtype: DType) -> Batch {
+    let refs: Vec<&Sequence> = seqs.iter().collect();
+    let labels: Vec<Vec<f32>> = (0..seqs.len()).map(|i| vec![(i % 2) as f32; tasks]).collect();
+    let d = seqs[0].x.len() / seqs[0].times.len();
+    Batch::without_carried(&refs, &labels, &identity_view(d), &Device::Cpu).unwrap().to_dtype(dtype).unwrap()
+}
+
 /// Training-mode loss (BCE plus any auxiliary loss) with a fixed noise seed.
 pub fn loss_of(model: &dyn Classifier, batch: &Batch) -> Tensor {
     let mut rng = Rng::new(11);

@@ -46,6 +46,10 @@ pub trait Imputation: std::fmt::Debug + Send + Sync {
     fn input_width(&self, channels: usize) -> usize;
     /// The GRU input at step `t`, (B, input_width).
     fn input(&self, batch: &Batch, t: usize) -> Result<Tensor>;
+    /// Whether [`Self::input`] reads the batch's carried values (delta, x_last_missing).
+    fn reads_carried(&self) -> bool {
+        true
+    }
 }
 
 /// Parameters: `cell.*`, `head.*`.
@@ -75,6 +79,10 @@ impl<I: Imputation> Classifier for ImputedGru<I> {
         let gru = CellVelocity::new(&self.cell, self.fused, &batch.x[0])?;
         let h = gru.scan(batch, false, |t| self.imputation.input(batch, t))?;
         Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
+    }
+
+    fn reads_carried(&self) -> bool {
+        self.imputation.reads_carried()
     }
 }
 

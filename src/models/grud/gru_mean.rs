@@ -18,4 +18,8 @@ impl Imputation for MeanImputation {
     fn input(&self, batch: &Batch, t: usize) -> Result<Tensor> {
         Ok(batch.x[t].clone())
     }
+
+    fn reads_carried(&self) -> bool {
+        false
+    }
 }

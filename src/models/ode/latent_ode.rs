@@ -362,6 +362,11 @@ impl LatentOde {
 }
 
 impl Classifier for LatentOde {
+    /// Reads x, m, gaps and times only.
+    fn reads_carried(&self) -> bool {
+        false
+    }
+
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
         let mut stats = SolveStats::default();
         let (mu, sigma) = self.posterior(batch, &mut stats)?;

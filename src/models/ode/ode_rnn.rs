@@ -180,6 +180,11 @@ impl OdeRnn {
 }
 
 impl Classifier for OdeRnn {
+    /// Reads x, m, gaps and times only.
+    fn reads_carried(&self) -> bool {
+        false
+    }
+
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
         let mut stats = SolveStats::default();
         let h = self.encoder.run(batch, &masked_inputs(batch)?, false, &mut stats)?;
