@@ -3,7 +3,8 @@
 # problems, 5 folds x 3 seeds, the control (ODE-GRU-D, interval unit, one Euler step)
 # and the resolution ablation (GRU-D, ODE-GRU-D, Extended at 10 and 1 minute; the 60-minute
 # runs are the main table's). The budget and the run list: scripts/study_lib.sh.
-# Finished runs (OUT/RUN/summary.json) are skipped, interrupted ones continue (--resume);
+# Finished runs (OUT/RUN/summary.json, trained at HEAD's code) are skipped, interrupted ones
+# continue (--resume); a finished folder that older code left is set aside (OUT/older/);
 # stop it any time (Ctrl-C) and run it again. Then it collects the finished runs into
 # RECORDS and rebuilds the tables in TABLES from those records alone.
 # After a code change, it first trains one witness run per stale entry (OUT/witness/) and
@@ -36,8 +37,9 @@ case "${1:-}" in
   --prepare) study_prepare_caches "$ODEGRUD" "$OUT" "$(study_pending_runs "$OUT" "$RECORDS")"; exit 0 ;;
   --run)
     shift
-    [ -f "$OUT/$1/summary.json" ] && { echo "skip $1 (finished)" >&2; exit 0; }
+    study_out_run_is_current "$OUT" "$1" && { echo "skip $1 (finished)" >&2; exit 0; }
     study_record_is_current "$RECORDS" "$1" && { echo "skip $1 (its committed record is current)" >&2; exit 0; }
+    study_set_aside "$OUT" "$1"
     mkdir -p "$OUT/logs"
     cmd=$(study_train_command "$ODEGRUD" "$OUT" "$@")
     t0=$(date +%s)
@@ -56,10 +58,13 @@ case "${1:-}" in
     verdict=$("$ODEGRUD" study-witness --run "$OUT/witness/$1" --records "$RECORDS") || exit 1
     echo "$verdict"
     # A run that differs is a finished run at HEAD: the study keeps it instead of training it again.
-    [[ $verdict == *": differs "* ]] && [ ! -e "$OUT/$1" ] && mv "$OUT/witness/$1" "$OUT/$1"
+    if [[ $verdict == *": differs "* ]]; then
+      study_set_aside "$OUT" "$1"
+      [ ! -e "$OUT/$1" ] && mv "$OUT/witness/$1" "$OUT/$1"
+    fi
     exit 0 ;;
   ""|--collect|--witness) ;;
-  *) sed -n '2,23p' "$0" >&2; exit 2 ;;
+  *) sed -n '2,24p' "$0" >&2; exit 2 ;;
 esac
 
 [ -x "$ODEGRUD" ] || cargo build --release
@@ -92,10 +97,10 @@ if [ "${1:-}" != --collect ] && [ -n "$pending" ]; then
   echo "study: trained for $(( $(date +%s) - started )) s wall time" >&2
 fi
 
-# Collect every finished run of the list and rebuild the tables from the records.
+# Collect every run of the list finished at HEAD's code and rebuild the tables from the records.
 finished=()
 while read -r run _; do
-  [ -f "$OUT/$run/summary.json" ] && finished+=("$OUT/$run")
+  study_out_run_is_current "$OUT" "$run" && finished+=("$OUT/$run")
 done <<<"$all"
 [ ${#finished[@]} -gt 0 ] || { echo "study: no finished run yet" >&2; exit 0; }
 "$ODEGRUD" collect --runs "${finished[@]}" --out "$RECORDS" >/dev/null

@@ -93,10 +93,34 @@ study_pending_runs() {  # OUT RECORDS
   local line run
   study_all_runs | while read -r line; do
     run=${line%% *}
-    [ -f "$1/$run/summary.json" ] && continue
+    study_out_run_is_current "$1" "$run" && continue
     study_record_is_current "$2" "$run" && continue
     echo "$line"
   done
+}
+
+# Whether OUT/RUN is a finished run trained by a clean commit whose code equals HEAD's. A
+# folder that older code left there is not finished for this study: the run is trained
+# again (its folder set aside first, `study_set_aside`) unless its committed record is
+# current, and it is not collected.
+study_out_run_is_current() {  # OUT RUN
+  local summary="$1/$2/summary.json"
+  [ -f "$summary" ] || return 1
+  study_code_unchanged_since "$(study_record_commit "$summary")" "$(study_record_adjoint "$summary")"
+}
+
+# Moves a finished OUT/RUN that older code left to OUT/older/RUN-at-COMMIT (nothing is
+# deleted), so that the run can be trained into its folder again.
+study_set_aside() {  # OUT RUN
+  local summary="$1/$2/summary.json" commit dest
+  [ -f "$summary" ] || return 0
+  study_out_run_is_current "$1" "$2" && return 0
+  commit=$(study_record_commit "$summary")
+  dest="$1/older/$2-at-${commit:-unknown}"
+  mkdir -p "$1/older"
+  rm -rf "$dest"
+  mv "$1/$2" "$dest"
+  echo "study: set aside $1/$2 (trained at ${commit:-an unknown commit}, whose code differs from HEAD's) as $dest" >&2
 }
 
 # Whether run RUN has a committed record under RECORDS that is current: made by a clean

@@ -245,12 +245,17 @@ fn the_slurm_array_runs_exactly_the_local_runners_runs() {
     assert!(lines.iter().all(|l| l.contains(" training.epochs=60 training.patience=10")), "one budget for every run");
     assert!(local.contains("mortality-ode_grud_control-fold4-seed2 configs/mortality/ablations/ode_grud_control.yaml 4 2 "));
     assert!(local.contains("mortality-ext_ode_grud_res1min-fold0-seed0 configs/mortality/ext_ode_grud.yaml 0 0 training.epochs=60 training.patience=10 data.resolution_minutes=1"));
-    // A finished run is skipped by both runners.
-    std::fs::create_dir_all(out.join("multitask-grud-fold2-seed1")).unwrap();
-    std::fs::write(out.join("multitask-grud-fold2-seed1/summary.json"), "{}").unwrap();
+    // A run finished at HEAD's code is skipped by both runners; one that older (here
+    // unknown) code left is not finished for this study.
+    let finished = |run: &str, commit: &str| {
+        std::fs::create_dir_all(out.join(run)).unwrap();
+        std::fs::write(out.join(run).join("summary.json"), format!("{{\"git_commit\": \"{commit}\"}}")).unwrap();
+    };
+    finished("multitask-grud-fold2-seed1", &git_output(&["rev-parse", "HEAD"]));
+    finished("multitask-grud-fold3-seed1", "0000000000000000000000000000000000000000");
     let local = script(&["scripts/study.sh", "--list"], &env);
     assert_eq!(local.lines().count(), 344);
-    assert!(!local.contains("multitask-grud-fold2-seed1 "));
+    assert!(!local.contains("multitask-grud-fold2-seed1 ") && local.contains("multitask-grud-fold3-seed1 "));
     let slurm_dir = dir.path().join("slurm");
     script(&["scripts/study_slurm.sh", slurm_dir.to_str().unwrap(), "--partition=cpu"], &env);
     assert_eq!(std::fs::read_to_string(slurm_dir.join("runs.txt")).unwrap(), local);
@@ -260,8 +265,16 @@ fn the_slurm_array_runs_exactly_the_local_runners_runs() {
     // A task of a finished run does nothing (the same skip-finished logic).
     let line = "multitask-grud-fold2-seed1 configs/multitask/grud.yaml 2 1 training.epochs=60";
     let words: Vec<&str> = std::iter::once("scripts/study.sh").chain(std::iter::once("--run")).chain(line.split(' ')).collect();
-    let out = Command::new("bash").args(&words).current_dir(repo_root()).envs(env).env("ODEGRUD", "/nonexistent").output().unwrap();
-    assert!(out.status.success() && String::from_utf8_lossy(&out.stderr).contains("skip multitask-grud-fold2-seed1 (finished)"));
+    let skipped = Command::new("bash").args(&words).current_dir(repo_root()).envs(env).env("ODEGRUD", "/nonexistent").output().unwrap();
+    assert!(skipped.status.success() && String::from_utf8_lossy(&skipped.stderr).contains("skip multitask-grud-fold2-seed1 (finished)"));
+    // A task of the older code's run sets that folder aside (nothing lost) and trains the
+    // run again (here the training itself fails: ODEGRUD does not exist).
+    let line = "multitask-grud-fold3-seed1 configs/multitask/grud.yaml 3 1 training.epochs=60";
+    let words: Vec<&str> = std::iter::once("scripts/study.sh").chain(std::iter::once("--run")).chain(line.split(' ')).collect();
+    let run = Command::new("bash").args(&words).current_dir(repo_root()).envs(env).env("ODEGRUD", "/nonexistent").output().unwrap();
+    let aside = out.join("older/multitask-grud-fold3-seed1-at-0000000000000000000000000000000000000000/summary.json");
+    assert!(aside.is_file() && !out.join("multitask-grud-fold3-seed1/summary.json").exists(), "{}", String::from_utf8_lossy(&run.stderr));
+    assert!(!run.status.success() && String::from_utf8_lossy(&run.stderr).contains("FAILED multitask-grud-fold3-seed1"));
 }
 
 fn git_output(args: &[&str]) -> String {
