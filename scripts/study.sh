@@ -102,6 +102,11 @@ finished=()
 while read -r run _; do
   study_out_run_is_current "$OUT" "$run" && finished+=("$OUT/$run")
 done <<<"$all"
-[ ${#finished[@]} -gt 0 ] || { echo "study: no finished run yet" >&2; exit 0; }
-"$ODEGRUD" collect --runs "${finished[@]}" --out "$RECORDS" >/dev/null
+if [ ${#finished[@]} -gt 0 ]; then
+  "$ODEGRUD" collect --runs "${finished[@]}" --out "$RECORDS" >/dev/null
+elif [ ! -d "$RECORDS" ]; then
+  echo "study: no finished run yet" >&2; exit 0
+else
+  echo "study: no run in $OUT finished at HEAD's code; the tables are rebuilt from the records" >&2
+fi
 "$ODEGRUD" study-tables --runs "$RECORDS" --out "$TABLES"
