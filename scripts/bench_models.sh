@@ -76,15 +76,13 @@ lines = [
     "| model | s / epoch | median | x GRU-D | target | samples / s | RHS evals / epoch | GEMM GFLOP | GFLOP/s | peak RSS MiB |",
     "|---|---|---|---|---|---|---|---|---|---|",
 ]
-def gflop(r):
-    return r["gemm_gflop_per_epoch"]
 for name, r in parsed:
     base = by["grud@1min"] if name.endswith("@1min") else by["grud"]
     ratio = r["seconds"] / base["seconds"]
     t = targets.get(name)
     verdict = "" if t is None else (f"<= {t}: met" if ratio <= t else f"<= {t}: NOT met")
     s = r["seconds"] / int(epochs)
-    lines.append(f"| {name} | {s:.2f} | {median[name] / int(epochs):.2f} | {ratio:.2f} | {verdict} | {r['samples_per_sec']:.0f} | {r['nfe_per_epoch']:.0f} | {gflop(r):.1f} | {gflop(r) / s:.1f} | {r['peak_rss_mib']:.0f} |")
+    lines.append(f"| {name} | {s:.2f} | {median[name] / int(epochs):.2f} | {ratio:.2f} | {verdict} | {r['samples_per_sec']:.0f} | {r['nfe_per_epoch']:.0f} | {r['gemm_gflop_per_epoch']:.1f} | {r['gemm_gflop_per_epoch'] / s:.1f} | {r['peak_rss_mib']:.0f} |")
 lines += [
     "",
     "The Latent ODE paper's PyTorch code trained ODE-RNN at about 4 samples/s on this kind of machine at",

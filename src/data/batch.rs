@@ -73,7 +73,7 @@ impl Batch {
     }
 
     /// As [`Batch::new`] without GRU-D's carried values (`delta`, `x_last_missing` stay
-    /// empty), for models that read neither (ODE-RNN, the Latent ODE): at 1-minute
+    /// empty), for models that read neither (GRU-Mean, ODE-RNN, the Latent ODE): at 1-minute
     /// resolution they are two of a batch's largest tensors, and deriving them is part of
     /// every batch's cost.
     pub fn without_carried(seqs: &[&Sequence], labels: &[Vec<f32>], view: &ChannelView, device: &Device) -> candle_core::Result<Self> {

@@ -62,18 +62,21 @@ pub fn identity_view(d: usize) -> ChannelView {
 
 /// A batch of `seqs` with labels `[i % 2]` in `dtype`.
 pub fn batch_of(seqs: &[Sequence], tasks: usize, dtype: DType) -> Batch {
-    let refs: Vec<&Sequence> = seqs.iter().collect();
-    let labels: Vec<Vec<f32>> = (0..seqs.len()).map(|i| vec![(i % 2) as f32; tasks]).collect();
-    let d = seqs[0].x.len() / seqs[0].times.len();
-    Batch::new(&refs, &labels, &identity_view(d), &Device::Cpu).unwrap().to_dtype(dtype).unwrap()
+    batch_built(seqs, tasks, dtype, Batch::new)
 }
 
 /// As [`batch_of`], built [`Batch::without_carried`] (no delta, no x_last_missing).
 pub fn batch_without_carried_of(seqs: &[Sequence], tasks: usize, dtype: DType) -> Batch {
+    batch_built(seqs, tasks, dtype, Batch::without_carried)
+}
+
+type BatchBuilder = fn(&[&Sequence], &[Vec<f32>], &ChannelView, &Device) -> candle_core::Result<Batch>;
+
+fn batch_built(seqs: &[Sequence], tasks: usize, dtype: DType, build: BatchBuilder) -> Batch {
     let refs: Vec<&Sequence> = seqs.iter().collect();
     let labels: Vec<Vec<f32>> = (0..seqs.len()).map(|i| vec![(i % 2) as f32; tasks]).collect();
     let d = seqs[0].x.len() / seqs[0].times.len();
-    Batch::without_carried(&refs, &labels, &identity_view(d), &Device::Cpu).unwrap().to_dtype(dtype).unwrap()
+    build(&refs, &labels, &identity_view(d), &Device::Cpu).unwrap().to_dtype(dtype).unwrap()
 }
 
 /// Training-mode loss (BCE plus any auxiliary loss) with a fixed noise seed.

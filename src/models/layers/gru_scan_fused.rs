@@ -28,18 +28,16 @@
 
 use candle_core::{CpuStorage, CustomOp1, Layout, Result, Shape, Tensor};
 
-use super::fused_host::{f32_operand, repeat_rows, tensor_f32, with_host_f32, ActiveRows, RowScale, SavedForward};
-use super::gru_velocity_fused::GruVelocityOp;
-use crate::util::gemm::{matmul, MatRef};
+use super::fused_host::{f32_operand, tensor_f32, with_host_f32, ActiveRows, RowScale, SavedForward};
+use super::gru_velocity_fused::{GruStepLayout, GruVelocityOp};
 
 const OP: &str = "fused-gru-scan";
 
-/// The scan over `steps` in processing order; the parameters `[W_i (3H, I); b_i (3H);
-/// U_rz (2H, H); U_n (H, H)]` packed are the op's one differentiated input.
+/// The scan over `steps` in processing order; the parameters packed as
+/// [`GruStepLayout`] are the op's one differentiated input.
 struct GruScanOp {
     batch: usize,
-    hidden: usize,
-    input: usize,
+    layout: GruStepLayout,
     /// The data input of each processed step, (B, I) each, in processing order.
     inputs: Vec<Tensor>,
     /// Which rows each processed step is real for (1) or padding (0); none when all are real.
@@ -48,45 +46,20 @@ struct GruScanOp {
     states: SavedForward<Vec<Vec<f32>>>,
 }
 
-/// The packed parameters split as `(W_i, b_i, U)`.
-struct Params<'a> {
-    w_i: &'a [f32],
-    b_i: &'a [f32],
-    u: &'a [f32],
-}
-
 impl GruScanOp {
-    fn param_count(&self) -> usize {
-        let hd = self.hidden;
-        3 * hd * self.input + 3 * hd + 3 * hd * hd
-    }
-
-    fn split<'a>(&self, packed: &'a [f32]) -> Params<'a> {
-        let (w_i, rest) = packed.split_at(3 * self.hidden * self.input);
-        let (b_i, u) = rest.split_at(3 * self.hidden);
-        Params { w_i, b_i, u }
-    }
-
-    /// `pre = u_t W_i^T + b_i` (B, 3H) for the data input `x` (B, I).
-    fn input_part(&self, p: &Params, x: &[f32]) -> Vec<f32> {
-        let mut pre = repeat_rows(p.b_i, self.batch);
-        matmul(&mut pre, 3 * self.hidden, true, MatRef::new(x, self.batch, self.input), MatRef::transpose_of(p.w_i, self.input, 3 * self.hidden), 1);
-        pre
-    }
-
     /// The velocity op of step `k` (its padding rows inactive).
     fn velocity(&self, k: usize) -> GruVelocityOp {
-        GruVelocityOp::new(self.batch, self.hidden, self.real[k].clone())
+        GruVelocityOp::new(self.batch, self.layout.hidden, self.real[k].clone())
     }
 
     /// The state after every step, and the states before each.
-    fn run(&self, p: &Params) -> Result<(Vec<f32>, Vec<Vec<f32>>)> {
-        let mut h = vec![0f32; self.batch * self.hidden];
+    fn run(&self, packed: &[f32]) -> Result<(Vec<f32>, Vec<Vec<f32>>)> {
+        let (_, _, u) = self.layout.split(packed);
+        let mut h = vec![0f32; self.batch * self.layout.hidden];
         let mut states = Vec::with_capacity(self.inputs.len());
         for (k, x) in self.inputs.iter().enumerate() {
-            let pre = with_host_f32(x, |x| self.input_part(p, x))?;
-            let velocity = self.velocity(k);
-            let (v, _) = velocity.forward(ActiveRows::of(&self.real[k], self.batch), &h, &pre, p.u);
+            let pre = with_host_f32(x, |x| self.layout.input_part(packed, x, self.batch))?;
+            let (v, _) = self.velocity(k).forward(ActiveRows::of(&self.real[k], self.batch), &h, &pre, u);
             let next: Vec<f32> = h.iter().zip(&v).map(|(h, v)| h + v).collect();
             states.push(std::mem::replace(&mut h, next));
         }
@@ -94,23 +67,20 @@ impl GruScanOp {
     }
 
     /// d packed from dL/dh after the last step.
-    fn backward(&self, p: &Params, states: &[Vec<f32>], grad: &[f32]) -> Result<Vec<f32>> {
-        let (b, hd, i) = (self.batch, self.hidden, self.input);
-        let mut d_packed = vec![0f32; self.param_count()];
-        let (d_w_i, rest) = d_packed.split_at_mut(3 * hd * i);
-        let (d_b_i, d_u) = rest.split_at_mut(3 * hd);
+    fn backward(&self, packed: &[f32], states: &[Vec<f32>], grad: &[f32]) -> Result<Vec<f32>> {
+        let (_, _, u) = self.layout.split(packed);
+        let mut d_packed = vec![0f32; self.layout.count()];
+        let u_start = d_packed.len() - u.len();
         let mut g = grad.to_vec();
         for k in (0..self.inputs.len()).rev() {
-            let h = &states[k];
             with_host_f32(&self.inputs[k], |x| {
-                let pre = self.input_part(p, x);
+                let pre = self.layout.input_part(packed, x, self.batch);
                 let velocity = self.velocity(k);
-                let (_, saved) = velocity.forward(ActiveRows::of(&self.real[k], b), h, &pre, p.u);
-                let (d_h, d_pre, d_u_k) = velocity.backward(&saved, p.u, &g);
+                let (_, saved) = velocity.forward(ActiveRows::of(&self.real[k], self.batch), &states[k], &pre, u);
+                let (d_h, d_pre, d_u) = velocity.backward(&saved, u, &g);
                 g.iter_mut().zip(&d_h).for_each(|(g, d)| *g += d);
-                matmul(d_w_i, i, true, MatRef::transpose_of(&d_pre, 3 * hd, b), MatRef::new(x, b, i), 1);
-                super::fused_host::add_column_sums(d_b_i, &d_pre);
-                d_u.iter_mut().zip(&d_u_k).for_each(|(d, v)| *d += v);
+                self.layout.add_input_gradients(&mut d_packed, &d_pre, x, self.batch, true);
+                d_packed[u_start..].iter_mut().zip(&d_u).for_each(|(d, v)| *d += v);
             })?;
         }
         Ok(d_packed)
@@ -123,16 +93,16 @@ impl CustomOp1 for GruScanOp {
     }
 
     fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
-        let packed = f32_operand(OP, "the packed parameters", storage, layout, self.param_count())?;
-        let (h, states) = self.run(&self.split(packed))?;
+        let packed = f32_operand(OP, "the packed parameters", storage, layout, self.layout.count())?;
+        let (h, states) = self.run(packed)?;
         self.states.store(OP, states)?;
-        Ok((CpuStorage::F32(h), Shape::from((self.batch, self.hidden))))
+        Ok((CpuStorage::F32(h), Shape::from((self.batch, self.layout.hidden))))
     }
 
     fn bwd(&self, packed: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<Option<Tensor>> {
         let guard = self.states.lock(OP)?;
         let states = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{OP}: backward before forward")))?;
-        let d_packed = with_host_f32(packed, |packed| with_host_f32(grad, |grad| self.backward(&self.split(packed), states, grad)))???;
+        let d_packed = with_host_f32(packed, |packed| with_host_f32(grad, |grad| self.backward(packed, states, grad)))???;
         Ok(Some(tensor_f32(d_packed, packed.dims())?))
     }
 }
@@ -155,9 +125,9 @@ pub fn fused_gru_scan(inputs: Vec<Tensor>, real: Vec<RowScale>, packed: &Tensor,
         r.check(OP, batch)?;
     }
     let inputs = inputs.iter().map(Tensor::contiguous).collect::<Result<Vec<_>>>()?;
-    let op = GruScanOp { batch, hidden, input, inputs, real, states: SavedForward::empty() };
-    if packed.elem_count() != op.param_count() {
-        candle_core::bail!("{OP}: {} parameters for hidden {hidden} and input {input} (expected {})", packed.elem_count(), op.param_count());
+    let op = GruScanOp { batch, layout: GruStepLayout { hidden, input }, inputs, real, states: SavedForward::empty() };
+    if packed.elem_count() != op.layout.count() {
+        candle_core::bail!("{OP}: {} parameters for hidden {hidden} and input {input} (expected {})", packed.elem_count(), op.layout.count());
     }
     packed.contiguous()?.apply_op1(op)
 }

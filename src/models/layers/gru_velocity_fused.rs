@@ -27,7 +27,7 @@
 use candle_core::{CpuStorage, CustomOp3, Layout, Result, Shape, Tensor};
 
 use super::fast_math::{map_in_place, sigmoid, tanh};
-use super::fused_host::{f32_operand, repeat_rows, tensor_f32, with_host_f32, ActiveRows, RowScale, SavedForward};
+use super::fused_host::{add_column_sums, f32_operand, repeat_rows, tensor_f32, with_host_f32, ActiveRows, RowScale, SavedForward};
 use crate::util::gemm::{matmul, MatRef};
 
 const OP: &str = "fused-gru-velocity";
@@ -200,7 +200,7 @@ pub fn fused_gru_velocity(h: &Tensor, pre: &Tensor, u: &Tensor, scale: RowScale)
 /// d b_i = sum_b d pre. Saves the taped linear layer and the add of every jump.
 struct GruStepOp {
     velocity: GruVelocityOp,
-    input: usize,
+    layout: GruStepLayout,
     /// The data input, kept for the weight gradient.
     x: SavedForward<Vec<f32>>,
 }
@@ -209,17 +209,45 @@ impl GruStepOp {
     fn name(&self) -> &'static str {
         "fused-gru-step"
     }
+}
 
-    fn split<'a>(&self, packed: &'a [f32]) -> (&'a [f32], &'a [f32], &'a [f32]) {
-        let hd = self.velocity.hidden;
-        let (w_i, rest) = packed.split_at(3 * hd * self.input);
-        let (b_i, u) = rest.split_at(3 * hd);
+/// The packed parameters `[W_i (3H, I); b_i (3H); U (3H, H)]` of a GRU step from a data
+/// input (the fused step here and the fused scan of [`super::gru_scan_fused`]).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct GruStepLayout {
+    pub hidden: usize,
+    pub input: usize,
+}
+
+impl GruStepLayout {
+    /// Number of packed values.
+    pub fn count(&self) -> usize {
+        let hd = self.hidden;
+        3 * hd * self.input + 3 * hd + 3 * hd * hd
+    }
+
+    /// `(W_i, b_i, U)` of the packed values (or of their gradient).
+    pub fn split<'a>(&self, packed: &'a [f32]) -> (&'a [f32], &'a [f32], &'a [f32]) {
+        let (w_i, rest) = packed.split_at(3 * self.hidden * self.input);
+        let (b_i, u) = rest.split_at(3 * self.hidden);
         (w_i, b_i, u)
     }
 
-    fn param_count(&self) -> usize {
-        let hd = self.velocity.hidden;
-        3 * hd * self.input + 3 * hd + 3 * hd * hd
+    /// `pre = x W_i^T + b_i` (B, 3H) for the data input `x` (B, I) of `rows` rows.
+    pub fn input_part(&self, packed: &[f32], x: &[f32], rows: usize) -> Vec<f32> {
+        let (w_i, b_i, _) = self.split(packed);
+        let mut pre = repeat_rows(b_i, rows);
+        matmul(&mut pre, 3 * self.hidden, true, MatRef::new(x, rows, self.input), MatRef::transpose_of(w_i, self.input, 3 * self.hidden), 1);
+        pre
+    }
+
+    /// Writes (or, with `accumulate`, adds) d W_i = d pre^T x and adds d b_i = sum_b d pre
+    /// into the packed gradient `d_packed`, for `rows` rows of `d_pre` (B, 3H) and `x` (B, I).
+    pub fn add_input_gradients(&self, d_packed: &mut [f32], d_pre: &[f32], x: &[f32], rows: usize, accumulate: bool) {
+        let (hd, i) = (self.hidden, self.input);
+        let (d_w_i, rest) = d_packed.split_at_mut(3 * hd * i);
+        matmul(d_w_i, i, accumulate, MatRef::transpose_of(d_pre, 3 * hd, rows), MatRef::new(x, rows, i), 1);
+        add_column_sums(&mut rest[..3 * hd], d_pre);
     }
 }
 
@@ -238,13 +266,12 @@ impl CustomOp3 for GruStepOp {
         l3: &Layout,
     ) -> Result<(CpuStorage, Shape)> {
         let op = GruStepOp::name(self);
-        let (b, hd, i) = (self.velocity.batch, self.velocity.hidden, self.input);
+        let (b, hd, i) = (self.velocity.batch, self.velocity.hidden, self.layout.input);
         let h = f32_operand(op, "h", s1, l1, b * hd)?;
         let x = f32_operand(op, "the input", s2, l2, b * i)?;
-        let packed = f32_operand(op, "the packed parameters", s3, l3, self.param_count())?;
-        let (w_i, b_i, u) = self.split(packed);
-        let mut pre: Vec<f32> = repeat_rows(b_i, b);
-        matmul(&mut pre, 3 * hd, true, MatRef::new(x, b, i), MatRef::transpose_of(w_i, i, 3 * hd), 1);
+        let packed = f32_operand(op, "the packed parameters", s3, l3, self.layout.count())?;
+        let pre = self.layout.input_part(packed, x, b);
+        let (_, _, u) = self.layout.split(packed);
         let (mut v, saved) = self.velocity.forward(ActiveRows::of(&RowScale::none(), b), h, &pre, u);
         v.iter_mut().zip(h).for_each(|(v, h)| *v += h);
         self.velocity.saved.store(op, saved)?;
@@ -254,12 +281,12 @@ impl CustomOp3 for GruStepOp {
 
     fn bwd(&self, _h: &Tensor, _x: &Tensor, packed: &Tensor, _res: &Tensor, grad: &Tensor) -> Result<(Option<Tensor>, Option<Tensor>, Option<Tensor>)> {
         let op = GruStepOp::name(self);
-        let (b, hd, i) = (self.velocity.batch, self.velocity.hidden, self.input);
+        let (b, hd) = (self.velocity.batch, self.velocity.hidden);
         let guard = self.velocity.saved.lock(op)?;
         let saved = guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{op}: backward before forward")))?;
         let (d_h, d_pre, d_u) = with_host_f32(packed, |packed| {
             with_host_f32(grad, |grad| {
-                let (_, _, u) = self.split(packed);
+                let (_, _, u) = self.layout.split(packed);
                 let (mut d_h, d_pre, d_u) = self.velocity.backward(saved, u, grad);
                 d_h.iter_mut().zip(grad).for_each(|(d, g)| *d += g);
                 (d_h, d_pre, d_u)
@@ -267,12 +294,10 @@ impl CustomOp3 for GruStepOp {
         })??;
         let x_guard = self.x.lock(op)?;
         let x = x_guard.as_ref().ok_or_else(|| candle_core::Error::Msg(format!("{op}: backward before forward")))?;
-        let mut d_packed = vec![0f32; self.param_count()];
-        let (d_w_i, rest) = d_packed.split_at_mut(3 * hd * i);
-        let (d_b_i, d_u_out) = rest.split_at_mut(3 * hd);
-        matmul(d_w_i, i, false, MatRef::transpose_of(&d_pre, 3 * hd, b), MatRef::new(x, b, i), 1);
-        crate::models::layers::fused_host::add_column_sums(d_b_i, &d_pre);
-        d_u_out.copy_from_slice(&d_u);
+        let mut d_packed = vec![0f32; self.layout.count()];
+        self.layout.add_input_gradients(&mut d_packed, &d_pre, x, b, false);
+        let u_start = d_packed.len() - d_u.len();
+        d_packed[u_start..].copy_from_slice(&d_u);
         Ok((Some(tensor_f32(d_h, &[b, hd])?), None, Some(tensor_f32(d_packed, packed.dims())?)))
     }
 }
@@ -284,8 +309,8 @@ pub fn fused_gru_step(h: &Tensor, x: &Tensor, packed: &Tensor) -> Result<Tensor>
     let (batch, hidden) = h.dims2()?;
     let (xb, input) = x.dims2()?;
     let velocity = GruVelocityOp { batch, hidden, scale: RowScale::none(), saved: SavedForward::empty() };
-    let op = GruStepOp { velocity, input, x: SavedForward::empty() };
-    if xb != batch || packed.elem_count() != op.param_count() {
+    let op = GruStepOp { velocity, layout: GruStepLayout { hidden, input }, x: SavedForward::empty() };
+    if xb != batch || packed.elem_count() != op.layout.count() {
         candle_core::bail!("fused-gru-step: h {:?}, x {:?} and {} parameters do not fit", h.dims(), x.dims(), packed.elem_count());
     }
     h.contiguous()?.apply_op3(&x.contiguous()?, &packed.contiguous()?, op)
