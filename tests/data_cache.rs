@@ -45,8 +45,9 @@ fn assert_bit_exact(a: &PreparedData, b: &PreparedData) {
     for (s, t) in a.sequences.iter().zip(&b.sequences) {
         assert_eq!(s.record_id, t.record_id);
         assert_eq!(bits(&s.times), bits(&t.times));
-        assert_eq!(bits(&s.x), bits(&t.x));
-        assert_eq!(s.m, t.m);
+        let ((sx, sm), (tx, tm)) = (s.dense(), t.dense());
+        assert_eq!(bits(&sx), bits(&tx));
+        assert_eq!(sm, tm);
     }
     assert_eq!(bits(&a.labels.concat()), bits(&b.labels.concat()));
     assert_eq!(bits(&a.statics.concat()), bits(&b.statics.concat()));

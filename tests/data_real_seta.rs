@@ -76,20 +76,21 @@ fn set_a_facts() {
         recs.records.into_iter().find(|r| r.record_id == 132539).unwrap()
     };
     let s1 = odegrud::data::sequence_from_record(&raw, 1);
+    let (s1_x, s1_m) = s1.dense();
     let d_ = channels::NUM_CHANNELS;
     let hr = 14;
     assert_eq!(s1.times[0], 0.0);
     assert_eq!(s1.times[1], 7.0 / 60.0);
-    assert_eq!(s1.x[d_ + hr], 73.0);
-    assert_eq!(s1.m[d_ + hr], 1);
-    assert_eq!(s1.x[AGE], 54.0);
-    assert_eq!(s1.m[AGE], 1);
-    assert_eq!(s1.m[HEIGHT], 0);
+    assert_eq!(s1_x[d_ + hr], 73.0);
+    assert_eq!(s1_m[d_ + hr], 1);
+    assert_eq!(s1_x[AGE], 54.0);
+    assert_eq!(s1_m[AGE], 1);
+    assert_eq!(s1_m[HEIGHT], 0);
     assert_eq!(d.statics[0][0], 54.0);
     assert!(d.statics[0][2].is_nan());
     // Hourly: the first hour's HR is the mean of that hour's values, present at step 0.
     assert_eq!(s.times[0], 0.0);
-    assert_eq!(s.m[hr], 1);
+    assert!(s.value(0, hr).is_some());
 
     // Records with no series: the report, the sequences and a raw recount agree.
     let (n, ids) = recount_no_series();

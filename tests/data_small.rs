@@ -40,7 +40,8 @@ fn parse(id: u32, lines: &[&str]) -> odegrud::data::ParsedRecord {
 fn at(seq: &odegrud::data::Sequence, step: usize, c: usize) -> (f32, f32, f32, f32) {
     let k = step * channels::NUM_CHANNELS + c;
     let carried = seq.carried();
-    (seq.x[k], f32::from(seq.m[k]), carried.delta[k], carried.x_last[k])
+    let (x, m) = seq.dense();
+    (x[k], f32::from(m[k]), carried.delta[k], carried.x_last[k])
 }
 
 /// Writes `set-t/` with the given (id, text) files and `Outcomes-t.txt` with the given rows.
@@ -272,7 +273,7 @@ fn records_with_no_series_stay_in() {
     assert_eq!(at(s30, 0, AGE).1, 1.0);
     let s31 = &d.sequences[1];
     assert_eq!(s31.times, vec![0.0]);
-    assert!(s31.m.iter().all(|&v| v == 0));
+    assert_eq!(s31.observation_count(), 0);
     assert!(s31.carried().x_last.iter().all(|v| v.is_nan()));
     assert!(d.sequences[2].has_series());
 }
@@ -383,9 +384,7 @@ fn tar_gz_and_folder_give_the_same_data() {
     assert_eq!(a.sequences.len(), 12);
     for (x, y) in a.sequences.iter().zip(&b.sequences) {
         assert_eq!(x.record_id, y.record_id);
-        assert_eq!(x.times, y.times);
-        assert_eq!(x.x, y.x);
-        assert_eq!(x.m, y.m);
+        assert_eq!(x, y);
     }
     assert_eq!(a.folds, b.folds);
     assert_eq!(a.labels, b.labels);
@@ -395,4 +394,25 @@ fn tar_gz_and_folder_give_the_same_data() {
     std::fs::create_dir_all(dir.path().join("bad")).unwrap();
     let bad = build_tar_gz(&dir.path().join("bad"), &[]);
     assert!(read_records(&bad, false).unwrap_err().to_string().contains("no record files"));
+}
+
+#[test]
+fn a_sequence_keeps_only_observed_entries_and_gives_back_the_dense_arrays() {
+    use odegrud::data::Sequence;
+    // Two steps of three channels; the 9.0 sits where the mask says unobserved.
+    let (times, x, m) = ([0.0f32, 1.5], [1.0f32, 9.0, 3.0, 0.0, 5.0, 0.0], [1u8, 0, 1, 0, 1, 0]);
+    let s = Sequence::from_dense(7, &times, &x, &m, 3).unwrap();
+    assert_eq!((s.len(), s.num_channels(), s.observation_count()), (2, 3, 3));
+    assert_eq!(s.step(0).collect::<Vec<_>>(), [(0, 1.0), (2, 3.0)]);
+    assert_eq!((s.value(1, 1), s.value(0, 1)), (Some(5.0), None));
+    assert_eq!(s.dense(), (vec![1.0, 0.0, 3.0, 0.0, 5.0, 0.0], m.to_vec()));
+    // Built step by step, the same sequence.
+    let mut t = Sequence::empty(7, 3);
+    t.push_step(0.0, [(0, 1.0), (2, 3.0)]);
+    t.push_step(1.5, [(1, 5.0)]);
+    assert_eq!(s, t);
+    let bad_mask = Sequence::from_dense(7, &times, &x, &[1, 0, 2, 0, 1, 0], 3).unwrap_err().to_string();
+    assert!(bad_mask.contains("record 7") && bad_mask.contains("mask value 2"), "{bad_mask}");
+    let short = Sequence::from_dense(7, &times, &x[..5], &m[..5], 3).unwrap_err().to_string();
+    assert!(short.contains("record 7") && short.contains("5 values"), "{short}");
 }

@@ -62,17 +62,16 @@ fn synthetic_dataset_prepares_as_its_files_say() {
     assert!(!hr.is_empty());
     let mean = (hr.iter().map(|&v| v as f64).sum::<f64>() / hr.len() as f64) as f32;
     assert_eq!(s.times[0], 0.0);
-    assert_eq!(s.x[0], mean);
-    assert_eq!(s.m[0], 1);
+    assert_eq!(s.value(0, 0), Some(mean));
     let statics = std::fs::read_to_string(root().join("datasets/synthetic/statics.csv")).unwrap();
     let age: f32 = statics.lines().nth(1).unwrap().split(',').nth(1).unwrap().parse().unwrap();
     assert_eq!(s.record_id, 10001);
     assert_eq!(d.statics[0][0], age);
-    assert_eq!(s.x[6], age, "age enters at time 0");
+    assert_eq!(s.value(0, 6), Some(age), "age enters at time 0");
     // Informative missingness: those who die have Lactate measured more often.
     let lactate_rate = |dead: bool| {
         let idx: Vec<usize> = (0..d.len()).filter(|&i| (d.labels[i][0] > 0.5) == dead).collect();
-        idx.iter().map(|&i| d.sequences[i].m.chunks(8).filter(|r| r[4] != 0).count()).sum::<usize>() as f64 / idx.len() as f64
+        idx.iter().map(|&i| (0..d.sequences[i].len()).filter(|&t| d.sequences[i].value(t, 4).is_some()).count()).sum::<usize>() as f64 / idx.len() as f64
     };
     assert!(lactate_rate(true) > 1.5 * lactate_rate(false), "{} vs {}", lactate_rate(true), lactate_rate(false));
     // Folds stratified by the first label, z-scores from each training split only.
@@ -161,8 +160,7 @@ fn a_tiny_dataset_tensorises_by_the_rules() {
     let s = &d.sequences[1];
     assert_eq!(s.record_id, 2);
     assert_eq!(s.times, [0.0, 2.0]);
-    assert_eq!(s.x, [80.0, 52.0, 92.0, 0.0]);
-    assert_eq!(s.m, [1, 1, 1, 0]);
+    assert_eq!(s.dense(), (vec![80.0, 52.0, 92.0, 0.0], vec![1, 1, 1, 0]));
     assert_eq!(s.carried().delta, [0.0, 0.0, 2.0, 2.0]);
     assert_eq!(d.labels[1], [1.0]);
 }
@@ -252,9 +250,9 @@ fn a_statics_table_and_other_time_units_read() {
     std::fs::write(&card, text).unwrap();
     std::fs::write(tmp.path().join("st.csv"), "id,age\n1,51\n2,52\n3,\n4,54\n5,55\n6,56\n").unwrap();
     let d = prep(&card, false).unwrap();
-    assert_eq!(d.sequences[1].x, [80.0, 52.0, 92.0, 0.0]);
+    assert_eq!(d.sequences[1].dense().0, [80.0, 52.0, 92.0, 0.0]);
     assert!(d.statics[2][0].is_nan(), "an empty statics cell is missing");
-    assert_eq!(d.sequences[2].m[1], 0);
+    assert_eq!(d.sequences[2].value(0, 1), None);
     // Seconds give the same sequences.
     let mut obs_s = String::from("id,time,variable,value\n");
     for id in 1..=6 {
@@ -393,7 +391,7 @@ fn a_record_whose_values_are_all_implausible_is_kept_with_nothing_observed() {
     let d = prep(&tiny(tmp.path(), &obs, OUTCOMES, VARS), false).unwrap();
     assert_eq!(d.len(), 6);
     assert_eq!(d.sequences[2].record_id, 3);
-    assert_eq!(d.sequences[2].m, [0, 0]);
+    assert_eq!(d.sequences[2].dense().1, [0, 0]);
     assert_eq!(d.report.records_with_nothing_observed, 1);
     assert_eq!(d.report.channels[0].implausible_dropped, 1);
 }

@@ -52,8 +52,9 @@ fn assert_same_pipeline(native: &PreparedData, long: &PreparedData) {
         let id = a.record_id;
         assert_eq!(id, b.record_id);
         same_bits(&a.times, &b.times, &format!("record {id}: times"));
-        same_bits(&a.x, &b.x, &format!("record {id}: x"));
-        assert_eq!(a.m, b.m, "record {id}: m");
+        let ((ax, am), (bx, bm)) = (a.dense(), b.dense());
+        same_bits(&ax, &bx, &format!("record {id}: x"));
+        assert_eq!(am, bm, "record {id}: m");
     }
     assert_eq!(native.labels, long.labels, "labels");
     assert_eq!(native.label_names, long.label_names);

@@ -148,8 +148,8 @@ fn ode_rnn_with_zero_dynamics_equals_a_plain_gru() {
     for (row, seq) in seqs.iter().enumerate() {
         let mut h = Tensor::zeros((1, hidden), DType::F64, &Device::Cpu).unwrap();
         for t in 0..seq.times.len() {
-            let xm: Vec<f64> = (0..d).map(|j| (seq.x[t * d + j] * f32::from(seq.m[t * d + j])) as f64).collect();
-            let m: Vec<f64> = (0..d).map(|j| seq.m[t * d + j] as f64).collect();
+            let xm: Vec<f64> = (0..d).map(|j| seq.value(t, j).unwrap_or(0.0) as f64).collect();
+            let m: Vec<f64> = (0..d).map(|j| seq.value(t, j).is_some() as u8 as f64).collect();
             let u = Tensor::from_vec([xm, m].concat(), (1, 2 * d), &Device::Cpu).unwrap();
             h = cell.step(&u, &h).unwrap();
         }

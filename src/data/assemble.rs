@@ -93,13 +93,9 @@ fn build_report(p: &Parts, strata: &[bool], settings: &PrepSettings) -> PrepareR
     let mut no_series = Vec::new();
     for s in &p.sequences {
         let mut any = vec![false; d];
-        for row in s.m.chunks_exact(d) {
-            for c in 0..d {
-                if row[c] != 0 {
-                    obs_steps[c] += 1;
-                    any[c] = true;
-                }
-            }
+        for (c, _) in (0..s.len()).flat_map(|t| s.step(t)) {
+            obs_steps[c] += 1;
+            any[c] = true;
         }
         for c in 0..d {
             obs_records[c] += any[c] as usize;
@@ -137,7 +133,7 @@ fn build_report(p: &Parts, strata: &[bool], settings: &PrepSettings) -> PrepareR
         outcomes_without_record_first: first(&p.without_record),
         records_with_no_series: no_series.len(),
         records_with_no_series_first: first(&no_series),
-        records_with_nothing_observed: p.sequences.iter().filter(|s| s.m.iter().all(|&v| v == 0)).count(),
+        records_with_nothing_observed: p.sequences.iter().filter(|s| s.observation_count() == 0).count(),
         length_of_stay_unknown: p.length_of_stay_unknown,
         total_steps,
         max_steps: p.sequences.iter().map(|s| s.len()).max().unwrap_or(0),

@@ -31,6 +31,15 @@ impl ChannelView {
     pub fn width(&self) -> usize {
         self.columns.len()
     }
+
+    /// For each of the data's `d_all` channels, its model input position (`None`: not seen).
+    fn slots(&self, d_all: usize) -> Vec<Option<usize>> {
+        let mut slots = vec![None; d_all];
+        for (j, &c) in self.columns.iter().enumerate() {
+            slots[c] = Some(j);
+        }
+        slots
+    }
 }
 
 /// A padded batch of B sequences with T = the longest length in the batch.
@@ -84,13 +93,11 @@ impl Batch {
         let b = seqs.len();
         let d = view.width();
         let t_max = seqs.iter().map(|s| s.len()).max().unwrap_or(0).max(1);
-        let d_all = seqs
-            .first()
-            .map(|s| s.x.len() / s.len().max(1))
-            .unwrap_or(d);
+        let d_all = seqs.first().map(|s| s.num_channels()).unwrap_or(d);
+        let slots = view.slots(d_all);
         let mut steps = StepBuffers::new(t_max, b, d, carried);
         for (row, seq) in seqs.iter().enumerate() {
-            steps.fill_row(row, seq, d_all, view);
+            steps.fill_row(row, seq, &slots, view);
         }
         let k = labels.first().map(|l| l.len()).unwrap_or(1);
         let flat: Vec<f32> = labels.iter().flatten().copied().collect();
@@ -173,7 +180,7 @@ impl StepBuffers {
         }
     }
 
-    fn fill_row(&mut self, row: usize, seq: &Sequence, d_all: usize, view: &ChannelView) {
+    fn fill_row(&mut self, row: usize, seq: &Sequence, slots: &[Option<usize>], view: &ChannelView) {
         let d = view.width();
         let len = seq.len();
         let carried = (!self.delta.is_empty()).then(|| seq.carried());
@@ -186,17 +193,19 @@ impl StepBuffers {
             self.valid[t][row] = 1.0;
             self.time[t][row] = seq.times[t];
             self.gap[t][row] = if t == 0 { 0.0 } else { seq.times[t] - seq.times[t - 1] };
-            for (j, &c) in view.columns.iter().enumerate() {
-                let src = t * d_all + c;
-                let dst = row * d + j;
-                let (mean, std) = (view.mean[j], view.std[j]);
-                let observed = seq.observed(src);
-                self.m[t][dst] = if observed { 1.0 } else { 0.0 };
-                self.x[t][dst] = if observed { (seq.x[src] - mean) / std } else { 0.0 };
-                if let Some(Carried { delta, x_last }) = &carried {
+            for (c, v) in seq.step(t) {
+                if let Some(j) = slots[c] {
+                    self.m[t][row * d + j] = 1.0;
+                    self.x[t][row * d + j] = (v - view.mean[j]) / view.std[j];
+                }
+            }
+            if let Some(Carried { delta, x_last }) = &carried {
+                let d_all = slots.len();
+                for (j, &c) in view.columns.iter().enumerate() {
+                    let (src, dst) = (t * d_all + c, row * d + j);
                     let last = x_last[src];
-                    let last = if last.is_nan() { 0.0 } else { (last - mean) / std };
-                    self.x_last_missing[t][dst] = if observed { 0.0 } else { last };
+                    let last = if last.is_nan() { 0.0 } else { (last - view.mean[j]) / view.std[j] };
+                    self.x_last_missing[t][dst] = if self.m[t][dst] != 0.0 { 0.0 } else { last };
                     self.delta[t][dst] = delta[src];
                 }
             }

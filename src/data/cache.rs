@@ -121,8 +121,9 @@ pub fn content_sha256(d: &PreparedData, report_json: &str) -> String {
         h.update(s.record_id.to_le_bytes());
         h.update((s.len() as u64).to_le_bytes());
         floats(&mut h, &s.times);
-        floats(&mut h, &s.x);
-        h.update(&s.m);
+        let (x, m) = s.dense();
+        floats(&mut h, &x);
+        h.update(&m);
     }
     for (l, st) in d.labels.iter().zip(&d.statics) {
         floats(&mut h, l);
@@ -156,10 +157,11 @@ fn write_file(d: &PreparedData, path: &Path) -> Result<()> {
     let s_total: usize = d.sequences.iter().map(|s| s.len()).sum();
     let (mut times, mut x, mut m) = (Vec::with_capacity(s_total), Vec::with_capacity(s_total * dd), Vec::with_capacity(s_total * dd));
     for s in &d.sequences {
-        ensure!(s.x.len() == s.len() * dd, "record {}: x has {} values for {} steps", s.record_id, s.x.len(), s.len());
+        ensure!(s.num_channels() == dd, "record {}: {} channels, the data have {dd}", s.record_id, s.num_channels());
+        let (sx, sm) = s.dense();
         times.extend_from_slice(&s.times);
-        x.extend_from_slice(&s.x);
-        m.extend_from_slice(&s.m);
+        x.extend_from_slice(&sx);
+        m.extend_from_slice(&sm);
         offsets.push(times.len() as i64);
     }
     write_ds(&f, "offsets", &offsets, &[n + 1])?;
@@ -275,18 +277,14 @@ fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
     let times: Vec<f32> = read_ds(f, "times", &[s_total])?;
     let x: Vec<f32> = read_ds(f, "x", &[s_total, dd])?;
     let m: Vec<u8> = read_ds(f, "m", &[s_total, dd])?;
-    ensure!(m.iter().all(|&v| v <= 1), "dataset m holds values other than 0 and 1");
+    // Kept sparse in memory (`Sequence`), dense in the file for h5py users.
     let sequences = (0..n)
         .map(|i| {
             let (a, b) = (offsets[i] as usize, offsets[i + 1] as usize);
-            super::Sequence {
-                record_id: ids[i],
-                times: times[a..b].to_vec(),
-                x: x[a * dd..b * dd].to_vec(),
-                m: m[a * dd..b * dd].to_vec(),
-            }
+            super::Sequence::from_dense(ids[i], &times[a..b], &x[a * dd..b * dd], &m[a * dd..b * dd], dd)
         })
-        .collect();
+        .collect::<Result<Vec<_>>>()?;
+    drop((x, m));
     let label_names = read_strs(f, "tasks")?;
     let static_names = read_strs(f, "static_names")?;
     let rows = |v: Vec<f32>, w: usize| v.chunks_exact(w.max(1)).take(n).map(<[f32]>::to_vec).collect::<Vec<_>>();

@@ -11,8 +11,8 @@ use std::path::{Path, PathBuf};
 
 /// The latest window end the tensoriser can hold: minutes are stored as u16.
 pub const MAX_WINDOW_HOURS: f64 = u16::MAX as f64 / 60.0;
-/// At most this many variables (channel indices are stored as u8).
-pub const MAX_VARIABLES: usize = 256;
+/// At most this many variables (a sequence stores channel indices as u8).
+pub const MAX_VARIABLES: usize = super::tensorize::MAX_CHANNELS;
 
 /// The unit of the time column.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]

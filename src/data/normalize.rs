@@ -23,15 +23,11 @@ impl Normalizer {
         let mut sum = vec![0f64; d];
         let mut sq = vec![0f64; d];
         for s in seqs {
-            for (xr, mr) in s.x.chunks_exact(d).zip(s.m.chunks_exact(d)) {
-                for c in 0..d {
-                    if mr[c] != 0 {
-                        let v = xr[c] as f64;
-                        n[c] += 1.0;
-                        sum[c] += v;
-                        sq[c] += v * v;
-                    }
-                }
+            for (c, v) in (0..s.len()).flat_map(|t| s.step(t)) {
+                let v = v as f64;
+                n[c] += 1.0;
+                sum[c] += v;
+                sq[c] += v * v;
             }
         }
         let mut mean = vec![0f32; d];

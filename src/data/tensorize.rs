@@ -1,21 +1,29 @@
-//! One record -> one irregular sequence (times, x, m; delta and x_last follow) at a time resolution.
+//! One record -> one irregular sequence (times and the observed entries of each step;
+//! delta and x_last follow) at a time resolution.
 
 use super::channels::{self, NUM_CHANNELS};
 use super::record::{Observation, ParsedRecord};
 use anyhow::{bail, Result};
 
-/// One patient's irregular sequence. All per-step arrays are (L, D) row-major (PhysioNet:
-/// D = 41; a dataset card: its number of variables).
+/// One patient's irregular sequence: its steps' times and, per step, only the entries
+/// observed there (channel and value). Sparse because a step observes few of the D
+/// channels: at a 1-minute grid PhysioNet's steps observe about 5 of 41, so dense (L, D)
+/// values and mask took five times the memory (docs/data.md). Dense (L, D) row-major
+/// arrays, as the cache stores them, come from [`Self::dense`] (PhysioNet: D = 41; a
+/// dataset card: its number of variables, at most 256).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Sequence {
     pub record_id: u32,
     /// (L,) hours since admission, strictly increasing; bin start = bin * resolution / 60.
     pub times: Vec<f32>,
-    /// Raw values in natural units (the mean of a bin's values), 0.0 where unobserved.
-    pub x: Vec<f32>,
-    /// 1 observed, 0 not: one byte a value, since with x it is all a sequence keeps
-    /// (GRU-D's delta and last values follow from times, x and m: [`Self::carried`]).
-    pub m: Vec<u8>,
+    /// (L + 1,): step t's observations are entries `starts[t]..starts[t + 1]`.
+    starts: Vec<u32>,
+    /// Each observation's channel, ascending within a step.
+    channels: Vec<u8>,
+    /// Each observation's raw value in natural units (the mean of a bin's values).
+    values: Vec<f32>,
+    /// Number of channels D.
+    width: u16,
 }
 
 /// What a sequence carries forward from its observations, (L, D) each: GRU-D's delta
@@ -27,7 +35,49 @@ pub struct Carried {
     pub x_last: Vec<f32>,
 }
 
+/// Most channels a sequence can have (observations store a channel in one byte).
+pub const MAX_CHANNELS: usize = 256;
+
 impl Sequence {
+    /// A sequence with no steps yet over `d` channels; [`Self::push_step`] adds them.
+    /// Panics if `d` exceeds [`MAX_CHANNELS`] (the readers check it first).
+    pub fn empty(record_id: u32, d: usize) -> Self {
+        assert!(d <= MAX_CHANNELS, "a sequence has at most {MAX_CHANNELS} channels, got {d}");
+        Self { record_id, times: Vec::new(), starts: vec![0], channels: Vec::new(), values: Vec::new(), width: d as u16 }
+    }
+
+    /// Appends a step at `time` (hours) observing `(channel, value)` pairs, channels
+    /// ascending and below D.
+    pub fn push_step(&mut self, time: f32, observed: impl IntoIterator<Item = (usize, f32)>) {
+        for (c, v) in observed {
+            debug_assert!(c < self.num_channels() && self.channels[self.starts[self.len()] as usize..].last().is_none_or(|&p| (p as usize) < c));
+            self.channels.push(c as u8);
+            self.values.push(v);
+        }
+        self.times.push(time);
+        self.starts.push(self.channels.len() as u32);
+    }
+
+    /// A sequence from dense (L, D) row-major values and mask (1 observed, 0 not), as the
+    /// cache stores them; values where the mask is 0 are dropped.
+    pub fn from_dense(record_id: u32, times: &[f32], x: &[f32], m: &[u8], d: usize) -> Result<Self> {
+        if d == 0 || d > MAX_CHANNELS {
+            bail!("record {record_id}: {d} channels, expected 1 to {MAX_CHANNELS}");
+        }
+        if x.len() != times.len() * d || m.len() != x.len() {
+            bail!("record {record_id}: {} values and {} mask entries for {} steps of {d} channels", x.len(), m.len(), times.len());
+        }
+        if let Some(bad) = m.iter().find(|&&v| v > 1) {
+            bail!("record {record_id}: mask value {bad}, expected 0 or 1");
+        }
+        let mut seq = Self::empty(record_id, d);
+        for (t, &time) in times.iter().enumerate() {
+            let row = t * d..(t + 1) * d;
+            seq.push_step(time, (0..d).filter(|&c| m[row.start + c] != 0).map(|c| (c, x[row.start + c])));
+        }
+        Ok(seq)
+    }
+
     /// Number of steps L (at least 1).
     pub fn len(&self) -> usize {
         self.times.len()
@@ -36,37 +86,60 @@ impl Sequence {
     pub fn is_empty(&self) -> bool {
         self.times.is_empty()
     }
-    /// True when value `k` (step-major, `t * D + c`) is observed.
-    pub fn observed(&self, k: usize) -> bool {
-        self.m[k] != 0
+    /// Number of channels D.
+    pub fn num_channels(&self) -> usize {
+        self.width as usize
+    }
+    /// Number of observed entries over all steps.
+    pub fn observation_count(&self) -> usize {
+        self.values.len()
+    }
+    /// The `(channel, raw value)` pairs observed at step `t`, channels ascending.
+    pub fn step(&self, t: usize) -> impl Iterator<Item = (usize, f32)> + '_ {
+        let span = self.starts[t] as usize..self.starts[t + 1] as usize;
+        self.channels[span.clone()].iter().map(|&c| c as usize).zip(self.values[span].iter().copied())
+    }
+    /// The raw value of channel `c` at step `t`, `None` where unobserved.
+    pub fn value(&self, t: usize, c: usize) -> Option<f32> {
+        self.step(t).find(|&(k, _)| k == c).map(|(_, v)| v)
+    }
+    /// Dense (L, D) row-major raw values (0.0 where unobserved) and mask (1 observed, 0 not).
+    pub fn dense(&self) -> (Vec<f32>, Vec<u8>) {
+        let d = self.num_channels();
+        let (mut x, mut m) = (vec![0f32; self.len() * d], vec![0u8; self.len() * d]);
+        for t in 0..self.len() {
+            for (c, v) in self.step(t) {
+                x[t * d + c] = v;
+                m[t * d + c] = 1;
+            }
+        }
+        (x, m)
     }
     /// True when any of PhysioNet's 37 time series is observed at some step (D = 41 only).
     pub fn has_series(&self) -> bool {
-        self.m.chunks_exact(NUM_CHANNELS).any(|row| row[..channels::NUM_SERIES].iter().any(|&v| v != 0))
+        self.channels.iter().any(|&c| (c as usize) < channels::NUM_SERIES)
     }
-    /// Number of channels D.
-    pub fn num_channels(&self) -> usize {
-        self.x.len() / self.len().max(1)
-    }
-    /// Delta and the last observed values at every step, from times, x and m. Computed
-    /// when a batch is built rather than kept: at a 1-minute grid they would be half of
-    /// the data's memory.
+    /// Delta and the last observed values at every step, from the times and observations.
+    /// Computed when a batch is built rather than kept: at a 1-minute grid they would be
+    /// most of the data's memory.
     pub fn carried(&self) -> Carried {
         let (l, d) = (self.len(), self.num_channels());
         let mut delta = vec![0f32; l * d];
         let mut x_last = vec![f32::NAN; l * d];
+        let mut seen_before = vec![false; d];
         for t in 0..l {
-            for c in 0..d {
-                let k = t * d + c;
-                if t > 0 {
-                    let gap = self.times[t] - self.times[t - 1];
-                    let prev = (t - 1) * d + c;
-                    delta[k] = if self.observed(prev) { gap } else { gap + delta[prev] };
+            if t > 0 {
+                let gap = self.times[t] - self.times[t - 1];
+                for c in 0..d {
+                    let (k, prev) = (t * d + c, (t - 1) * d + c);
+                    delta[k] = if seen_before[c] { gap } else { gap + delta[prev] };
                     x_last[k] = x_last[prev];
                 }
-                if self.observed(k) {
-                    x_last[k] = self.x[k];
-                }
+            }
+            seen_before.fill(false);
+            for (c, v) in self.step(t) {
+                x_last[t * d + c] = v;
+                seen_before[c] = true;
             }
         }
         Carried { delta, x_last }
@@ -99,36 +172,28 @@ pub fn sequence_from_observations(record_id: u32, obs: &[Observation], d: usize,
     let mut keyed: Vec<(u32, f32)> =
         obs.iter().map(|o| ((o.minute as u32 / res) * d as u32 + o.channel as u32, o.value)).collect();
     keyed.sort_by_key(|k| k.0);
-    let mut bins: Vec<u32> = Vec::new();
-    let mut x: Vec<f32> = Vec::new();
-    let mut m: Vec<u8> = Vec::new();
+    let mut seq = Sequence::empty(record_id, d);
     let mut i = 0;
     while i < keyed.len() {
-        let key = keyed[i].0;
-        let (bin, c) = (key / d as u32, (key % d as u32) as usize);
-        let mut sum = 0f64;
-        let mut n = 0u32;
-        while i < keyed.len() && keyed[i].0 == key {
-            sum += keyed[i].1 as f64;
-            n += 1;
-            i += 1;
+        let bin = keyed[i].0 / d as u32;
+        let mut step = Vec::new();
+        while i < keyed.len() && keyed[i].0 / d as u32 == bin {
+            let key = keyed[i].0;
+            let mut sum = 0f64;
+            let mut n = 0u32;
+            while i < keyed.len() && keyed[i].0 == key {
+                sum += keyed[i].1 as f64;
+                n += 1;
+                i += 1;
+            }
+            step.push(((key % d as u32) as usize, (sum / n as f64) as f32));
         }
-        if bins.last() != Some(&bin) {
-            bins.push(bin);
-            x.resize(x.len() + d, 0.0);
-            m.resize(m.len() + d, 0);
-        }
-        let row = (bins.len() - 1) * d;
-        x[row + c] = (sum / n as f64) as f32;
-        m[row + c] = 1;
+        seq.push_step((bin * res) as f32 / 60.0, step);
     }
-    if bins.is_empty() {
-        bins.push(0);
-        x.resize(d, 0.0);
-        m.resize(d, 0);
+    if seq.is_empty() {
+        seq.push_step(0.0, []);
     }
-    let times: Vec<f32> = bins.iter().map(|&b| (b * res) as f32 / 60.0).collect();
-    Sequence { record_id, times, x, m }
+    seq
 }
 
 /// The static descriptors [Age, Gender, Height, ICUType] of a record in natural units,

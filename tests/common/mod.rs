@@ -18,7 +18,7 @@ pub mod seta;
 /// first observation), must be what [`Sequence::carried`] derives, bit for bit.
 pub fn sequence(id: u32, rows: &[(f32, Vec<Option<f32>>)]) -> Sequence {
     let d = rows[0].1.len();
-    let mut seq = Sequence { record_id: id, times: Vec::new(), x: Vec::new(), m: Vec::new() };
+    let mut seq = Sequence::empty(id, d);
     let (mut want_delta, mut want_last) = (Vec::new(), Vec::new());
     let mut last = vec![f32::NAN; d];
     let mut delta = vec![0f32; d];
@@ -33,13 +33,11 @@ pub fn sequence(id: u32, rows: &[(f32, Vec<Option<f32>>)]) -> Sequence {
             if let Some(v) = obs {
                 last[j] = v;
             }
-            seq.x.push(obs.unwrap_or(0.0));
-            seq.m.push(obs.is_some() as u8);
             want_delta.push(delta[j]);
             want_last.push(last[j]);
             prev_m[j] = obs.is_some();
         }
-        seq.times.push(*time);
+        seq.push_step(*time, vals.iter().enumerate().filter_map(|(j, v)| v.map(|v| (j, v))));
     }
     let carried = seq.carried();
     let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
@@ -75,7 +73,7 @@ type BatchBuilder = fn(&[&Sequence], &[Vec<f32>], &ChannelView, &Device) -> cand
 fn batch_built(seqs: &[Sequence], tasks: usize, dtype: DType, build: BatchBuilder) -> Batch {
     let refs: Vec<&Sequence> = seqs.iter().collect();
     let labels: Vec<Vec<f32>> = (0..seqs.len()).map(|i| vec![(i % 2) as f32; tasks]).collect();
-    let d = seqs[0].x.len() / seqs[0].times.len();
+    let d = seqs[0].num_channels();
     build(&refs, &labels, &identity_view(d), &Device::Cpu).unwrap().to_dtype(dtype).unwrap()
 }
 
