@@ -203,3 +203,41 @@ fn latent_ode_evaluation_is_deterministic_and_training_adds_the_elbo() {
     assert!(aux.is_finite());
     assert!(out.stats.nfe > 0);
 }
+
+/// The fused reconstruction term equals the taped one bit for bit, value and gradient, on
+/// a ragged batch (padded steps have an all-zero mask), so switching to it leaves every
+/// trained number unchanged; a wrong sign or factor in its backward pass fails here.
+#[test]
+fn the_fused_masked_gaussian_equals_the_taped_one_bit_for_bit() {
+    use candle_core::Var;
+    use odegrud::models::ode::gaussian_loglik_fused::fused_masked_gaussian_total;
+    use odegrud::util::rng::Rng;
+    let (b, t_len, d, std) = (5, 7, 6, 0.5);
+    let lengths = [7, 3, 1, 6, 7];
+    let mut rng = Rng::new(11);
+    let dev = Device::Cpu;
+    let (mut xs, mut ms) = (Vec::new(), Vec::new());
+    for t in 0..t_len {
+        let m: Vec<f32> = (0..b * d).map(|i| (t < lengths[i / d] && rng.uniform() < 0.4) as u8 as f32).collect();
+        let x: Vec<f32> = m.iter().map(|&m| m * (2.0 * rng.normal() as f32)).collect();
+        xs.push(Tensor::from_vec(x, (b, d), &dev).unwrap());
+        ms.push(Tensor::from_vec(m, (b, d), &dev).unwrap());
+    }
+    let mean: Vec<f32> = (0..b * t_len * d).map(|_| 3.0 * rng.normal() as f32).collect();
+    let mean = Var::from_tensor(&Tensor::from_vec(mean, (b, t_len, d), &dev).unwrap()).unwrap();
+    // Unequal weights per sample, so each row's gradient factor differs.
+    let weights = Tensor::new(&[0.3f32, -1.7, 2.2, 0.05, 1.0], &dev).unwrap();
+    let (x, m) = (Tensor::stack(&xs, 1).unwrap(), Tensor::stack(&ms, 1).unwrap());
+    let count = m.sum((1, 2)).unwrap().clamp(1.0, f64::INFINITY).unwrap();
+    let taped = masked_gaussian_loglik(&x, &mean, &m, std).unwrap();
+    let fused = (fused_masked_gaussian_total(&mean, &xs, &ms, std).unwrap() / &count).unwrap();
+    let bits = |t: &Tensor| t.flatten_all().unwrap().to_vec1::<f32>().unwrap().iter().map(|v| v.to_bits()).collect::<Vec<_>>();
+    assert_eq!(bits(&fused), bits(&taped), "values: fused {fused} taped {taped}");
+    let grad = |loglik: &Tensor| (loglik * &weights).unwrap().sum_all().unwrap().backward().unwrap().get(&mean).unwrap().clone();
+    let (g_fused, g_taped) = (grad(&fused), grad(&taped));
+    assert_eq!(bits(&g_fused), bits(&g_taped), "gradients differ");
+    // Not vacuous: observed entries get non-zero gradients, unobserved ones none.
+    let (g, mask) = (g_fused.flatten_all().unwrap().to_vec1::<f32>().unwrap(), m.flatten_all().unwrap().to_vec1::<f32>().unwrap());
+    assert!(g.iter().zip(&mask).all(|(g, m)| (*g != 0.0) == (*m != 0.0)));
+    assert!(mask.iter().filter(|&&m| m != 0.0).count() > 20);
+}

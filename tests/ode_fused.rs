@@ -88,7 +88,8 @@ fn gru_velocity_matches_the_taped_cell() {
 }
 
 /// The GRU over a ragged sequence (rows end at different steps and keep their state
-/// on the padding) as one fused scan against the same recurrence in f64 candle ops.
+/// on the padding) as one fused scan against the same recurrence in f64 candle ops,
+/// with some steps' inputs given as column blocks.
 #[test]
 fn gru_scan_matches_the_taped_recurrence_on_ragged_rows() {
     let (b, h, i, steps) = (6, 5, 4, 7);
@@ -117,7 +118,12 @@ fn gru_scan_matches_the_taped_recurrence_on_ragged_rows() {
     let [w_i, b_i, u_rz, u_n] = [0, 1, 2, 3].map(|j| f_vars[j].as_tensor());
     let packed = pack(&[w_i, b_i, &Tensor::cat(&[u_rz, u_n], 0).unwrap()]).unwrap();
     let masks = (0..steps).map(|k| RowScale::new(real(k).iter().map(|&v| v as f32).collect())).collect();
-    let f_out = fused_gru_scan((0..steps).map(|k| x(k, DType::F32)).collect(), masks, &packed, h).unwrap();
+    // Odd steps come as two column blocks (widths 1 and 3), side by side as one input.
+    let blocks = |k: usize| -> Vec<Tensor> {
+        let x = x(k, DType::F32);
+        if k % 2 == 0 { vec![x] } else { vec![x.narrow(1, 0, 1).unwrap(), x.narrow(1, 1, i - 1).unwrap()] }
+    };
+    let f_out = fused_gru_scan((0..steps).map(blocks).collect(), masks, &packed, h).unwrap();
     compare("gru scan", (&f_out, &f_vars), (&r_out, &r_vars), &random(&mut rng, &[b, h], 1.0));
     assert!(host(&f_out.get(2).unwrap()).iter().all(|v| *v == 0.0), "a row with no real step left 0");
 }

@@ -77,7 +77,7 @@ impl<I: Imputation> ImputedGru<I> {
 impl<I: Imputation> Classifier for ImputedGru<I> {
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
         let gru = CellVelocity::new(&self.cell, self.fused, &batch.x[0])?;
-        let h = gru.scan(batch, false, |t| self.imputation.input(batch, t))?;
+        let h = gru.scan(batch, false, |t| Ok(vec![self.imputation.input(batch, t)?]))?;
         Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
     }
 

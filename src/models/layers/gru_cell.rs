@@ -182,14 +182,15 @@ impl<'a> CellVelocity<'a> {
     }
 
     /// The GRU over the batch's steps from h = 0 (B, H), forwards or backwards in
-    /// time, with step t's data input `input(t)` (B, I) (not differentiated); padded
+    /// time, with step t's data input `input(t)` (B, I) as column blocks (B, I_p) (not
+    /// differentiated; the fused op keeps the blocks, not one more copy); padded
     /// steps leave a row's state as it is. Returns the state after each sequence's
     /// last step. Fused: one op over all steps ([`fused_gru_scan`], which keeps H floats
     /// per row and step for its backward pass); taped: [`scan_steps`] with [`Self::step`].
-    pub fn scan(&self, batch: &Batch, backwards: bool, input: impl Fn(usize) -> Result<Tensor>) -> Result<Tensor> {
+    pub fn scan(&self, batch: &Batch, backwards: bool, input: impl Fn(usize) -> Result<Vec<Tensor>>) -> Result<Tensor> {
         let packed = match self.step_packed()? {
             Some(p) if batch.steps() > 0 => p,
-            _ => return scan_steps(batch, self.cell.hidden, backwards, |t, h| self.step(&input(t)?, h)),
+            _ => return scan_steps(batch, self.cell.hidden, backwards, |t, h| self.step(&Tensor::cat(&input(t)?, 1)?, h)),
         };
         let order: Vec<usize> = if backwards { (0..batch.steps()).rev().collect() } else { (0..batch.steps()).collect() };
         let inputs = order.iter().map(|&t| input(t)).collect::<Result<Vec<_>>>()?;

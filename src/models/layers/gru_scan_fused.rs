@@ -8,8 +8,9 @@
 //! arithmetic: about 8H + 2I floats per row and step, the largest part of that
 //! model's training memory at 1-minute resolution (hundreds of steps), and the part
 //! the adjoint cannot remove since the encoder has no ODE. Here the forward pass keeps
-//! only the state before each step (H floats per row and step) and the inputs, which
-//! the caller holds anyway; the backward pass walks the steps in reverse, recomputes
+//! only the state before each step (H floats per row and step) and the inputs as the
+//! column blocks the caller holds anyway (the batch's x and m: no concatenated copy);
+//! the backward pass walks the steps in reverse, recomputes
 //! each step's gates from its saved state (one more forward product per step) and
 //! back-propagates through them with [`GruVelocityOp`]'s hand-derived backward.
 //!
@@ -38,8 +39,9 @@ const OP: &str = "fused-gru-scan";
 struct GruScanOp {
     batch: usize,
     layout: GruStepLayout,
-    /// The data input of each processed step, (B, I) each, in processing order.
-    inputs: Vec<Tensor>,
+    /// The data input of each processed step, (B, I) each as column blocks (B, I_p), in
+    /// processing order.
+    inputs: Vec<Vec<Tensor>>,
     /// Which rows each processed step is real for (1) or padding (0); none when all are real.
     real: Vec<RowScale>,
     /// The state before each processed step, (B, H) each.
@@ -47,6 +49,28 @@ struct GruScanOp {
 }
 
 impl GruScanOp {
+    /// Runs `f` on processed step `k`'s input (B, I) row-major: the one block in place,
+    /// else the blocks side by side in a scratch copy.
+    fn with_input<R>(&self, k: usize, f: impl FnOnce(&[f32]) -> R) -> Result<R> {
+        let blocks = &self.inputs[k];
+        if let [one] = blocks.as_slice() {
+            return with_host_f32(one, f);
+        }
+        let mut x = vec![0f32; self.batch * self.layout.input];
+        let mut col = 0;
+        for block in blocks {
+            let width = block.dim(1)?;
+            with_host_f32(block, |v| {
+                for (row, src) in v.chunks_exact(width).enumerate() {
+                    let start = row * self.layout.input + col;
+                    x[start..start + width].copy_from_slice(src);
+                }
+            })?;
+            col += width;
+        }
+        Ok(f(&x))
+    }
+
     /// The velocity op of step `k` (its padding rows inactive).
     fn velocity(&self, k: usize) -> GruVelocityOp {
         GruVelocityOp::new(self.batch, self.layout.hidden, self.real[k].clone())
@@ -57,8 +81,8 @@ impl GruScanOp {
         let (_, _, u) = self.layout.split(packed);
         let mut h = vec![0f32; self.batch * self.layout.hidden];
         let mut states = Vec::with_capacity(self.inputs.len());
-        for (k, x) in self.inputs.iter().enumerate() {
-            let pre = with_host_f32(x, |x| self.layout.input_part(packed, x, self.batch))?;
+        for k in 0..self.inputs.len() {
+            let pre = self.with_input(k, |x| self.layout.input_part(packed, x, self.batch))?;
             let (v, _) = self.velocity(k).forward(ActiveRows::of(&self.real[k], self.batch), &h, &pre, u);
             let next: Vec<f32> = h.iter().zip(&v).map(|(h, v)| h + v).collect();
             states.push(std::mem::replace(&mut h, next));
@@ -73,7 +97,7 @@ impl GruScanOp {
         let u_start = d_packed.len() - u.len();
         let mut g = grad.to_vec();
         for k in (0..self.inputs.len()).rev() {
-            with_host_f32(&self.inputs[k], |x| {
+            self.with_input(k, |x| {
                 let pre = self.layout.input_part(packed, x, self.batch);
                 let velocity = self.velocity(k);
                 let (_, saved) = velocity.forward(ActiveRows::of(&self.real[k], self.batch), &states[k], &pre, u);
@@ -108,23 +132,30 @@ impl CustomOp1 for GruScanOp {
 }
 
 /// The GRU `h' = h + z (h_tilde - h)` from h = 0 over the data inputs `inputs[k]`
-/// (B, I) each, not differentiated, taken in the order given; `real[k]` marks the rows
+/// (B, I) each as column blocks (B, I_p) side by side, not differentiated, taken in
+/// the order given; `real[k]` marks the rows
 /// for which step k is real (the others keep their state; [`RowScale::none`]: all real).
 /// `packed` is [`pack`](super::fused_host::pack) of `[W_i, b_i, U]` with U = [U_rz; U_n]
 /// (3H, H). Returns the state after the last step (B, H). f32 on the CPU.
-pub fn fused_gru_scan(inputs: Vec<Tensor>, real: Vec<RowScale>, packed: &Tensor, hidden: usize) -> Result<Tensor> {
+pub fn fused_gru_scan(inputs: Vec<Vec<Tensor>>, real: Vec<RowScale>, packed: &Tensor, hidden: usize) -> Result<Tensor> {
     let Some(first) = inputs.first() else { candle_core::bail!("{OP}: no steps") };
-    let (batch, input) = first.dims2()?;
+    let widths = |blocks: &[Tensor]| blocks.iter().map(|b| b.dims2()).collect::<Result<Vec<_>>>();
+    let first_widths = widths(first)?;
+    let Some(&(batch, _)) = first_widths.first() else { candle_core::bail!("{OP}: a step with no input blocks") };
+    let input = first_widths.iter().map(|w| w.1).sum();
     if real.len() != inputs.len() {
         candle_core::bail!("{OP}: {} masks for {} steps", real.len(), inputs.len());
     }
-    if let Some(bad) = inputs.iter().find(|x| x.dims() != [batch, input]) {
-        candle_core::bail!("{OP}: a step's input is {:?}, the first {:?}", bad.dims(), first.dims());
+    for blocks in &inputs {
+        let w = widths(blocks)?;
+        if w.iter().any(|&(rows, _)| rows != batch) || w.iter().map(|w| w.1).sum::<usize>() != input {
+            candle_core::bail!("{OP}: a step's input blocks are {w:?}, the first step's {first_widths:?}");
+        }
     }
     for r in &real {
         r.check(OP, batch)?;
     }
-    let inputs = inputs.iter().map(Tensor::contiguous).collect::<Result<Vec<_>>>()?;
+    let inputs = inputs.iter().map(|blocks| blocks.iter().map(Tensor::contiguous).collect::<Result<Vec<_>>>()).collect::<Result<Vec<_>>>()?;
     let op = GruScanOp { batch, layout: GruStepLayout { hidden, input }, inputs, real, states: SavedForward::empty() };
     if packed.elem_count() != op.layout.count() {
         candle_core::bail!("{OP}: {} parameters for hidden {hidden} and input {input} (expected {})", packed.elem_count(), op.layout.count());

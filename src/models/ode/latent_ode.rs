@@ -25,13 +25,14 @@ use crate::data::batch::Batch;
 use crate::models::config::{
     check_hidden_and_dropout, check_ode_units, check_positive, check_solver, default_fused, default_hidden, default_solver,
 };
-use crate::models::layers::fused_host::{pack, RowScale};
+use crate::models::layers::fused_host::{fused_ops_supported, pack, tensor_f32, with_host_f32, RowScale};
 use crate::models::layers::softplus_linear_fused::fused_softplus_linear;
 use crate::models::layers::gru_cell::{CellVelocity, GruCell};
 use crate::models::layers::mlp::{MlpRhs, TanhMlp};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, solve_rows_adjoint, solve_scaled, SolveStats, SolverConfig};
 use super::ext_ode_grud::softplus;
+use super::gaussian_loglik_fused::{fused_masked_gaussian_total, gaussian_log_norm};
 use super::poisson_adjoint::PoissonAdjoint;
 use super::ode_rnn::{default_time_scale, evolve_with, masked_inputs, OdeRnnEncoder};
 
@@ -198,10 +199,10 @@ pub fn kl_standard_normal(mu: &Tensor, sigma: &Tensor) -> Result<Tensor> {
 /// Gaussian log-density of `x` under N(mean, std^2) on observed entries, as the
 /// mean over each sample's observed entries, (B,). Unobserved entries (m = 0) do not
 /// contribute. `x`, `mean`, `m`: (B, T, D).
+/// The taped reference of [`fused_masked_gaussian_total`] (which is used when fused).
 pub fn masked_gaussian_loglik(x: &Tensor, mean: &Tensor, m: &Tensor, std: f64) -> Result<Tensor> {
     let z = ((x - mean)? / std)?;
-    let log_norm = -(std.ln() + 0.5 * (2.0 * std::f64::consts::PI).ln());
-    let per = z.sqr()?.affine(-0.5, log_norm)?;
+    let per = z.sqr()?.affine(-0.5, gaussian_log_norm(std))?;
     let total = (per * m)?.sum((1, 2))?;
     let count = m.sum((1, 2))?.clamp(1.0, f64::INFINITY)?;
     total / count
@@ -250,7 +251,7 @@ impl LatentOde {
                 gru.scan(batch, true, |t| {
                     let gap = batch.gap[t].affine(1.0 / self.time_scale, 0.0)?.unsqueeze(1)?;
                     // [x * m; m; gap], where x is already 0 where unobserved.
-                    Tensor::cat(&[&batch.x[t], &batch.m[t], &gap], 1)
+                    Ok(vec![batch.x[t].clone(), batch.m[t].clone(), gap])
                 })
             }
         }
@@ -343,11 +344,14 @@ impl LatentOde {
     /// The negative ELBO divided by ce_weight (a scalar), given z0 ~ q.
     fn elbo_loss(&self, batch: &Batch, mu: &Tensor, sigma: &Tensor, z0: &Tensor, epoch: usize, stats: &mut SolveStats) -> Result<Tensor> {
         let (path, integral) = self.decode_path(z0, batch, stats)?;
-        let x = Tensor::stack(&batch.x, 1)?;
-        let m = Tensor::stack(&batch.m, 1)?;
         let x_mean = self.decoder.forward(&path)?;
-        let mut loglik = masked_gaussian_loglik(&x, &x_mean, &m, self.obs_std)?;
+        let mut loglik = if self.fused && fused_ops_supported(x_mean.dtype(), x_mean.device()) {
+            (fused_masked_gaussian_total(&x_mean, &batch.x, &batch.m, self.obs_std)? / observed_counts(batch)?)?
+        } else {
+            masked_gaussian_loglik(&Tensor::stack(&batch.x, 1)?, &x_mean, &Tensor::stack(&batch.m, 1)?, self.obs_std)?
+        };
         if let (Some(int), Some(lambda_int)) = (&self.intensity, integral) {
+            let m = Tensor::stack(&batch.m, 1)?;
             let log_lambda = softplus(&int.forward(&path)?)?.affine(1.0, 1e-8)?.log()?;
             let observed = (log_lambda * &m)?.sum((1, 2))?;
             let count = m.sum((1, 2))?.clamp(1.0, f64::INFINITY)?;
@@ -359,6 +363,17 @@ impl LatentOde {
         let neg_elbo = (kl.affine(kl_coef, 0.0)? - loglik)?.mean_all()?;
         neg_elbo.affine(1.0 / self.ce_weight, 0.0)
     }
+}
+
+/// Each sample's number of observed entries, at least 1, (B,) f32: what the taped
+/// `m.sum((1, 2)).clamp(1, inf)` gives (sums of ones, exact in f32), without stacking m.
+fn observed_counts(batch: &Batch) -> Result<Tensor> {
+    let (b, d) = (batch.size(), batch.channels());
+    let mut counts = vec![0f32; b];
+    for m in &batch.m {
+        with_host_f32(m, |m| m.chunks_exact(d).zip(counts.iter_mut()).for_each(|(row, n)| *n += row.iter().sum::<f32>()))?;
+    }
+    tensor_f32(counts.into_iter().map(|n| n.max(1.0)).collect(), &[b])
 }
 
 impl Classifier for LatentOde {

@@ -4,6 +4,7 @@
 pub mod decay_rate_adjoint;
 pub mod decay_rate_fused;
 pub mod ext_ode_grud;
+pub mod gaussian_loglik_fused;
 pub mod latent_ode;
 pub mod ode_grud;
 pub mod ode_rnn;
