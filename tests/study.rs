@@ -327,7 +327,7 @@ fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_run
     let dir = tempfile::tempdir().unwrap();
     let Scratch { repo, old, mid, records, tables: tables_dir } = scratch_with_tables(dir.path(), |old, _| old.to_string());
     let witness = |name: &str, entry: &str, strength: f64, commit: &str, epochs: usize| {
-        witness_run(&write_run(&dir.path().join(name), entry, 0, 0, strength, commit, epochs), &records).unwrap()
+        witness_run(&repo, &write_run(&dir.path().join(name), entry, 0, 0, strength, commit, epochs), &records).unwrap()
     };
     let (w, diffs) = witness("w1", "grud", 1.0, &mid, 3);
     assert!(w.same && diffs.is_empty() && w.record_commit == old && w.witness_commit == mid, "{w:?} {diffs:?}");
@@ -337,8 +337,14 @@ fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_run
     let (w, diffs) = witness("w2", "ode_grud", 2.0, &mid, 4);
     assert!(!w.same, "a different model is no witness");
     assert!(diffs.iter().any(|d| d.contains("predictions")) && diffs.iter().any(|d| d.starts_with("epochs_run: 5 in the record, 4 now")), "{diffs:?}");
-    let (w, _) = witness("w3", "ode_grud", 3.0, &old, 5);
-    assert!(w.same, "the record's own commit reproduces it");
+    // A witness at code other than HEAD's is refused (a checkout moved under the study?) and
+    // writes nothing; its line, written by hand, vouches for nothing either.
+    let at_old = write_run(&dir.path().join("w3"), "ode_grud", 0, 0, 3.0, &old, 5);
+    let lines_before = std::fs::read_to_string(records.join("witnesses.tsv")).unwrap();
+    let err = format!("{:#}", witness_run(&repo, &at_old, &records).unwrap_err());
+    assert!(err.contains("whose code is not HEAD's") && err.contains("odegrud study-witness --run"), "{err}");
+    assert_eq!(std::fs::read_to_string(records.join("witnesses.tsv")).unwrap(), lines_before, "a refused witness writes no verdict");
+    std::fs::write(records.join("witnesses.tsv"), format!("{lines_before}mortality\tode_grud\tfold0-seed0\t{old}\t{old}\tsame\n")).unwrap();
     let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
     assert!(err.contains("row ode_grud:"), "neither a differing witness nor one at stale code vouches: {err}");
 
@@ -346,11 +352,11 @@ fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_run
     witness("w4", "ode_grud", 3.0, &mid, 5);
     let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
     assert!(err.contains("row ode_grud: its run fold1-seed0 stopped at the epoch cap") && !err.contains("fold0-seed0"), "{err}");
-    let (w, _) = witness_run(&write_run(&dir.path().join("w6"), "ode_grud", 1, 0, 3.0, &mid, 5), &records).unwrap();
+    let (w, _) = witness_run(&repo, &write_run(&dir.path().join("w6"), "ode_grud", 1, 0, 3.0, &mid, 5), &records).unwrap();
     assert!(w.same && w.run == "fold1-seed0");
     check(&repo, &records, &tables_dir).unwrap();
     let dirty = write_run(&dir.path().join("w5"), "grud", 0, 0, 1.0, &format!("{mid}-dirty"), 3);
-    let err = format!("{:#}", witness_run(&dirty, &records).unwrap_err());
+    let err = format!("{:#}", witness_run(&repo, &dirty, &records).unwrap_err());
     assert!(err.contains("uncommitted code"), "{err}");
 }
 

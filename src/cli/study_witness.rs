@@ -16,10 +16,13 @@ pub struct StudyWitnessArgs {
     /// Root of the committed records.
     #[arg(long, default_value = "results/runs")]
     pub records: PathBuf,
+    /// The git repository whose HEAD's code the witness must have been trained with.
+    #[arg(long, default_value = ".")]
+    pub repo: PathBuf,
 }
 
 pub fn run(args: StudyWitnessArgs) -> Result<()> {
-    let (w, diffs) = witness_run(&args.run, &args.records)?;
+    let (w, diffs) = witness_run(&args.repo, &args.run, &args.records)?;
     let name = format!("{}-{}-{}", w.problem, w.entry, w.run);
     if w.same {
         println!("{name}: same as its record (made at {}): its entry's records stay current", short(&w.record_commit));

@@ -23,6 +23,7 @@ use anyhow::{bail, Context, Result};
 use serde_json::Value;
 
 use super::record::{entry_of, record_dir, with_seed_column};
+use super::staleness::stale_reason;
 use crate::train::config::{ExperimentConfig, OutputConfig};
 use crate::train::predictions::run_predictions_path;
 use crate::train::report::read_summary;
@@ -109,12 +110,25 @@ pub fn differences(record: &Path, run: &Path) -> Result<Vec<String>> {
 
 /// Compares the finished run folder `run` with its committed record under `root`, appends
 /// the verdict to `<root>/witnesses.tsv` and returns it with the differences found.
-/// Refuses a run built from uncommitted code (its commit would not name the code).
-pub fn witness_run(run: &Path, root: &Path) -> Result<(Witness, Vec<String>)> {
+/// Refuses a run built from uncommitted code (its commit would not name the code), and one
+/// whose code is not that of HEAD in `repo`: its verdict would vouch for nothing, and the
+/// likely cause is a checkout that moved while the study ran, which would put the verdict
+/// in another commit's copy of the file.
+pub fn witness_run(repo: &Path, run: &Path, root: &Path) -> Result<(Witness, Vec<String>)> {
     let summary = read_summary(&run.join("summary.json"))?;
     let provenance = summary.provenance.as_ref().with_context(|| format!("{} records no commit: retrain it with this odegrud", run.display()))?;
     if provenance.is_dirty() || provenance.git_commit == "unknown" {
         bail!("{} was trained from uncommitted code ({}): commit, rebuild and train the witness again", run.display(), provenance.git_commit);
+    }
+    let adjoint = config_without_output(&run.join("config.yaml"))?.model.solver().is_some_and(|s| s.adjoint);
+    if let Some(why) = stale_reason(repo, &provenance.git_commit, adjoint)? {
+        bail!(
+            "{} was trained at {}, whose code is not HEAD's ({why}), so its verdict would vouch for nothing; if HEAD moved while \
+             the study ran, check out a commit with the witness's code and run `odegrud study-witness --run {}` again (the run folder is kept)",
+            run.display(),
+            provenance.git_commit,
+            run.display()
+        );
     }
     let entry = entry_of(&summary).with_context(|| format!("in {}", run.join("summary.json").display()))?;
     let record = record_dir(root, &summary.problem, &entry, summary.fold, summary.seed);
