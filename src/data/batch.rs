@@ -184,6 +184,7 @@ impl StepBuffers {
         let d = view.width();
         let len = seq.len();
         let carried = (!self.delta.is_empty()).then(|| seq.carried());
+        let d_all = slots.len();
         for t in 0..self.x.len() {
             if t >= len {
                 // Padding: keep the last time so that time-based inputs stay put.
@@ -200,7 +201,6 @@ impl StepBuffers {
                 }
             }
             if let Some(Carried { delta, x_last }) = &carried {
-                let d_all = slots.len();
                 for (j, &c) in view.columns.iter().enumerate() {
                     let (src, dst) = (t * d_all + c, row * d + j);
                     let last = x_last[src];

@@ -49,8 +49,10 @@ impl Sequence {
     /// Appends a step at `time` (hours) observing `(channel, value)` pairs, channels
     /// ascending and below D.
     pub fn push_step(&mut self, time: f32, observed: impl IntoIterator<Item = (usize, f32)>) {
+        let mut previous = None;
         for (c, v) in observed {
-            debug_assert!(c < self.num_channels() && self.channels[self.starts[self.len()] as usize..].last().is_none_or(|&p| (p as usize) < c));
+            debug_assert!(c < self.num_channels() && previous < Some(c), "channel {c} out of order or range");
+            previous = Some(c);
             self.channels.push(c as u8);
             self.values.push(v);
         }
@@ -173,10 +175,10 @@ pub fn sequence_from_observations(record_id: u32, obs: &[Observation], d: usize,
         obs.iter().map(|o| ((o.minute as u32 / res) * d as u32 + o.channel as u32, o.value)).collect();
     keyed.sort_by_key(|k| k.0);
     let mut seq = Sequence::empty(record_id, d);
+    let mut step = Vec::new();
     let mut i = 0;
     while i < keyed.len() {
         let bin = keyed[i].0 / d as u32;
-        let mut step = Vec::new();
         while i < keyed.len() && keyed[i].0 / d as u32 == bin {
             let key = keyed[i].0;
             let mut sum = 0f64;
@@ -188,7 +190,7 @@ pub fn sequence_from_observations(record_id: u32, obs: &[Observation], d: usize,
             }
             step.push(((key % d as u32) as usize, (sum / n as f64) as f32));
         }
-        seq.push_step((bin * res) as f32 / 60.0, step);
+        seq.push_step((bin * res) as f32 / 60.0, step.drain(..));
     }
     if seq.is_empty() {
         seq.push_step(0.0, []);

@@ -41,9 +41,9 @@ impl MaskedGaussianOp {
         self.xs.len()
     }
 
-    /// Calls `f(k, x, m, t)` with step t's data for every (b, t) row segment, where k is
-    /// the segment's offset into a (B, T, D) row-major buffer.
-    fn for_each_step(&self, mut f: impl FnMut(usize, &[f32], &[f32])) -> Result<()> {
+    /// Calls `f(k, x, m)` for every sample b and step t with that row's D data values and
+    /// mask entries, where k is the row's offset into a (B, T, D) row-major buffer.
+    fn for_each_row(&self, mut f: impl FnMut(usize, &[f32], &[f32])) -> Result<()> {
         let (t_len, d) = (self.steps(), self.width);
         for t in 0..t_len {
             with_host_f32(&self.xs[t], |x| {
@@ -67,7 +67,7 @@ impl MaskedGaussianOp {
     fn forward(&self, mean: &[f32]) -> Result<Vec<f32>> {
         let d = self.width;
         let mut p = vec![0f32; mean.len()];
-        self.for_each_step(|k, x, m| {
+        self.for_each_row(|k, x, m| {
             for j in 0..d {
                 let z = self.z(x[j], mean[k + j]);
                 p[k + j] = ((z * z) * -0.5 + self.log_norm) * m[j];
@@ -82,7 +82,7 @@ impl MaskedGaussianOp {
     fn backward(&self, mean: &[f32], g: &[f32]) -> Result<Vec<f32>> {
         let (t_len, d) = (self.steps(), self.width);
         let mut d_mean = vec![0f32; mean.len()];
-        self.for_each_step(|k, x, m| {
+        self.for_each_row(|k, x, m| {
             let g_b = g[k / (t_len * d)];
             for j in 0..d {
                 let g_p = 0.0 + g_b;

@@ -198,8 +198,8 @@ pub fn kl_standard_normal(mu: &Tensor, sigma: &Tensor) -> Result<Tensor> {
 
 /// Gaussian log-density of `x` under N(mean, std^2) on observed entries, as the
 /// mean over each sample's observed entries, (B,). Unobserved entries (m = 0) do not
-/// contribute. `x`, `mean`, `m`: (B, T, D).
-/// The taped reference of [`fused_masked_gaussian_total`] (which is used when fused).
+/// contribute. `x`, `mean`, `m`: (B, T, D). The taped reference of
+/// [`fused_masked_gaussian_total`], which the model uses when fused.
 pub fn masked_gaussian_loglik(x: &Tensor, mean: &Tensor, m: &Tensor, std: f64) -> Result<Tensor> {
     let z = ((x - mean)? / std)?;
     let per = z.sqr()?.affine(-0.5, gaussian_log_norm(std))?;
