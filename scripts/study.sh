@@ -10,6 +10,10 @@
 # After a code change, it first trains one witness run per stale entry (OUT/witness/) and
 # compares it with the committed record (`odegrud study-witness`): an entry whose witness
 # reproduces its record exactly keeps its records; only the others are trained again.
+# On a machine whose kernels round differently from the records' (a witness against the
+# record then always differs), BASELINE_ODEGRUD=BINARY, a binary built at a clean commit the
+# records are current at, makes each witness a paired one: the run trained by both binaries
+# here (OUT/baseline/ and OUT/witness/) and compared with each other (docs/study.md).
 #
 # Usage: scripts/study.sh            witnesses, then train what is missing, collect, rebuild the tables
 #        scripts/study.sh --witness  only the witnesses (RECORDS/witnesses.tsv; commit it)
@@ -55,7 +59,20 @@ case "${1:-}" in
     rm -rf "${OUT:?}/witness/$1"
     cmd=$(study_train_command "$ODEGRUD" "$OUT/witness" "$@")
     eval "$cmd" >"$OUT/logs/witness-$1.log" 2>&1 || { echo "FAILED witness $1, see $OUT/logs/witness-$1.log" >&2; exit 1; }
-    verdict=$("$ODEGRUD" study-witness --run "$OUT/witness/$1" --records "$RECORDS") || exit 1
+    against=()
+    if [ -n "${BASELINE_ODEGRUD:-}" ]; then
+      mkdir -p "$OUT/baseline"
+      [ -e "$OUT/baseline/cache" ] || ln -s ../cache "$OUT/baseline/cache"
+      # A finished baseline run is kept (it can be trained ahead, before HEAD's code is done:
+      # its own summary names the commit the verdict is about).
+      if [ ! -f "$OUT/baseline/$1/summary.json" ]; then
+        rm -rf "${OUT:?}/baseline/$1"
+        cmd=$(study_train_command "$BASELINE_ODEGRUD" "$OUT/baseline" "$@")
+        eval "$cmd" >"$OUT/logs/baseline-$1.log" 2>&1 || { echo "FAILED baseline $1, see $OUT/logs/baseline-$1.log" >&2; exit 1; }
+      fi
+      against=(--baseline "$OUT/baseline/$1")
+    fi
+    verdict=$("$ODEGRUD" study-witness --run "$OUT/witness/$1" --records "$RECORDS" "${against[@]}") || exit 1
     echo "$verdict"
     # A run that differs is a finished run at HEAD: the study keeps it instead of training it again.
     if [[ $verdict == *": differs "* ]]; then
@@ -64,7 +81,7 @@ case "${1:-}" in
     fi
     exit 0 ;;
   ""|--collect|--witness) ;;
-  *) sed -n '2,24p' "$0" >&2; exit 2 ;;
+  *) sed -n '2,28p' "$0" >&2; exit 2 ;;
 esac
 
 [ -x "$ODEGRUD" ] || cargo build --release

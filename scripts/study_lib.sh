@@ -8,7 +8,7 @@ STUDY_FOLDS=${STUDY_FOLDS:-"0 1 2 3 4"}
 STUDY_SEEDS=${STUDY_SEEDS:-"0 1 2"}
 STUDY_RES_SEEDS=${STUDY_RES_SEEDS:-"0"}   # the resolution ablation: fewer seeds
 STUDY_PROBLEMS=${STUDY_PROBLEMS:-"mortality multitask"}
-STUDY_MODELS=${STUDY_MODELS:-"grud gru_mean gru_forward gru_simple ode_grud ext_ode_grud ode_rnn latent_ode_rnn latent_ode_ode latent_ode_poisson"}
+STUDY_MODELS=${STUDY_MODELS:-"grud gru_mean gru_forward gru_simple ode_grud ext_ode_grud ode_rnn latent_ode_rnn latent_ode_ode latent_ode_poisson gbdt stack_grud"}
 STUDY_RES_MODELS=${STUDY_RES_MODELS:-"grud ode_grud ext_ode_grud"}
 STUDY_RESOLUTIONS=${STUDY_RESOLUTIONS:-"10 1"}   # minutes; 60 is the main table's rows
 STUDY_CONTROL=${STUDY_CONTROL:-"ode_grud_control"}
@@ -125,9 +125,10 @@ study_set_aside() {  # OUT RUN
 
 # Whether run RUN has a committed record under RECORDS that is current: made by a clean
 # commit whose code (STUDY_CODE_PATHS, less the adjoint-only files for a run without
-# adjoint) equals HEAD's, or vouched for by a witness (RECORDS/witnesses.tsv, written by
-# `odegrud study-witness`): a run of the same entry, retrained at a commit whose code equals
-# HEAD's, that reproduced its record made at the same commit exactly.
+# adjoint) equals HEAD's, or vouched for by witnesses (RECORDS/witnesses.tsv, written by
+# `odegrud study-witness`): a chain of `same` verdicts of runs of the same entry from its
+# record's commit to HEAD's code, each witness applying to code equal to its record_commit
+# (the record's commit, or a paired witness's baseline commit), as src/study/staleness.rs.
 study_record_is_current() {  # RECORDS RUN
   [ -n "$1" ] || return 1
   local run=$2 summary commit adjoint witness
@@ -140,10 +141,50 @@ study_record_is_current() {  # RECORDS RUN
   # witness of that run itself vouches for it.
   local own=""
   study_record_capped "$summary" && own=1
-  for witness in $(study_witness_commits "$1" "$run" "$commit" same "$own"); do
-    study_code_unchanged_since "$witness" "$adjoint" && return 0
+  local frontier=$commit seen=" " next at pair from to
+  while [ -n "$frontier" ]; do
+    next=""
+    for at in $frontier; do
+      [[ $seen == *" $at "* ]] && continue
+      seen="$seen$at "
+      for pair in $(study_witness_pairs "$1" "$run" same "$own"); do
+        from=${pair%%:*}; to=${pair##*:}
+        study_code_equal "$from" "$at" "$adjoint" || continue
+        study_code_unchanged_since "$to" "$adjoint" && return 0
+        next="$next $to"
+      done
+    done
+    frontier=$next
   done
   return 1
+}
+
+# Whether COMMIT_A and COMMIT_B are clean commits with the same code (as
+# study_code_unchanged_since, against another commit than HEAD).
+study_code_equal() {  # COMMIT_A COMMIT_B ADJOINT
+  [ "$1" = "$2" ] && return 0
+  local c file
+  for c in "$1" "$2"; do
+    case $c in ""|unknown|*-dirty) return 1 ;; esac
+    git cat-file -e "$c^{commit}" 2>/dev/null || return 1
+  done
+  # shellcheck disable=SC2086
+  while read -r file; do
+    [ -z "$file" ] && continue
+    [ -z "$3" ] && study_is_adjoint_only "$file" && continue
+    return 1
+  done < <(git diff --name-only "$1" "$2" -- $STUDY_CODE_PATHS)
+  return 0
+}
+
+# RECORD_COMMIT:WITNESS_COMMIT of every witness of RUN's entry with VERDICT; with OWN
+# non-empty, of RUN itself only.
+study_witness_pairs() {  # RECORDS RUN VERDICT [OWN]
+  local file=$1/witnesses.tsv problem entry run only=""
+  [ -f "$file" ] || return 0
+  read -r problem entry run <<<"$(study_run_parts "$2")"
+  [ -n "${4:-}" ] && only=$run
+  awk -F'\t' -v p="$problem" -v e="$entry" -v v="$3" -v r="$only" 'NR > 1 && $1 == p && $2 == e && $6 == v && (r == "" || $3 == r) { print $4 ":" $5 }' "$file"
 }
 
 # The parts of a run name <problem>-<entry>-fold<k>-seed<s>: "PROBLEM ENTRY fold<k>-seed<s>".

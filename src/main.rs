@@ -20,6 +20,8 @@ enum Command {
     Evaluate(cli::evaluate::EvaluateArgs),
     /// Write a run's best model as one self-contained .safetensors file.
     Export(cli::export::ExportArgs),
+    /// The tree model's summary features of one fold as CSV (for other tools).
+    Features(cli::features::FeaturesArgs),
     /// Probabilities per record from an exported model.
     Predict(cli::predict::PredictArgs),
     /// Training throughput (samples per second) of a config, as one JSON line.
@@ -44,6 +46,7 @@ fn main() {
         Command::Evaluate(args) => cli::evaluate::run(args),
         Command::Export(args) => cli::export::run(args),
         Command::Predict(args) => cli::predict::run(args),
+        Command::Features(args) => cli::features::run(args),
         Command::BenchTrain(args) => cli::bench_train::run(args),
         Command::Summarize(args) => cli::summarize::run(args),
         Command::Report(args) => cli::report::run(args),

@@ -88,7 +88,7 @@ fn an_exported_model_with_an_old_card_loads() {
         std::fs::write(&file, safetensors_bytes(&weights, Some(meta)).unwrap()).unwrap();
         let loaded = load_exported(&file, &Device::Cpu).unwrap_or_else(|e| panic!("{name}: {e:#}"));
         assert_eq!(loaded.card, card, "{name}");
-        let got = loaded.instance.snapshot().unwrap();
+        let got = loaded.predictor.weights().unwrap();
         for (key, w) in &weights {
             assert_eq!(got[key].flatten_all().unwrap().to_vec1::<f32>().unwrap(), w.flatten_all().unwrap().to_vec1::<f32>().unwrap(), "{name}: {key}");
         }

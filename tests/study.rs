@@ -11,7 +11,7 @@ use std::process::Command;
 use odegrud::study::record::{collect_run, read_records};
 use odegrud::study::staleness::check;
 use odegrud::study::tables::{build, markdown, table_paths, write};
-use odegrud::study::witness::witness_run;
+use odegrud::study::witness::{witness_against_baseline, witness_run};
 use odegrud::train::metrics::{binary_metrics, TaskMetrics};
 use odegrud::train::predictions::Predictions;
 use odegrud::train::provenance::Provenance;
@@ -254,13 +254,13 @@ fn the_slurm_array_runs_exactly_the_local_runners_runs() {
     finished("multitask-grud-fold2-seed1", &git_output(&["rev-parse", "HEAD"]));
     finished("multitask-grud-fold3-seed1", "0000000000000000000000000000000000000000");
     let local = script(&["scripts/study.sh", "--list"], &env);
-    assert_eq!(local.lines().count(), 344);
+    assert_eq!(local.lines().count(), 404);
     assert!(!local.contains("multitask-grud-fold2-seed1 ") && local.contains("multitask-grud-fold3-seed1 "));
     let slurm_dir = dir.path().join("slurm");
     script(&["scripts/study_slurm.sh", slurm_dir.to_str().unwrap(), "--partition=cpu"], &env);
     assert_eq!(std::fs::read_to_string(slurm_dir.join("runs.txt")).unwrap(), local);
     let sbatch = std::fs::read_to_string(slurm_dir.join("study.sbatch")).unwrap();
-    assert!(sbatch.contains("#SBATCH --array=1-344\n") && sbatch.contains("#SBATCH --partition=cpu\n"), "{sbatch}");
+    assert!(sbatch.contains("#SBATCH --array=1-404\n") && sbatch.contains("#SBATCH --partition=cpu\n"), "{sbatch}");
     assert!(sbatch.contains("exec scripts/study.sh --run $line"), "{sbatch}");
     // A task of a finished run does nothing (the same skip-finished logic).
     let line = "multitask-grud-fold2-seed1 configs/multitask/grud.yaml 2 1 training.epochs=60";
@@ -309,7 +309,7 @@ fn committed_current_records_count_as_finished_and_stale_ones_do_not() {
     }
     record("ode_grud_res10min", 3, &head);
     let local = script(&["scripts/study.sh", "--list"], &env);
-    assert_eq!(local.lines().count(), 345 - 2, "{local}");
+    assert_eq!(local.lines().count(), 405 - 2, "{local}");
     for finished in ["mortality-grud-fold0-seed0 ", "mortality-ode_grud_res10min-fold3-seed0 "] {
         assert!(!local.contains(finished), "{finished} has a current record");
     }
@@ -358,6 +358,77 @@ fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_run
     let dirty = write_run(&dir.path().join("w5"), "grud", 0, 0, 1.0, &format!("{mid}-dirty"), 3);
     let err = format!("{:#}", witness_run(&repo, &dirty, &records).unwrap_err());
     assert!(err.contains("uncommitted code"), "{err}");
+}
+
+/// On a machine whose kernels round differently from the records', a paired witness
+/// stands in for the record: the same run trained here by the baseline's code and by
+/// HEAD's. Its verdict extends the chain record -> witness -> (code-equal) baseline ->
+/// HEAD; a baseline at code the records are not current at vouches for nothing, and the
+/// shell runner reads the chain alike.
+#[test]
+fn a_paired_witness_on_another_machine_chains_the_records_to_heads_code() {
+    let dir = tempfile::tempdir().unwrap();
+    let Scratch { repo, old, mid, records, tables: tables_dir } = scratch_with_tables(dir.path(), |old, _| old.to_string());
+    // The earlier machine's witnesses: both entries reproduced at `mid` (ode_grud's capped runs each).
+    for (name, entry, strength, fold, epochs) in [("a", "grud", 1.0, 0, 3), ("b", "ode_grud", 3.0, 0, 5), ("c", "ode_grud", 3.0, 1, 5)] {
+        let (w, _) = witness_run(&repo, &write_run(&dir.path().join(name), entry, fold, 0, strength, &mid, epochs), &records).unwrap();
+        assert!(w.same);
+    }
+    check(&repo, &records, &tables_dir).unwrap();
+    // docs-only commit (code as `mid`), then a code change at HEAD: every row stale again.
+    let docs = git(&repo, &["rev-parse", "HEAD"]);
+    std::fs::write(repo.join("src/train/trainer.rs"), "// newer\n").unwrap();
+    git(&repo, &["-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qam", "newer training code"]);
+    let head = git(&repo, &["rev-parse", "HEAD"]);
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains("row grud:") && err.contains("row ode_grud:"), "{err}");
+    // Here a witness against the record differs (another CPU's rounding: strength 1.5) ...
+    let (w, _) = witness_run(&repo, &write_run(&dir.path().join("d"), "grud", 0, 0, 1.5, &head, 3), &records).unwrap();
+    assert!(!w.same);
+    // ... but the run trained here at the baseline `docs` (code = mid's) and at HEAD agree.
+    let pair = |name: &str, entry: &str, fold: usize, strength: f64, head_strength: f64, base: &str, epochs: usize| {
+        let b = write_run(&dir.path().join(format!("{name}-base")), entry, fold, 0, strength, base, epochs);
+        let h = write_run(&dir.path().join(format!("{name}-head")), entry, fold, 0, head_strength, &head, epochs);
+        witness_against_baseline(&repo, &h, &b, &records).unwrap()
+    };
+    let (w, diffs) = pair("e", "grud", 0, 1.5, 1.5, &docs, 3);
+    assert!(w.same && diffs.is_empty() && w.record_commit == docs && w.witness_commit == head, "{w:?} {diffs:?}");
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(!err.contains("row grud:") && err.contains("row ode_grud:"), "{err}");
+    // A pair that differs vouches for nothing; one from a baseline at the records' stale
+    // ancestry... `old` is where the records were made, so it chains too; HEAD against HEAD
+    // (no baseline of older code) does not.
+    let (w, _) = pair("f", "ode_grud", 0, 3.0, 3.2, &docs, 5);
+    assert!(!w.same);
+    let (w, _) = pair("g", "ode_grud", 0, 3.0, 3.0, &head, 5);
+    assert!(w.same);
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains("row ode_grud:"), "a HEAD-against-HEAD pair shows nothing about the old code: {err}");
+    // Paired witnesses of ode_grud's first run and of its capped fold-1 run: current.
+    pair("h", "ode_grud", 0, 3.0, 3.0, &docs, 5);
+    let err = format!("{:#}", check(&repo, &records, &tables_dir).unwrap_err());
+    assert!(err.contains("its run fold1-seed0 stopped at the epoch cap"), "{err}");
+    pair("i", "ode_grud", 1, 3.0, 3.0, &docs, 5);
+    check(&repo, &records, &tables_dir).unwrap();
+    // The shell runner follows the same chain.
+    let lib = repo_root().join("scripts/study_lib.sh");
+    let shell = |run: &str| {
+        let text = format!("source {}; study_record_is_current {} {run} && echo current || echo stale", lib.display(), records.display());
+        let out = Command::new("bash").args(["-c", &text]).current_dir(&repo).output().unwrap();
+        String::from_utf8_lossy(&out.stdout).trim().to_string()
+    };
+    assert_eq!(shell("mortality-grud-fold1-seed1"), "current");
+    assert_eq!(shell("mortality-ode_grud-fold1-seed0"), "current");
+    let tsv = std::fs::read_to_string(records.join("witnesses.tsv")).unwrap();
+    let without: String = tsv.lines().filter(|l| !l.contains(&format!("fold1-seed0\t{docs}"))).map(|l| format!("{l}\n")).collect();
+    std::fs::write(records.join("witnesses.tsv"), without).unwrap();
+    assert_eq!(shell("mortality-ode_grud-fold1-seed0"), "stale", "a capped run needs its own pair");
+    assert_eq!(shell("mortality-ode_grud-fold0-seed1"), "current");
+    // A baseline of another run is refused.
+    let b = write_run(&dir.path().join("j-base"), "grud", 1, 0, 1.0, &docs, 3);
+    let h = write_run(&dir.path().join("j-head"), "grud", 0, 0, 1.0, &head, 3);
+    let err = format!("{:#}", witness_against_baseline(&repo, &h, &b, &records).unwrap_err());
+    assert!(err.contains("train the same run twice"), "{err}");
 }
 
 /// The shell runner reads the witnesses as the staleness check does: a stale record counts

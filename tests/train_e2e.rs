@@ -148,7 +148,7 @@ fn export_then_predict_gives_the_probabilities_evaluate_computes() {
     let test = &data.folds[0].test;
     let view = card_view(&trained.card, &data.channels).unwrap();
     let seqs: Vec<&Sequence> = test.iter().map(|&i| &data.sequences[i]).collect();
-    let want = predict(trained.instance.model.as_ref(), &seqs, 1, &view, 7, &Device::Cpu).unwrap();
+    let want = predict(trained.predictor.neural().expect("a neural run").model.as_ref(), &seqs, 1, &view, 7, &Device::Cpu).unwrap();
     let eval = evaluate(&trained, &data, test, "test".into(), 50).unwrap();
     assert_eq!(eval.n, test.len());
     // `evaluate --predictions` writes what was scored; the trainer wrote the same

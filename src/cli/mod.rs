@@ -5,6 +5,7 @@ pub mod collect;
 pub mod data_args;
 pub mod evaluate;
 pub mod export;
+pub mod features;
 pub mod predict;
 pub mod prepare;
 pub mod report;

@@ -11,7 +11,6 @@ use crate::train::evaluate::card_view;
 use crate::data::long_format;
 use crate::train::export::load_exported;
 use crate::train::session::load_card;
-use crate::train::inference::predict;
 use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
@@ -106,7 +105,7 @@ pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(V
     let view = card_view(card, &names)?;
     let refs: Vec<&Sequence> = seqs.iter().collect();
     let k = card.dims.tasks;
-    let probs = predict(model.instance.model.as_ref(), &refs, k, &view, card.config.training.eval_batch_size, &Device::Cpu)?;
+    let probs = model.predict(&refs, &view)?;
     let rows = seqs.iter().enumerate().map(|(i, s)| (s.record_id, probs[i * k..(i + 1) * k].to_vec())).collect();
     Ok((card.task_names.clone(), rows))
 }

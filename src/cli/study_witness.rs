@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
-use crate::study::witness::witness_run;
+use crate::study::witness::{witness_against_baseline, witness_run};
 
 #[derive(Debug, clap::Args)]
 pub struct StudyWitnessArgs {
@@ -19,15 +19,24 @@ pub struct StudyWitnessArgs {
     /// The git repository whose HEAD's code the witness must have been trained with.
     #[arg(long, default_value = ".")]
     pub repo: PathBuf,
+    /// A paired witness: compare with this run folder, the same run trained on this machine
+    /// by a binary built at an earlier clean commit, instead of with the record (for a
+    /// machine whose kernels round differently from the records').
+    #[arg(long)]
+    pub baseline: Option<PathBuf>,
 }
 
 pub fn run(args: StudyWitnessArgs) -> Result<()> {
-    let (w, diffs) = witness_run(&args.repo, &args.run, &args.records)?;
+    let (w, diffs) = match &args.baseline {
+        Some(baseline) => witness_against_baseline(&args.repo, &args.run, baseline, &args.records)?,
+        None => witness_run(&args.repo, &args.run, &args.records)?,
+    };
+    let against = if args.baseline.is_some() { "the baseline run" } else { "its record" };
     let name = format!("{}-{}-{}", w.problem, w.entry, w.run);
     if w.same {
-        println!("{name}: same as its record (made at {}): its entry's records stay current", short(&w.record_commit));
+        println!("{name}: same as {against} (made at {}): its entry's records stay current", short(&w.record_commit));
     } else {
-        println!("{name}: differs from its record (made at {}), so its entry is retrained:\n  {}", short(&w.record_commit), diffs.join("\n  "));
+        println!("{name}: differs from {against} (made at {}), so its entry is retrained:\n  {}", short(&w.record_commit), diffs.join("\n  "));
     }
     Ok(())
 }

@@ -13,6 +13,8 @@ pub use super::ode::ext_ode_grud::ExtOdeGrudConfig;
 pub use super::ode::latent_ode::{EncoderKind, LatentOdeConfig};
 pub use super::ode::ode_grud::{IntervalMode, OdeGrudConfig};
 pub use super::ode::ode_rnn::OdeRnnConfig;
+pub use super::gbdt::GbdtConfig;
+pub use super::stack::StackConfig;
 use crate::ode::SolverConfig;
 use crate::util::serde_fields::field_names;
 
@@ -28,11 +30,13 @@ pub enum ModelKind {
     ExtOdeGrud,
     OdeRnn,
     LatentOde,
+    Gbdt,
+    Stack,
 }
 
 impl ModelKind {
-    /// Every kind, in the order of MODELS.md.
-    pub const ALL: [ModelKind; 8] = [
+    /// Every kind, in the order of MODELS.md, then the tree model and the stack of issue 24.
+    pub const ALL: [ModelKind; 10] = [
         ModelKind::Grud,
         ModelKind::GruMean,
         ModelKind::GruForward,
@@ -41,6 +45,8 @@ impl ModelKind {
         ModelKind::ExtOdeGrud,
         ModelKind::OdeRnn,
         ModelKind::LatentOde,
+        ModelKind::Gbdt,
+        ModelKind::Stack,
     ];
 
     /// The name configs use (`kind: ode_grud`).
@@ -54,7 +60,15 @@ impl ModelKind {
             ModelKind::ExtOdeGrud => "ext_ode_grud",
             ModelKind::OdeRnn => "ode_rnn",
             ModelKind::LatentOde => "latent_ode",
+            ModelKind::Gbdt => "gbdt",
+            ModelKind::Stack => "stack",
         }
+    }
+
+    /// Whether the kind is a candle module trained by gradient descent (all but the
+    /// tree model and the stack, which holds one).
+    pub fn is_neural(&self) -> bool {
+        !matches!(self, ModelKind::Gbdt | ModelKind::Stack)
     }
 }
 
@@ -71,6 +85,8 @@ pub enum ModelConfig {
     ExtOdeGrud(ExtOdeGrudConfig),
     OdeRnn(OdeRnnConfig),
     LatentOde(LatentOdeConfig),
+    Gbdt(GbdtConfig),
+    Stack(StackConfig),
 }
 
 impl ModelConfig {
@@ -84,10 +100,13 @@ impl ModelConfig {
             ModelConfig::ExtOdeGrud(_) => ModelKind::ExtOdeGrud,
             ModelConfig::OdeRnn(_) => ModelKind::OdeRnn,
             ModelConfig::LatentOde(_) => ModelKind::LatentOde,
+            ModelConfig::Gbdt(_) => ModelKind::Gbdt,
+            ModelConfig::Stack(_) => ModelKind::Stack,
         }
     }
 
-    /// Hidden size H (every kind has one).
+    /// Hidden size H (every neural kind has one; the stack's is its neural member's,
+    /// the tree model's 0).
     pub fn hidden(&self) -> usize {
         match self {
             ModelConfig::Grud(c) => c.hidden,
@@ -96,6 +115,8 @@ impl ModelConfig {
             ModelConfig::ExtOdeGrud(c) => c.hidden,
             ModelConfig::OdeRnn(c) => c.hidden,
             ModelConfig::LatentOde(c) => c.hidden,
+            ModelConfig::Gbdt(_) => 0,
+            ModelConfig::Stack(c) => c.neural.hidden(),
         }
     }
 
@@ -106,6 +127,8 @@ impl ModelConfig {
             ModelConfig::ExtOdeGrud(c) => Some(&c.solver),
             ModelConfig::OdeRnn(c) => Some(&c.solver),
             ModelConfig::LatentOde(c) => Some(&c.solver),
+            ModelConfig::Stack(c) => c.neural.solver(),
+            ModelConfig::Gbdt(_) => None,
             ModelConfig::Grud(_) | ModelConfig::GruMean(_) | ModelConfig::GruForward(_) | ModelConfig::GruSimple(_) => None,
         }
     }
@@ -119,6 +142,8 @@ impl ModelConfig {
             ModelConfig::ExtOdeGrud(c) => c.validate(),
             ModelConfig::OdeRnn(c) => c.validate(),
             ModelConfig::LatentOde(c) => c.validate(),
+            ModelConfig::Gbdt(c) => c.validate(),
+            ModelConfig::Stack(c) => c.validate(),
         }
     }
 
@@ -127,6 +152,7 @@ impl ModelConfig {
     pub fn label(&self) -> String {
         match self {
             ModelConfig::LatentOde(c) => c.variant_label().into(),
+            ModelConfig::Stack(c) => format!("stack_{}", c.neural.label()),
             other => other.kind().name().into(),
         }
     }
@@ -142,6 +168,8 @@ impl ModelConfig {
             ModelKind::ExtOdeGrud => ModelConfig::ExtOdeGrud(ExtOdeGrudConfig { hidden, dropout: 0.0, ..Default::default() }),
             ModelKind::OdeRnn => ModelConfig::OdeRnn(OdeRnnConfig { hidden, dropout: 0.0, ..Default::default() }),
             ModelKind::LatentOde => ModelConfig::LatentOde(LatentOdeConfig { hidden, ..Default::default() }),
+            ModelKind::Gbdt => ModelConfig::Gbdt(GbdtConfig::default()),
+            ModelKind::Stack => ModelConfig::Stack(StackConfig::over(ModelConfig::plain(ModelKind::Grud, hidden))),
         }
     }
 }
@@ -212,6 +240,8 @@ impl ModelConfig {
             ModelKind::ExtOdeGrud => ModelConfig::ExtOdeGrud(parse_kind(kind, section)?),
             ModelKind::OdeRnn => ModelConfig::OdeRnn(parse_kind(kind, section)?),
             ModelKind::LatentOde => ModelConfig::LatentOde(parse_kind(kind, section)?),
+            ModelKind::Gbdt => ModelConfig::Gbdt(parse_kind(kind, section)?),
+            ModelKind::Stack => ModelConfig::Stack(parse_kind(kind, section)?),
         })
     }
 }

@@ -1,12 +1,16 @@
 //! Classifiers: the GRU-D family ([`grud`]) and the neural-ODE family ([`ode`]),
-//! built from the shared [`layers`] and configured by [`config`]. Here: the
+//! built from the shared [`layers`] and configured by [`config`]; beside them the
+//! tabular baseline ([`gbdt`], gradient-boosted trees on summary features) and the
+//! [`stack`] of a neural model with it. Here: the
 //! [`Classifier`] trait every model implements (a [`Batch`] to K logits), [`build`]
 //! and the [`Instance`] of a model with its variables.
 
 pub mod config;
+pub mod gbdt;
 pub mod grud;
 pub mod layers;
 pub mod ode;
+pub mod stack;
 
 use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
@@ -18,7 +22,7 @@ use crate::util::rng::Rng;
 
 pub use config::{
     EncoderKind, ExtOdeGrudConfig, GrudConfig, ImputedGruConfig, IntervalMode, LatentOdeConfig, ModelConfig, ModelKind,
-    OdeGrudConfig, OdeRnnConfig,
+    OdeGrudConfig, OdeRnnConfig, GbdtConfig, StackConfig,
 };
 
 /// Sizes derived from the data and the problem.
@@ -95,6 +99,9 @@ pub fn build(cfg: &ModelConfig, dims: &Dims, vb: VarBuilder) -> Result<Box<dyn C
         ModelConfig::ExtOdeGrud(c) => Box::new(ode::ext_ode_grud::ExtOdeGruD::new(c, dims, vb)?),
         ModelConfig::OdeRnn(c) => Box::new(ode::ode_rnn::OdeRnn::new(c, dims, vb)?),
         ModelConfig::LatentOde(c) => Box::new(ode::latent_ode::LatentOde::new(c, dims, vb)?),
+        ModelConfig::Gbdt(_) | ModelConfig::Stack(_) => {
+            return Err(candle_core::Error::Msg(format!("model kind {} is not a neural network: it has no candle module", cfg.kind().name())))
+        }
     })
 }
 

@@ -41,6 +41,12 @@ fn git(repo: &Path, args: &[&str]) -> Result<std::process::Output> {
 /// Why a run trained at `commit` is stale against HEAD of `repo`, or `None` when the code
 /// it executes equals HEAD's; `adjoint`: whether the run used `model.solver.adjoint`.
 pub fn stale_reason(repo: &Path, commit: &str, adjoint: bool) -> Result<Option<String>> {
+    code_difference(repo, commit, "HEAD", adjoint)
+}
+
+/// Why the code a run executes at `commit` differs from that at `other` (a commit or
+/// `HEAD`), or `None` when it is the same.
+fn code_difference(repo: &Path, commit: &str, other: &str, adjoint: bool) -> Result<Option<String>> {
     if commit.ends_with("-dirty") {
         return Ok(Some(format!("{commit} was built from a tree with uncommitted changes: the code that made it is unknown")));
     }
@@ -51,14 +57,17 @@ pub fn stale_reason(repo: &Path, commit: &str, adjoint: bool) -> Result<Option<S
     if !exists.status.success() {
         return Ok(Some(format!("commit {commit} is not in this clone (a shallow clone? `git fetch --unshallow`)")));
     }
-    let mut args = vec!["diff", "--name-only", commit, "HEAD", "--"];
+    if commit == other {
+        return Ok(None);
+    }
+    let mut args = vec!["diff", "--name-only", commit, other, "--"];
     args.extend(CODE_PATHS);
     let diff = git(repo, &args)?;
     if !diff.status.success() {
         bail!("git diff {commit} HEAD failed: {}", String::from_utf8_lossy(&diff.stderr));
     }
     let files = String::from_utf8_lossy(&diff.stdout).lines().filter(|f| adjoint || !is_adjoint_only(f)).map(str::to_string).collect::<Vec<_>>();
-    Ok((!files.is_empty()).then(|| format!("commit {commit} differs from HEAD in {}: retrain these runs at HEAD", files.join(", "))))
+    Ok((!files.is_empty()).then(|| format!("commit {commit} differs from {other} in {}: retrain these runs at {other}", files.join(", "))))
 }
 
 /// Verdicts by (commit, adjoint), each asked of git once however many rows share it.
@@ -74,14 +83,50 @@ fn verdict(verdicts: &mut Verdicts, repo: &Path, commit: &str, adjoint: bool) ->
     Ok(verdicts[&key].clone())
 }
 
-/// The first of `witnesses` trained at a commit whose code equals HEAD's.
-fn first_current<'a>(verdicts: &mut Verdicts, repo: &Path, witnesses: impl Iterator<Item = &'a Witness>, adjoint: bool) -> Result<Option<&'a Witness>> {
-    for w in witnesses {
-        if verdict(verdicts, repo, &w.witness_commit, adjoint)?.is_none() {
-            return Ok(Some(w));
+/// Whether the code at two commits is the same (`None` from [`code_difference`]), asked
+/// of git at most once per pair.
+fn same_code(equal: &mut std::collections::HashMap<(String, String, bool), bool>, repo: &Path, a: &str, b: &str, adjoint: bool) -> Result<bool> {
+    let key = (a.to_string(), b.to_string(), adjoint);
+    if !equal.contains_key(&key) {
+        let same = a == b || (clean(a) && clean(b) && code_difference(repo, a, b, adjoint)?.is_none());
+        equal.insert(key.clone(), same);
+    }
+    Ok(equal[&key])
+}
+
+/// A commit that names its code (not dirty, not unknown).
+fn clean(commit: &str) -> bool {
+    !(commit.ends_with("-dirty") || commit.is_empty() || commit == "unknown" || commit == "not recorded")
+}
+
+/// Whether `same` witnesses (of one row, or of one run) chain records made at `commit` to
+/// HEAD's code: a witness applies to code-equal to its `record_commit` (the record's
+/// commit, or a paired witness's baseline commit), and vouches when its own commit's code
+/// is HEAD's, else it extends the chain from there.
+fn vouched(state: &mut Lookups, repo: &Path, witnesses: &[&Witness], commit: &str, adjoint: bool) -> Result<bool> {
+    let (mut frontier, mut seen) = (vec![commit.to_string()], std::collections::HashSet::new());
+    while let Some(at) = frontier.pop() {
+        if !seen.insert(at.clone()) {
+            continue;
+        }
+        for w in witnesses {
+            if !same_code(&mut state.equal, repo, &w.record_commit, &at, adjoint)? {
+                continue;
+            }
+            if verdict(&mut state.verdicts, repo, &w.witness_commit, adjoint)?.is_none() {
+                return Ok(true);
+            }
+            frontier.push(w.witness_commit.clone());
         }
     }
-    Ok(None)
+    Ok(false)
+}
+
+/// git's answers, each asked once: staleness against HEAD, and code equality of pairs.
+#[derive(Default)]
+struct Lookups {
+    verdicts: Verdicts,
+    equal: std::collections::HashMap<(String, String, bool), bool>,
 }
 
 /// Checks the tables under `tables_dir` against the records under `runs_root` and HEAD
@@ -93,7 +138,7 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
     let mut failures = Vec::new();
     // Every table's files, drawn once: compared here, and the list of what may be in the folder.
     let outputs: Vec<Vec<(std::path::PathBuf, String)>> = tables.iter().map(|t| files(t, tables_dir)).collect::<Result<_>>()?;
-    let mut verdicts = Verdicts::new();
+    let mut lookups = Lookups::default();
     for (t, outputs) in tables.iter().zip(&outputs) {
         for (path, fresh) in outputs {
             match std::fs::read_to_string(path) {
@@ -105,10 +150,10 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
         for row in &t.rows {
             let adjoint = records.iter().any(|r| r.summary.problem == t.problem && r.entry == row.entry && r.adjoint);
             for commit in &row.commits {
-                let Some(why) = verdict(&mut verdicts, repo, commit, adjoint)? else { continue };
+                let Some(why) = verdict(&mut lookups.verdicts, repo, commit, adjoint)? else { continue };
                 let table = table_paths(tables_dir, &t.problem).0;
-                let of_row = |w: &&Witness| w.same && w.problem == t.problem && w.entry == row.entry && &w.record_commit == commit;
-                if first_current(&mut verdicts, repo, witnesses.iter().filter(of_row), adjoint)?.is_none() {
+                let of_row: Vec<&Witness> = witnesses.iter().filter(|w| w.same && w.problem == t.problem && w.entry == row.entry).collect();
+                if !vouched(&mut lookups, repo, &of_row, commit, adjoint)? {
                     failures.push(format!(
                         "{} row {}: {why} (or show that the code at HEAD reproduces one of them: `scripts/study.sh --witness`)",
                         table.display(),
@@ -123,8 +168,8 @@ pub fn check(repo: &Path, runs_root: &Path, tables_dir: &Path) -> Result<Vec<Str
                 });
                 for r in capped {
                     let run = format!("fold{}-seed{}", r.summary.fold, r.summary.seed);
-                    let own = witnesses.iter().filter(|w| of_row(w) && w.run == run);
-                    if first_current(&mut verdicts, repo, own, adjoint)?.is_none() {
+                    let own: Vec<&Witness> = of_row.iter().copied().filter(|w| w.run == run).collect();
+                    if !vouched(&mut lookups, repo, &own, commit, adjoint)? {
                         failures.push(format!(
                             "{} row {}: its run {run} stopped at the epoch cap, a path the witnessed runs did not take: witness it too (`scripts/study.sh --witness`)",
                             table.display(),

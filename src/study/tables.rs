@@ -24,6 +24,9 @@ use crate::util::atomic::write_atomic;
 
 /// The entry every other entry is compared with.
 pub const BASELINE: &str = "grud";
+/// The tabular baseline (issue 24): where a problem has it, every other main entry is
+/// also paired against it.
+pub const TABULAR: &str = "gbdt";
 /// Bootstrap resamples of the paired comparison and of the pooled interval.
 pub const RESAMPLES: usize = 1000;
 /// Seed of every bootstrap in the tables.
@@ -32,9 +35,9 @@ pub const BOOTSTRAP_SEED: u64 = 11;
 pub const ALPHA: f64 = 0.05;
 
 /// Row order: the baseline, the paper's Table 1 (the GRU baselines, the ODE-RNN and
-/// Latent ODE family, the paper's two models), then the control; any other entry after
-/// these, a resolution entry after its model.
-const ORDER: [&str; 11] = [
+/// Latent ODE family, the paper's two models), then the control, the tree model and the
+/// stack; any other entry after these, a resolution entry after its model.
+const ORDER: [&str; 13] = [
     "grud",
     "gru_mean",
     "gru_forward",
@@ -46,6 +49,8 @@ const ORDER: [&str; 11] = [
     "ode_grud",
     "ext_ode_grud",
     "ode_grud_control",
+    "gbdt",
+    "stack_grud",
 ];
 
 /// `<model>_res<minutes>min` -> (model, minutes).
@@ -176,6 +181,9 @@ pub struct StudyTables {
     /// Each resolution entry against its model at 60 minutes.
     #[serde(default)]
     pub resolution: Vec<PairedRow>,
+    /// Every main entry but the tree model against it ([`TABULAR`]; empty without it).
+    #[serde(default)]
+    pub against_trees: Vec<PairedRow>,
 }
 
 fn distinct<T: Ord + Clone>(xs: impl Iterator<Item = T>) -> Vec<T> {
@@ -333,16 +341,23 @@ pub fn build(records: &[RunRecord]) -> Result<Vec<StudyTables>> {
         let runs_of = |e: &str| of_problem.iter().copied().filter(|r| r.entry == e).collect::<Vec<_>>();
         let rows = entries.iter().map(|e| row(&problem, e, &runs_of(e))).collect::<Result<Vec<_>>>()?;
         let base = runs_of(BASELINE);
-        let (mut paired, mut resolution) = (Vec::new(), Vec::new());
+        let trees = runs_of(TABULAR);
+        let (mut paired, mut resolution, mut against_trees) = (Vec::new(), Vec::new(), Vec::new());
         for e in entries.iter().filter(|e| *e != BASELINE) {
             match resolution_entry(e) {
                 Some((model, _)) => resolution.extend(paired_row(e, &runs_of(e), model, &runs_of(model))?),
                 None => paired.extend(paired_row(e, &runs_of(e), BASELINE, &base)?),
             }
         }
+        if !trees.is_empty() {
+            for e in entries.iter().filter(|e| *e != TABULAR && resolution_entry(e).is_none()) {
+                against_trees.extend(paired_row(e, &runs_of(e), TABULAR, &trees)?);
+            }
+        }
         apply_holm(&mut paired);
         apply_holm(&mut resolution);
-        out.push(StudyTables { problem, rows, paired, resolution });
+        apply_holm(&mut against_trees);
+        out.push(StudyTables { problem, rows, paired, resolution, against_trees });
     }
     Ok(out)
 }
@@ -405,6 +420,14 @@ pub fn markdown(t: &StudyTables) -> String {
          DeLong: the paired test on the pooled out-of-fold predictions (single-task problems). Why these tests: docs/study.md.\n\n"
     ));
     paired_markdown(&mut out, &t.paired);
+    if !t.against_trees.is_empty() {
+        out.push_str(&format!("\n## Paired against {TABULAR} (gradient-boosted trees on summary features) on the same (fold, seed) test sets\n\n"));
+        out.push_str(&format!(
+            "As above with the tree model as the baseline (issue 24: does a sequence model beat the tabular baseline?); Holm over\n\
+             this table.\n\n"
+        ));
+        paired_markdown(&mut out, &t.against_trees);
+    }
     if !t.resolution.is_empty() {
         out.push_str("\n## Resolution ablation: each model against itself at 60 minutes\n\n");
         out.push_str(
@@ -473,14 +496,24 @@ fn auroc_svg(t: &StudyTables) -> Result<String> {
 /// pooled AUROC, published AUROC and paired difference from the baseline with its
 /// Holm reading. `tests/study.rs` checks that the README holds it verbatim.
 pub fn summary_markdown(t: &StudyTables) -> String {
-    let mut out = String::from("| model | runs | AUROC | pooled OOF AUROC [95%] | published AUROC | paired difference from grud [95%] | reading (Holm p) |\n|---|---|---|---|---|---|---|\n");
+    let trees = !t.against_trees.is_empty();
+    let mut out = String::from("| model | runs | AUROC | pooled OOF AUROC [95%] | published AUROC | paired difference from grud [95%] | reading (Holm p) |");
+    out.push_str(if trees { " paired difference from gbdt [95%] | reading (Holm p) |\n|---|---|---|---|---|---|---|---|---|\n" } else { "\n|---|---|---|---|---|---|---|\n" });
     for r in t.rows.iter().filter(|r| resolution_entry(&r.entry).is_none()) {
         let paired = t.paired.iter().find(|p| p.entry == r.entry);
         let difference = paired.map_or("—".to_string(), |p| format!("{:+.4} [{:+.4}, {:+.4}]", p.difference, p.lo, p.hi));
         let reading = paired.map_or("(the baseline)".to_string(), |p| format!("{} ({:.3})", p.verdict(), p.p_holm));
+        let against_trees = if trees {
+            let p = t.against_trees.iter().find(|p| p.entry == r.entry);
+            let difference = p.map_or("—".to_string(), |p| format!("{:+.4} [{:+.4}, {:+.4}]", p.difference, p.lo, p.hi));
+            let reading = p.map_or("(the tabular baseline)".to_string(), |p| format!("{} ({:.3})", p.verdict(), p.p_holm));
+            format!(" {difference} | {reading} |")
+        } else {
+            String::new()
+        };
         let published = if r.published.is_empty() { "—".to_string() } else { r.published.replace("Habiba & Pearlmutter, Table 1", "paper") };
         out.push_str(&format!(
-            "| {} | {} | {:.4} ± {:.4} | {:.4} [{:.4}, {:.4}] | {published} | {difference} | {reading} |\n",
+            "| {} | {} | {:.4} ± {:.4} | {:.4} [{:.4}, {:.4}] | {published} | {difference} | {reading} |{against_trees}\n",
             r.entry,
             r.auroc.len(),
             r.auroc_mean,

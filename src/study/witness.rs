@@ -13,6 +13,15 @@
 //! another CPU the matrix kernels differ slightly and the witness reports a difference,
 //! which retrains the entry (the safe side).
 //!
+//! On a machine whose kernels round differently from the one that made the records, a
+//! witness against the record always differs. There a **paired** witness answers the same
+//! question on one machine ([`witness_against_baseline`]): the run trained twice, by a
+//! binary built at a commit the entry's records are current at (the baseline) and at the
+//! new commit; identical runs show the change left the entry's arithmetic alone. Its line
+//! names the baseline's commit as `record_commit`, so the records stay current through a
+//! chain: record commit -> witness commit (code-equal to) -> baseline commit -> HEAD
+//! ([`super::staleness`]).
+//!
 //! The verdicts are kept in `<records>/witnesses.tsv`, one line per witness run:
 //! `problem  entry  run  record_commit  witness_commit  verdict` (`same` or `differs`).
 
@@ -89,7 +98,21 @@ const REPRODUCED: [&str; 9] = ["run", "model", "problem", "fold", "seed", "epoch
 /// name: the reproduced summary fields, the right-hand-side evaluations, the resolved
 /// config less its `output` section, and the test predictions (byte for byte).
 pub fn differences(record: &Path, run: &Path) -> Result<Vec<String>> {
-    let mut out = Vec::new();
+    let committed = std::fs::read_to_string(record.join("predictions.csv")).with_context(|| format!("cannot read {}", record.join("predictions.csv").display()))?;
+    let seed = json(&run.join("summary.json"))?.get("seed").and_then(Value::as_u64).unwrap_or(0);
+    differences_from(record, &committed, run, seed, true)
+}
+
+/// What differs between the run folders `baseline` and `run` (as [`differences`]).
+pub fn run_differences(baseline: &Path, run: &Path) -> Result<Vec<String>> {
+    let committed = std::fs::read_to_string(run_predictions_path(baseline)).with_context(|| format!("cannot read {}", run_predictions_path(baseline).display()))?;
+    differences_from(baseline, &committed, run, 0, false)
+}
+
+/// [`differences`] against `old`'s summary and config and the predictions text `committed`
+/// (a record's carry a seed column, `with_seed`; a run folder's do not).
+fn differences_from(old_dir: &Path, committed: &str, run: &Path, seed: u64, with_seed: bool) -> Result<Vec<String>> {
+    let (record, mut out) = (old_dir, Vec::new());
     let (old, new) = (json(&record.join("summary.json"))?, json(&run.join("summary.json"))?);
     for key in REPRODUCED.iter().copied().chain(std::iter::once("mean_epoch_nfe")) {
         if old.get(key) != new.get(key) {
@@ -99,10 +122,9 @@ pub fn differences(record: &Path, run: &Path) -> Result<Vec<String>> {
     if config_without_output(&record.join("config.yaml"))? != config_without_output(&run.join("config.yaml"))? {
         out.push("the resolved config (outside `output`) differs: the witness must run the record's command".into());
     }
-    let seed = new.get("seed").and_then(Value::as_u64).unwrap_or(0);
     let now = std::fs::read_to_string(run_predictions_path(run)).with_context(|| format!("cannot read {}", run_predictions_path(run).display()))?;
-    let committed = std::fs::read_to_string(record.join("predictions.csv")).with_context(|| format!("cannot read {}", record.join("predictions.csv").display()))?;
-    if with_seed_column(&now, seed) != committed {
+    let now = if with_seed { with_seed_column(&now, seed) } else { now };
+    if now != committed {
         out.push("the test predictions differ".into());
     }
     Ok(out)
@@ -115,21 +137,7 @@ pub fn differences(record: &Path, run: &Path) -> Result<Vec<String>> {
 /// likely cause is a checkout that moved while the study ran, which would put the verdict
 /// in another commit's copy of the file.
 pub fn witness_run(repo: &Path, run: &Path, root: &Path) -> Result<(Witness, Vec<String>)> {
-    let summary = read_summary(&run.join("summary.json"))?;
-    let provenance = summary.provenance.as_ref().with_context(|| format!("{} records no commit: retrain it with this odegrud", run.display()))?;
-    if provenance.is_dirty() || provenance.git_commit == "unknown" {
-        bail!("{} was trained from uncommitted code ({}): commit, rebuild and train the witness again", run.display(), provenance.git_commit);
-    }
-    let adjoint = config_without_output(&run.join("config.yaml"))?.model.solver().is_some_and(|s| s.adjoint);
-    if let Some(why) = stale_reason(repo, &provenance.git_commit, adjoint)? {
-        bail!(
-            "{} was trained at {}, whose code is not HEAD's ({why}), so its verdict would vouch for nothing; if HEAD moved while \
-             the study ran, check out a commit with the witness's code and run `odegrud study-witness --run {}` again (the run folder is kept)",
-            run.display(),
-            provenance.git_commit,
-            run.display()
-        );
-    }
+    let (summary, commit) = witness_at_head(repo, run)?;
     let entry = entry_of(&summary).with_context(|| format!("in {}", run.join("summary.json").display()))?;
     let record = record_dir(root, &summary.problem, &entry, summary.fold, summary.seed);
     let committed = read_summary(&record.join("summary.json")).with_context(|| format!("{} has no committed record to witness", summary.run))?;
@@ -140,11 +148,66 @@ pub fn witness_run(repo: &Path, run: &Path, root: &Path) -> Result<(Witness, Vec
         entry,
         run: format!("fold{}-seed{}", summary.fold, summary.seed),
         record_commit,
-        witness_commit: provenance.git_commit.clone(),
+        witness_commit: commit,
         same: diffs.is_empty(),
     };
     append(root, &witness)?;
     Ok((witness, diffs))
+}
+
+/// The paired witness: compares the run folder `run`, trained at HEAD's code, with
+/// `baseline`, the same run (name, config) trained on this machine by a binary built at a
+/// clean earlier commit, appends the verdict (with the baseline's commit as
+/// `record_commit`) and returns it with the differences. The entry must have a committed
+/// record; whether the baseline's commit is one its records are current at is the
+/// staleness check's question (a verdict from any other commit vouches for nothing).
+pub fn witness_against_baseline(repo: &Path, run: &Path, baseline: &Path, root: &Path) -> Result<(Witness, Vec<String>)> {
+    let (summary, commit) = witness_at_head(repo, run)?;
+    let base = read_summary(&baseline.join("summary.json")).with_context(|| format!("{} is not a finished run", baseline.display()))?;
+    let base_commit = clean_commit(&base, baseline)?;
+    if base.run != summary.run {
+        bail!("the baseline {} is run {}, the witness {} is {}: train the same run twice", baseline.display(), base.run, run.display(), summary.run);
+    }
+    let entry = entry_of(&summary).with_context(|| format!("in {}", run.join("summary.json").display()))?;
+    let record = record_dir(root, &summary.problem, &entry, summary.fold, summary.seed);
+    read_summary(&record.join("summary.json")).with_context(|| format!("{} has no committed record to witness", summary.run))?;
+    let diffs = run_differences(baseline, run)?;
+    let witness = Witness {
+        problem: summary.problem.clone(),
+        entry,
+        run: format!("fold{}-seed{}", summary.fold, summary.seed),
+        record_commit: base_commit,
+        witness_commit: commit,
+        same: diffs.is_empty(),
+    };
+    append(root, &witness)?;
+    Ok((witness, diffs))
+}
+
+/// The clean commit that trained the run in `dir` (refused: uncommitted or unknown code).
+fn clean_commit(summary: &crate::train::trainer::RunSummary, dir: &Path) -> Result<String> {
+    let provenance = summary.provenance.as_ref().with_context(|| format!("{} records no commit: retrain it with this odegrud", dir.display()))?;
+    if provenance.is_dirty() || provenance.git_commit == "unknown" {
+        bail!("{} was trained from uncommitted code ({}): commit, rebuild and train it again", dir.display(), provenance.git_commit);
+    }
+    Ok(provenance.git_commit.clone())
+}
+
+/// The witness run's summary and commit, refused unless its code is HEAD's (see [`witness_run`]).
+fn witness_at_head(repo: &Path, run: &Path) -> Result<(crate::train::trainer::RunSummary, String)> {
+    let summary = read_summary(&run.join("summary.json"))?;
+    let commit = clean_commit(&summary, run)?;
+    let adjoint = config_without_output(&run.join("config.yaml"))?.model.solver().is_some_and(|s| s.adjoint);
+    if let Some(why) = stale_reason(repo, &commit, adjoint)? {
+        bail!(
+            "{} was trained at {}, whose code is not HEAD's ({why}), so its verdict would vouch for nothing; if HEAD moved while \
+             the study ran, check out a commit with the witness's code and run `odegrud study-witness --run {}` again (the run folder is kept)",
+            run.display(),
+            commit,
+            run.display()
+        );
+    }
+    Ok((summary, commit))
 }
 
 /// Appends one line (and the header to a new file) in one write, so that parallel

@@ -4,11 +4,9 @@
 use std::collections::BTreeMap;
 
 use anyhow::{bail, Result};
-use candle_core::Device;
 use serde::Serialize;
 
 use super::checkpoint::ModelCard;
-use super::inference::predict;
 use super::metrics::{auprc, auroc, bootstrap_interval, task_metrics, BinaryMetrics, Interval};
 use super::predictions::Predictions;
 use super::session::TrainedModel;
@@ -61,7 +59,7 @@ pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored
     let view = card_view(card, &data.channels)?;
     let k = card.dims.tasks;
     let seqs: Vec<&Sequence> = idx.iter().map(|&i| &data.sequences[i]).collect();
-    let probs = predict(model.instance.model.as_ref(), &seqs, k, &view, card.config.training.eval_batch_size, &Device::Cpu)?;
+    let probs = model.predict(&seqs, &view)?;
     let labels: Vec<f64> = idx
         .iter()
         .flat_map(|&i| task_labels(&data.labels[i], card.config.data.problem))

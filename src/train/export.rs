@@ -78,7 +78,7 @@ pub fn read_export_record(path: &Path) -> Result<ExportRecord> {
 /// Writes the run's best model to `out` (atomically).
 pub fn export_run(run: &Path, out: &Path) -> Result<()> {
     let model = TrainedModel::from_run(run, &Device::Cpu)?;
-    let weights = model.instance.snapshot()?;
+    let weights = model.predictor.weights()?;
     let mut meta = HashMap::new();
     meta.insert(CARD_KEY.to_string(), card_json(&model.card, &ExportRecord::of_run(run)?)?);
     meta.insert(FORMAT_KEY.to_string(), FORMAT.to_string());

@@ -11,7 +11,7 @@ use super::config::ExperimentConfig;
 use crate::cli::data_args::DataArgs;
 use crate::data::dataset_card::{check_resolution, LoadedCard};
 use crate::data::{long_format, PrepSettings, PreparedData};
-use crate::models::Instance;
+use super::predictor::Predictor;
 
 /// The cache file a config uses: `data.cache`, or one named by its settings (and card)
 /// in `<output.dir>/cache/`, beside the run folders (so `train --out DIR` writes nothing
@@ -70,10 +70,10 @@ pub fn load_card(cfg: &ExperimentConfig) -> Result<Option<LoadedCard>> {
     Ok(Some(card))
 }
 
-/// A trained model: its card and the best weights of a run folder.
+/// A trained model: its card and the best weights of a run folder (any kind).
 pub struct TrainedModel {
     pub card: ModelCard,
-    pub instance: Instance,
+    pub predictor: Predictor,
 }
 
 impl TrainedModel {
@@ -96,9 +96,13 @@ impl TrainedModel {
         if card.mean.len() != card.channels.len() || card.std.len() != card.channels.len() || card.dims.channels != card.channels.len() {
             anyhow::bail!("the model card's channels, normalisation and sizes disagree: the file is corrupt");
         }
-        let instance = Instance::new(&card.config.model, &card.dims, 0, device)?;
-        instance.load_weights(weights)?;
-        Ok(Self { card, instance })
+        let predictor = Predictor::from_weights(&card.config.model, &card.dims, &card.channels, weights, device)?;
+        Ok(Self { card, predictor })
+    }
+
+    /// (N, K) probabilities row-major for `seqs` through `view` (see [`Predictor::predict`]).
+    pub fn predict(&self, seqs: &[&crate::data::Sequence], view: &crate::data::batch::ChannelView) -> Result<Vec<f64>> {
+        self.predictor.predict(seqs, self.card.dims.tasks, view, self.card.config.training.eval_batch_size, &Device::Cpu)
     }
 }
 

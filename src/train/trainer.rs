@@ -28,7 +28,7 @@ use crate::plots::training::{curves_svg, CurveMarks};
 use crate::plots::{run_title, write_svg_file};
 use crate::data::batch::ChannelView;
 use crate::data::{PreparedData, Sequence};
-use crate::models::{batch_for, Dims, ForwardCtx, Instance};
+use crate::models::{batch_for, Dims, ForwardCtx, Instance, ModelConfig};
 use crate::ode::SolveStats;
 use crate::util::atomic::write_atomic;
 use crate::util::mem::peak_rss_bytes;
@@ -69,6 +69,12 @@ pub struct RunSummary {
     /// The odegrud version and git commit that trained the run (absent in older runs).
     #[serde(flatten)]
     pub provenance: Option<Provenance>,
+    /// The tree model (and a stack's tree member): trees kept per task.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub boosting_rounds: Option<Vec<usize>>,
+    /// A stack: the neural member's weight per task (fitted on the validation split or fixed).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub neural_weight: Option<Vec<f64>>,
 }
 
 /// The data a run sees: channel view, labels and the fold's index sets.
@@ -104,11 +110,11 @@ impl<'a> RunData<'a> {
         Ok(Self { data, view, card, train: split.train.clone(), val: split.val.clone(), test: split.test.clone() })
     }
 
-    fn seqs(&self, idx: &[usize]) -> Vec<&'a Sequence> {
+    pub(super) fn seqs(&self, idx: &[usize]) -> Vec<&'a Sequence> {
         idx.iter().map(|&i| &self.data.sequences[i]).collect()
     }
 
-    fn labels(&self, idx: &[usize]) -> Vec<Vec<f32>> {
+    pub(super) fn labels(&self, idx: &[usize]) -> Vec<Vec<f32>> {
         idx.iter().map(|&i| task_labels(&self.data.labels[i], self.card.config.data.problem)).collect()
     }
 }
@@ -153,6 +159,11 @@ pub struct TrainOptions {
 /// Trains (or resumes) the run in `run` and returns its summary (`None` when
 /// `stop_after` ended the call before training finished).
 pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, opts: TrainOptions) -> Result<Option<RunSummary>> {
+    match &cfg.model {
+        ModelConfig::Gbdt(trees) => return super::trees_trainer::train_trees(cfg, trees, data, run, opts),
+        ModelConfig::Stack(stack) => return super::trees_trainer::train_stack(cfg, stack, data, run, opts),
+        _ => {}
+    }
     let resume = opts.resume;
     std::env::set_var("RAYON_NUM_THREADS", cfg.training.threads.to_string());
     let device = Device::Cpu;
@@ -212,7 +223,7 @@ pub fn train(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, opts: Tr
 }
 
 /// The error for `--resume` on a folder without a checkpoint, saying what is missing.
-fn nothing_to_resume(run: &RunDir) -> String {
+pub(super) fn nothing_to_resume(run: &RunDir) -> String {
     let missing = if !run.root.is_dir() {
         format!("the run folder {} does not exist", run.root.display())
     } else if !run.last().is_dir() {
@@ -248,6 +259,24 @@ fn start_or_resume(
         run.write_card(&rd.card)?;
         return Ok((TrainerState::fresh(), Vec::new()));
     }
+    check_resumable(cfg, run, rd)?;
+    let ckpt = load_checkpoint(&run.last(), device)?;
+    inst.load_weights(&ckpt.weights).with_context(|| format!("resuming {}", run.last().display()))?;
+    let opt = ckpt.optimizer.context("the last checkpoint has no optimizer state")?;
+    adam.load_state(&opt, ckpt.state.adam_step, &run.last())?;
+    eprintln!("resuming {} after epoch {}", run.root.display(), ckpt.state.epochs_done);
+    let history = match ckpt.extra.get(METRICS_IN_CHECKPOINT) {
+        Some(bytes) => parse_history(&String::from_utf8_lossy(bytes), &run.last().join(METRICS_IN_CHECKPOINT), ckpt.state.epochs_done)?,
+        // A checkpoint from an older version: the folder's copy is all there is.
+        None => read_history(run, ckpt.state.epochs_done)?,
+    };
+    // Restores metrics.jsonl if a kill lost its last line after the checkpoint swap.
+    write_atomic(&run.metrics(), history_text(&history)?.as_bytes())?;
+    Ok((ckpt.state, history))
+}
+
+/// Refuses to resume `run` with another config or other data than it was started with.
+pub(super) fn check_resumable(cfg: &ExperimentConfig, run: &RunDir, rd: &RunData) -> Result<()> {
     let saved = run.read_card()?;
     if saved.config != *cfg {
         bail!(
@@ -267,20 +296,9 @@ fn start_or_resume(
             );
         }
     }
-    let ckpt = load_checkpoint(&run.last(), device)?;
-    inst.load_weights(&ckpt.weights).with_context(|| format!("resuming {}", run.last().display()))?;
-    let opt = ckpt.optimizer.context("the last checkpoint has no optimizer state")?;
-    adam.load_state(&opt, ckpt.state.adam_step, &run.last())?;
-    eprintln!("resuming {} after epoch {}", run.root.display(), ckpt.state.epochs_done);
-    let history = match ckpt.extra.get(METRICS_IN_CHECKPOINT) {
-        Some(bytes) => parse_history(&String::from_utf8_lossy(bytes), &run.last().join(METRICS_IN_CHECKPOINT), ckpt.state.epochs_done)?,
-        // A checkpoint from an older version: the folder's copy is all there is.
-        None => read_history(run, ckpt.state.epochs_done)?,
-    };
-    // Restores metrics.jsonl if a kill lost its last line after the checkpoint swap.
-    write_atomic(&run.metrics(), history_text(&history)?.as_bytes())?;
-    Ok((ckpt.state, history))
+    Ok(())
 }
+
 
 fn batches_per_epoch(cfg: &ExperimentConfig, n_train: usize) -> usize {
     let full = n_train.div_ceil(cfg.training.batch_size);
@@ -403,6 +421,11 @@ fn score_with_predictions(
 ) -> Result<(TaskMetrics, f64, Predictions)> {
     let k = rd.card.dims.tasks;
     let probs = predict(inst.model.as_ref(), &rd.seqs(idx), k, &rd.view, cfg.training.eval_batch_size, device)?;
+    scored(cfg, rd, idx, probs)
+}
+
+/// Metrics, mean BCE and the predictions of (N, K) probabilities `probs` of the records `idx`.
+pub(super) fn scored(cfg: &ExperimentConfig, rd: &RunData, idx: &[usize], probs: Vec<f64>) -> Result<(TaskMetrics, f64, Predictions)> {
     let labels: Vec<f64> = rd.labels(idx).into_iter().flatten().map(|v| v as f64).collect();
     let names: Vec<&str> = rd.card.task_names.iter().map(|s| s.as_str()).collect();
     let metrics = task_metrics(&probs, &labels, &names).map_err(|e| anyhow::anyhow!("scoring: {e}"))?;
@@ -427,7 +450,7 @@ fn mean_bce(probs: &[f64], labels: &[f64]) -> f64 {
     total / probs.len().max(1) as f64
 }
 
-fn progress_bar(total: usize) -> ProgressBar {
+pub(super) fn progress_bar(total: usize) -> ProgressBar {
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template("{msg} [{bar:30}] {pos}/{len} batches, {elapsed} elapsed, {eta} left")
@@ -488,7 +511,7 @@ fn parse_history(text: &str, path: &std::path::Path, epochs_done: usize) -> Resu
     Ok(out)
 }
 
-fn history_text(history: &[EpochRecord]) -> Result<String> {
+pub(super) fn history_text(history: &[EpochRecord]) -> Result<String> {
     let mut text = String::new();
     for r in history {
         text.push_str(&serde_json::to_string(r)?);
@@ -498,7 +521,7 @@ fn history_text(history: &[EpochRecord]) -> Result<String> {
 }
 
 /// Writes `curves.svg`: every epoch so far, the best epoch and (once known) the test AUROC.
-fn write_curves(cfg: &ExperimentConfig, run: &RunDir, history: &[EpochRecord], marks: CurveMarks) -> Result<()> {
+pub(super) fn write_curves(cfg: &ExperimentConfig, run: &RunDir, history: &[EpochRecord], marks: CurveMarks) -> Result<()> {
     let title = run_title(&cfg.model.label(), cfg.data.problem.name(), cfg.training.fold, cfg.training.seed);
     let svg = curves_svg(&title, history, &marks)?;
     write_svg_file(&run.curves(), &svg).with_context(|| format!("cannot write {}", run.curves().display()))
@@ -521,6 +544,26 @@ fn finish(
     };
     inst.load_weights(&best)?;
     let (test, _, predictions) = score_with_predictions(cfg, rd, inst, &rd.test, device)?;
+    write_outcome(cfg, run, state, history, test, &predictions, SummaryExtras::default())
+}
+
+/// What a summary adds for the tree model and the stack.
+#[derive(Debug, Clone, Default)]
+pub(super) struct SummaryExtras {
+    pub boosting_rounds: Option<Vec<usize>>,
+    pub neural_weight: Option<Vec<f64>>,
+}
+
+/// Writes a finished run's test predictions, curves and `summary.json`.
+pub(super) fn write_outcome(
+    cfg: &ExperimentConfig,
+    run: &RunDir,
+    state: &TrainerState,
+    history: &[EpochRecord],
+    test: TaskMetrics,
+    predictions: &Predictions,
+    extras: SummaryExtras,
+) -> Result<RunSummary> {
     predictions.write(&run_predictions_path(&run.root))?;
     let marks = CurveMarks { best_epoch: state.best_epoch, test_auroc: Some(test.mean_auroc) };
     write_curves(cfg, run, history, marks)?;
@@ -540,6 +583,8 @@ fn finish(
         peak_rss_mib: history.iter().map(|r| r.peak_rss_mib).fold(0.0, f64::max),
         mean_epoch_nfe: history.iter().map(|r| r.solver.nfe as f64).sum::<f64>() / n,
         provenance: Some(Provenance::current()),
+        boosting_rounds: extras.boosting_rounds,
+        neural_weight: extras.neural_weight,
     };
     write_atomic(&run.summary(), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(summary)

@@ -1,0 +1,163 @@
+//! Summary features of a sequence, the tree model's input: per channel of the model's
+//! view, what a tabular baseline on ICU data computes (YAIB's and the literature's
+//! "summary statistics of the window"), from the same sequences, channels and
+//! training-split z-scores every other model reads.
+//!
+//! Per time-series channel (in the view's order), 8 features: `count` (observed steps),
+//! `first`, `last`, `min`, `max`, `mean`, `std` (population, of the observed steps'
+//! z-scored values) and `last_hours` (hours since admission of the last observation).
+//! Per static channel (a descriptor observed once, e.g. Age): its value alone. Then 3 for
+//! the whole stay: `steps` (steps with any observation), `observations` and
+//! `span_hours` (time of the last step). A value of a channel never observed is NaN
+//! (the boosters' missing value), except `count` (0).
+
+use crate::data::batch::ChannelView;
+use crate::data::Sequence;
+
+/// The statistics written per time-series channel, in column order.
+pub const SERIES_STATS: [&str; 8] = ["count", "first", "last", "min", "max", "mean", "std", "last_hours"];
+
+/// The features of the whole stay, after the channels' columns.
+pub const STAY_STATS: [&str; 3] = ["steps", "observations", "span_hours"];
+
+/// Which columns a model's view gives, and which of its channels are static.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SummaryFeatures {
+    /// (D,) the view's channel names, in model input order.
+    channels: Vec<String>,
+    /// (D,) true for a static channel (one feature: its value).
+    is_static: Vec<bool>,
+}
+
+impl SummaryFeatures {
+    /// Features over `channels` (model input order); `is_static[j]` marks channel j static.
+    pub fn new(channels: Vec<String>, is_static: Vec<bool>) -> Self {
+        assert_eq!(channels.len(), is_static.len(), "one static flag per channel");
+        Self { channels, is_static }
+    }
+
+    /// (D,) which channels are static.
+    pub fn static_mask(&self) -> &[bool] {
+        &self.is_static
+    }
+
+    /// Number of columns F.
+    pub fn width(&self) -> usize {
+        let statics = self.is_static.iter().filter(|&&s| s).count();
+        statics + (self.channels.len() - statics) * SERIES_STATS.len() + STAY_STATS.len()
+    }
+
+    /// (F,) column names: `HR.mean`, ..., `Age`, ..., `steps`, `observations`, `span_hours`.
+    pub fn names(&self) -> Vec<String> {
+        let mut names = Vec::with_capacity(self.width());
+        for (name, &is_static) in self.channels.iter().zip(&self.is_static) {
+            if is_static {
+                names.push(name.clone());
+            } else {
+                names.extend(SERIES_STATS.iter().map(|s| format!("{name}.{s}")));
+            }
+        }
+        names.extend(STAY_STATS.iter().map(|s| s.to_string()));
+        names
+    }
+
+    /// (N, F) row-major features of `seqs`, z-scored through `view` (whose width is D).
+    pub fn matrix(&self, seqs: &[&Sequence], view: &ChannelView) -> Vec<f32> {
+        assert_eq!(view.width(), self.channels.len(), "the view has the features' channels");
+        let f = self.width();
+        let mut out = vec![0f32; seqs.len() * f];
+        for (seq, row) in seqs.iter().zip(out.chunks_mut(f)) {
+            self.write_row(seq, view, row);
+        }
+        out
+    }
+
+    /// One sequence's (F,) features into `row`.
+    fn write_row(&self, seq: &Sequence, view: &ChannelView, row: &mut [f32]) {
+        let mut acc = vec![ChannelStats::default(); self.channels.len()];
+        let slot = slots(view, seq.num_channels());
+        let mut observations = 0usize;
+        let mut steps = 0usize;
+        for t in 0..seq.len() {
+            let mut any = false;
+            for (c, v) in seq.step(t) {
+                let Some(j) = slot.get(c).copied().flatten() else { continue };
+                acc[j].push((v - view.mean[j]) / view.std[j], seq.times[t]);
+                observations += 1;
+                any = true;
+            }
+            steps += any as usize;
+        }
+        let mut col = 0;
+        for (stats, &is_static) in acc.iter().zip(&self.is_static) {
+            if is_static {
+                row[col] = stats.last;
+                col += 1;
+            } else {
+                row[col..col + SERIES_STATS.len()].copy_from_slice(&stats.series());
+                col += SERIES_STATS.len();
+            }
+        }
+        let span = seq.times.last().copied().unwrap_or(f32::NAN);
+        row[col..].copy_from_slice(&[steps as f32, observations as f32, span]);
+    }
+}
+
+/// For each of the data's `d_all` channels, its position in the view (`None`: not read).
+fn slots(view: &ChannelView, d_all: usize) -> Vec<Option<usize>> {
+    let mut slots = vec![None; d_all];
+    for (j, &c) in view.columns.iter().enumerate() {
+        if c < d_all {
+            slots[c] = Some(j);
+        }
+    }
+    slots
+}
+
+/// Running statistics of one channel's observations (f64 sums: a stay has thousands).
+#[derive(Debug, Clone, Copy)]
+struct ChannelStats {
+    count: usize,
+    first: f32,
+    last: f32,
+    min: f32,
+    max: f32,
+    sum: f64,
+    sum_sq: f64,
+    last_hours: f32,
+}
+
+impl Default for ChannelStats {
+    fn default() -> Self {
+        let nan = f32::NAN;
+        Self { count: 0, first: nan, last: nan, min: nan, max: nan, sum: 0.0, sum_sq: 0.0, last_hours: nan }
+    }
+}
+
+impl ChannelStats {
+    fn push(&mut self, z: f32, hours: f32) {
+        if self.count == 0 {
+            (self.first, self.min, self.max) = (z, z, z);
+        }
+        self.count += 1;
+        self.last = z;
+        self.min = self.min.min(z);
+        self.max = self.max.max(z);
+        self.sum += z as f64;
+        self.sum_sq += (z as f64) * (z as f64);
+        self.last_hours = hours;
+    }
+
+    /// The [`SERIES_STATS`] values.
+    fn series(&self) -> [f32; 8] {
+        let (mean, std) = if self.count == 0 {
+            (f32::NAN, f32::NAN)
+        } else {
+            let n = self.count as f64;
+            let mean = self.sum / n;
+            // Clamped: rounding can make the difference of sums slightly negative.
+            (mean as f32, (self.sum_sq / n - mean * mean).max(0.0).sqrt() as f32)
+        };
+        [self.count as f32, self.first, self.last, self.min, self.max, mean, std, self.last_hours]
+    }
+}

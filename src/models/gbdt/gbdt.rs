@@ -1,0 +1,285 @@
+//! Gradient-boosted trees on [`SummaryFeatures`]: LightGBM 4.7 (through `lightgbm3`),
+//! one binary booster per task, trained on a fold's training split with early stopping
+//! on its validation split's AUROC (the neural models' rule), the best iteration kept.
+//!
+//! Its "weights" are tensors like every other model's, so checkpoints, `export` and the
+//! exported file's checksums treat it alike: `booster.<k>` (the LightGBM model text of
+//! task k as UTF-8 bytes, u8) and `static_mask` (D,) u8, which channels are static.
+
+use std::collections::HashMap;
+
+use anyhow::{bail, Context, Result};
+use candle_core::{Device, Tensor};
+use serde::{Deserialize, Serialize};
+use serde_json::json;
+
+use super::features::SummaryFeatures;
+use super::lightgbm_train::{boost, Rows};
+
+/// `model:` of kind `gbdt`. The keys are LightGBM's own parameter names (passed to it
+/// unchanged, so `scripts/gbdt_reference.py` gives Python's `lightgbm` the same ones);
+/// the defaults are common untuned settings (those of issue 24's XGBoost where LightGBM
+/// has the same knob).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GbdtConfig {
+    /// Most boosting rounds (trees per task).
+    #[serde(default = "default_num_iterations")]
+    pub num_iterations: usize,
+    /// Stop after this many rounds without a better validation AUROC; keep the best round.
+    #[serde(default = "default_early_stopping_rounds")]
+    pub early_stopping_rounds: usize,
+    /// Shrinkage per tree.
+    #[serde(default = "default_learning_rate")]
+    pub learning_rate: f64,
+    /// Leaves per tree (15 = a full tree of depth 4).
+    #[serde(default = "default_num_leaves")]
+    pub num_leaves: usize,
+    /// Depth limit per tree.
+    #[serde(default = "default_max_depth")]
+    pub max_depth: usize,
+    /// Fewest training records in a leaf.
+    #[serde(default = "default_min_data_in_leaf")]
+    pub min_data_in_leaf: usize,
+    /// Smallest hessian sum in a leaf (XGBoost's min_child_weight).
+    #[serde(default = "default_min_sum_hessian_in_leaf")]
+    pub min_sum_hessian_in_leaf: f64,
+    /// Fraction of the features each tree may use (XGBoost's colsample_bytree).
+    #[serde(default = "default_feature_fraction")]
+    pub feature_fraction: f64,
+    /// Fraction of the training records each tree sees (XGBoost's subsample).
+    #[serde(default = "default_bagging_fraction")]
+    pub bagging_fraction: f64,
+    /// Redraw the bagged records every this many rounds (0: no bagging).
+    #[serde(default = "default_bagging_freq")]
+    pub bagging_freq: usize,
+    /// L2 penalty on leaf values.
+    #[serde(default)]
+    pub lambda_l2: f64,
+}
+
+fn default_num_iterations() -> usize {
+    1000
+}
+fn default_early_stopping_rounds() -> usize {
+    50
+}
+fn default_learning_rate() -> f64 {
+    0.03
+}
+fn default_num_leaves() -> usize {
+    15
+}
+fn default_max_depth() -> usize {
+    4
+}
+fn default_min_data_in_leaf() -> usize {
+    20
+}
+fn default_min_sum_hessian_in_leaf() -> f64 {
+    3.0
+}
+fn default_feature_fraction() -> f64 {
+    0.6
+}
+fn default_bagging_fraction() -> f64 {
+    0.8
+}
+fn default_bagging_freq() -> usize {
+    1
+}
+
+impl Default for GbdtConfig {
+    fn default() -> Self {
+        serde_json::from_value(json!({})).expect("every key has a default")
+    }
+}
+
+impl GbdtConfig {
+    /// Checks the values; the error names the key and a valid range.
+    pub fn validate(&self) -> std::result::Result<(), String> {
+        let positive = [("num_iterations", self.num_iterations), ("early_stopping_rounds", self.early_stopping_rounds), ("num_leaves", self.num_leaves), ("max_depth", self.max_depth)];
+        if let Some((key, _)) = positive.iter().find(|(_, v)| *v == 0) {
+            return Err(format!("model.{key} must be at least 1"));
+        }
+        if self.num_leaves < 2 {
+            return Err("model.num_leaves must be at least 2 (try 15)".into());
+        }
+        let fraction = [("learning_rate", self.learning_rate), ("feature_fraction", self.feature_fraction), ("bagging_fraction", self.bagging_fraction)];
+        if let Some((key, v)) = fraction.iter().find(|(_, v)| !(*v > 0.0 && *v <= 1.0)) {
+            return Err(format!("model.{key} = {v} must be in (0, 1]"));
+        }
+        if !(self.min_sum_hessian_in_leaf >= 0.0 && self.min_sum_hessian_in_leaf.is_finite()) {
+            return Err(format!("model.min_sum_hessian_in_leaf = {} must be finite and at least 0", self.min_sum_hessian_in_leaf));
+        }
+        if !(self.lambda_l2 >= 0.0 && self.lambda_l2.is_finite()) {
+            return Err(format!("model.lambda_l2 = {} must be finite and at least 0", self.lambda_l2));
+        }
+        Ok(())
+    }
+
+    /// LightGBM's parameters as its `key=value ...` string: these keys (but the round
+    /// limit and early stopping, which the loop applies) plus the fixed ones (binary
+    /// objective, AUROC for early stopping, deterministic single-order histograms, the
+    /// seed of bagging and feature sampling).
+    pub fn lightgbm_params(&self, seed: u64, threads: usize) -> String {
+        let mut params = serde_json::to_value(self).expect("a config serialises");
+        let fixed = json!({
+            "objective": "binary",
+            "metric": "auc",
+            "seed": seed,
+            "deterministic": true,
+            "force_row_wise": true,
+            "num_threads": threads,
+            "verbosity": -1,
+        });
+        let params = params.as_object_mut().expect("an object");
+        params.extend(fixed.as_object().expect("an object").clone());
+        params.remove("num_iterations");
+        params.remove("early_stopping_rounds");
+        params
+            .iter()
+            .map(|(k, v)| match v {
+                serde_json::Value::String(s) => format!("{k}={s}"),
+                other => format!("{k}={other}"),
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+}
+
+/// Name of task k's booster among the weights.
+pub fn booster_key(task: usize) -> String {
+    format!("booster.{task}")
+}
+
+/// Name of the static-channel mask among the weights.
+pub const STATIC_MASK_KEY: &str = "static_mask";
+
+/// One booster per task over the features of [`SummaryFeatures`].
+pub struct Gbdt {
+    pub features: SummaryFeatures,
+    boosters: Vec<lightgbm3::Booster>,
+    /// Per task, the model text the booster was loaded from.
+    texts: Vec<String>,
+    /// Per task, the validation AUROC after each round (empty for a loaded model).
+    pub val_auroc: Vec<Vec<f64>>,
+}
+
+/// A (N, F) feature matrix with its (N, K) labels, row-major.
+pub struct Table<'a> {
+    pub x: &'a [f32],
+    pub labels: &'a [f32],
+    pub tasks: usize,
+}
+
+impl<'a> Table<'a> {
+    fn rows(&self) -> usize {
+        self.labels.len() / self.tasks
+    }
+    fn task_labels(&self, k: usize) -> Vec<f32> {
+        self.labels.iter().skip(k).step_by(self.tasks).copied().collect()
+    }
+}
+
+impl Gbdt {
+    /// Trains one booster per task on `train`, stopping early on `val`.
+    pub fn train(cfg: &GbdtConfig, features: SummaryFeatures, train: &Table, val: &Table, seed: u64, threads: usize) -> Result<Self> {
+        if train.rows() == 0 || val.rows() == 0 {
+            bail!("the tree model needs training and validation records; the fold has {} and {}", train.rows(), val.rows());
+        }
+        let params = cfg.lightgbm_params(seed, threads);
+        let (mut texts, mut val_auroc) = (Vec::new(), Vec::new());
+        for k in 0..train.tasks {
+            let (train_y, val_y) = (train.task_labels(k), val.task_labels(k));
+            let rows = |x, y| Rows { x, y };
+            let boosted = boost(&params, features.width(), &rows(train.x, &train_y), &rows(val.x, &val_y), cfg.num_iterations, cfg.early_stopping_rounds)
+                .with_context(|| format!("task {k}"))?;
+            texts.push(boosted.model_text);
+            val_auroc.push(boosted.val_auroc);
+        }
+        let mut model = Self::from_texts(features, texts)?;
+        model.val_auroc = val_auroc;
+        Ok(model)
+    }
+
+    /// The model of per-task LightGBM model texts.
+    fn from_texts(features: SummaryFeatures, texts: Vec<String>) -> Result<Self> {
+        let mut boosters = Vec::with_capacity(texts.len());
+        for (t, text) in texts.iter().enumerate() {
+            let booster = lightgbm3::Booster::from_string(text).map_err(lgbm("loading a booster"))?;
+            if booster.num_features() as usize != features.width() {
+                bail!("booster {t} reads {} features, the channels give {}: the file is corrupt", booster.num_features(), features.width());
+            }
+            boosters.push(booster);
+        }
+        Ok(Self { features, boosters, texts, val_auroc: Vec::new() })
+    }
+
+    /// Trees kept per task (the best round by validation AUROC).
+    pub fn rounds(&self) -> Vec<usize> {
+        self.boosters.iter().map(|b| b.num_iterations().max(0) as usize).collect()
+    }
+
+    /// (N, K) probabilities row-major for a (N, F) row-major feature matrix.
+    pub fn predict_features(&self, x: &[f32]) -> Result<Vec<f64>> {
+        let f = self.features.width();
+        let n = x.len() / f;
+        let k = self.boosters.len();
+        let mut out = vec![0f64; n * k];
+        if n == 0 {
+            return Ok(out);
+        }
+        for (t, booster) in self.boosters.iter().enumerate() {
+            let p = booster.predict(x, f as i32, true).map_err(lgbm("predicting"))?;
+            for (i, v) in p.into_iter().enumerate() {
+                out[i * k + t] = v;
+            }
+        }
+        Ok(out)
+    }
+
+    /// The model as named tensors (see the module docs).
+    pub fn to_weights(&self) -> Result<HashMap<String, Tensor>> {
+        let mut weights = HashMap::new();
+        for (t, text) in self.texts.iter().enumerate() {
+            let bytes = text.clone().into_bytes();
+            let n = bytes.len();
+            weights.insert(booster_key(t), Tensor::from_vec(bytes, n, &Device::Cpu)?);
+        }
+        let mask: Vec<u8> = self.features.static_mask().iter().map(|&s| s as u8).collect();
+        let d = mask.len();
+        weights.insert(STATIC_MASK_KEY.into(), Tensor::from_vec(mask, d, &Device::Cpu)?);
+        Ok(weights)
+    }
+
+    /// The model from [`Self::to_weights`]'s tensors, over `channels` and `tasks` tasks.
+    pub fn from_weights(weights: &HashMap<String, Tensor>, channels: &[String], tasks: usize) -> Result<Self> {
+        let mask: Vec<u8> = weights
+            .get(STATIC_MASK_KEY)
+            .context("the tree model's weights lack `static_mask`: they belong to another model")?
+            .to_vec1()?;
+        if mask.len() != channels.len() {
+            bail!("the tree model's static_mask has {} channels, its card {}: the file is corrupt", mask.len(), channels.len());
+        }
+        let features = SummaryFeatures::new(channels.to_vec(), mask.iter().map(|&m| m != 0).collect());
+        let mut texts = Vec::with_capacity(tasks);
+        for t in 0..tasks {
+            let bytes: Vec<u8> = weights
+                .get(&booster_key(t))
+                .with_context(|| format!("the tree model's weights lack `{}` (task {t})", booster_key(t)))?
+                .to_vec1()?;
+            texts.push(String::from_utf8(bytes).with_context(|| format!("`{}` is not LightGBM model text: the file is corrupt", booster_key(t)))?);
+        }
+        let expected = tasks + 1;
+        if let Some(extra) = weights.keys().find(|k| !(*k == STATIC_MASK_KEY || (0..tasks).any(|t| **k == booster_key(t)))) {
+            bail!("the tree model's weights hold `{extra}` besides the {expected} it has: they belong to another model");
+        }
+        Self::from_texts(features, texts)
+    }
+}
+
+/// LightGBM's error as an anyhow error saying what was being done.
+fn lgbm(doing: &'static str) -> impl Fn(lightgbm3::Error) -> anyhow::Error {
+    move |e| anyhow::anyhow!("LightGBM, {doing}: {e}")
+}

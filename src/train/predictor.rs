@@ -1,0 +1,104 @@
+//! What turns sequences into probabilities, for every kind of model: a neural
+//! [`Instance`], the tree model ([`Gbdt`]) or their [`stack`](crate::models::stack).
+//! Each is stored as named tensors (checkpoints, exported files): a stack's are its
+//! members' under `neural.` and `trees.`, and its weights as `stack.neural_weight` (K,).
+
+use std::collections::HashMap;
+
+use anyhow::{bail, Context, Result};
+use candle_core::{Device, Tensor};
+
+use super::inference::predict;
+use crate::data::batch::ChannelView;
+use crate::data::Sequence;
+use crate::models::gbdt::Gbdt;
+use crate::models::stack::combine;
+use crate::models::{Dims, Instance, ModelConfig};
+
+/// Prefix of the neural member's tensors in a stack.
+pub const NEURAL_PREFIX: &str = "neural.";
+/// Prefix of the tree member's tensors in a stack.
+pub const TREES_PREFIX: &str = "trees.";
+/// The stack's (K,) neural weights.
+pub const STACK_WEIGHT_KEY: &str = "stack.neural_weight";
+
+/// A trained model of any kind.
+pub enum Predictor {
+    Neural(Instance),
+    Trees(Gbdt),
+    /// Members and the neural weight per task.
+    Stack { neural: Instance, trees: Gbdt, neural_weight: Vec<f64> },
+}
+
+impl Predictor {
+    /// The model `cfg` describes over `channels`, with its tensors from `weights`.
+    pub fn from_weights(cfg: &ModelConfig, dims: &Dims, channels: &[String], weights: &HashMap<String, Tensor>, device: &Device) -> Result<Self> {
+        Ok(match cfg {
+            ModelConfig::Gbdt(_) => Predictor::Trees(Gbdt::from_weights(weights, channels, dims.tasks)?),
+            ModelConfig::Stack(stack) => {
+                let neural = Instance::new(&stack.neural, dims, 0, device)?;
+                neural.load_weights(&with_prefix_removed(weights, NEURAL_PREFIX)).context("the stack's neural member")?;
+                let trees = Gbdt::from_weights(&with_prefix_removed(weights, TREES_PREFIX), channels, dims.tasks).context("the stack's tree member")?;
+                let w: Vec<f64> = weights.get(STACK_WEIGHT_KEY).with_context(|| format!("the stack's weights lack `{STACK_WEIGHT_KEY}`"))?.to_vec1()?;
+                if w.len() != dims.tasks || w.iter().any(|w| !(0.0..=1.0).contains(w)) {
+                    bail!("`{STACK_WEIGHT_KEY}` must hold {} weights in [0, 1], it holds {w:?}: the file is corrupt", dims.tasks);
+                }
+                Predictor::Stack { neural, trees, neural_weight: w }
+            }
+            neural => {
+                let instance = Instance::new(neural, dims, 0, device)?;
+                instance.load_weights(weights)?;
+                Predictor::Neural(instance)
+            }
+        })
+    }
+
+    /// The tensors [`Self::from_weights`] reads back.
+    pub fn weights(&self) -> Result<HashMap<String, Tensor>> {
+        Ok(match self {
+            Predictor::Neural(instance) => instance.snapshot()?,
+            Predictor::Trees(trees) => trees.to_weights()?,
+            Predictor::Stack { neural, trees, neural_weight } => stack_weights(&neural.snapshot()?, &trees.to_weights()?, neural_weight)?,
+        })
+    }
+
+    /// The neural network, where there is one (a stack's member included).
+    pub fn neural(&self) -> Option<&Instance> {
+        match self {
+            Predictor::Neural(instance) | Predictor::Stack { neural: instance, .. } => Some(instance),
+            Predictor::Trees(_) => None,
+        }
+    }
+
+    /// (N, K) probabilities row-major for `seqs` through `view`, in the order given.
+    pub fn predict(&self, seqs: &[&Sequence], tasks: usize, view: &ChannelView, batch_size: usize, device: &Device) -> Result<Vec<f64>> {
+        match self {
+            Predictor::Neural(instance) => predict(instance.model.as_ref(), seqs, tasks, view, batch_size, device),
+            Predictor::Trees(trees) => trees.predict_features(&trees.features.matrix(seqs, view)),
+            Predictor::Stack { neural, trees, neural_weight } => {
+                let p_neural = predict(neural.model.as_ref(), seqs, tasks, view, batch_size, device)?;
+                let p_trees = trees.predict_features(&trees.features.matrix(seqs, view))?;
+                Ok(stacked(&p_neural, &p_trees, neural_weight))
+            }
+        }
+    }
+}
+
+/// The stack's (N, K) probabilities from its members' and the (K,) weights.
+pub fn stacked(p_neural: &[f64], p_trees: &[f64], neural_weight: &[f64]) -> Vec<f64> {
+    let k = neural_weight.len();
+    p_neural.iter().zip(p_trees).enumerate().map(|(i, (&a, &b))| combine(a, b, neural_weight[i % k])).collect()
+}
+
+/// A stack's tensors from its members' and its weights.
+pub fn stack_weights(neural: &HashMap<String, Tensor>, trees: &HashMap<String, Tensor>, neural_weight: &[f64]) -> Result<HashMap<String, Tensor>> {
+    let mut all: HashMap<String, Tensor> = neural.iter().map(|(k, v)| (format!("{NEURAL_PREFIX}{k}"), v.clone())).collect();
+    all.extend(trees.iter().map(|(k, v)| (format!("{TREES_PREFIX}{k}"), v.clone())));
+    all.insert(STACK_WEIGHT_KEY.into(), Tensor::from_slice(neural_weight, neural_weight.len(), &Device::Cpu)?);
+    Ok(all)
+}
+
+/// The tensors whose names start with `prefix`, without it.
+fn with_prefix_removed(weights: &HashMap<String, Tensor>, prefix: &str) -> HashMap<String, Tensor> {
+    weights.iter().filter_map(|(k, v)| k.strip_prefix(prefix).map(|name| (name.to_string(), v.clone()))).collect()
+}

@@ -1,0 +1,293 @@
+//! Training the tree model ([`Gbdt`]) and the stack of a neural model with it.
+//!
+//! A tree run has a run folder laid out as a neural one (`config.yaml`, `model.json`,
+//! `best/` and `last/` checkpoints whose "weights" are the boosters, `metrics.jsonl`
+//! with one record, `summary.json`, `predictions.csv`, `curves.svg`), so `evaluate`,
+//! `export`, `predict`, `report` and the study read it alike. LightGBM trains a fold in
+//! seconds, so there is nothing to resume part way: `--resume` on a finished run
+//! re-scores it, and a killed run starts over.
+//!
+//! A stack run trains its members as runs of their own inside its folder (`neural/`,
+//! `trees/`; each resumable as usual), then fits the neural weight per task on the
+//! validation split and scores the stack on the test fold.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use anyhow::{bail, Context, Result};
+use candle_core::{Device, Tensor};
+
+use super::checkpoint::{load_checkpoint, save_checkpoint, save_checkpoint_with, RunDir, TrainerState};
+use super::config::ExperimentConfig;
+use super::lock::RunLock;
+use super::metrics::auroc;
+use super::predictor::Predictor;
+use super::session::TrainedModel;
+use super::trainer::{
+    check_resumable, history_text, nothing_to_resume, scored, train, write_curves, write_outcome, EpochRecord, RunData, RunSummary,
+    SummaryExtras, TrainOptions,
+};
+use crate::data::PreparedData;
+use crate::models::gbdt::{Gbdt, GbdtConfig, SummaryFeatures, Table};
+use crate::models::stack::{combine, weight_grid, StackConfig};
+use crate::models::ModelConfig;
+use crate::plots::training::CurveMarks;
+use crate::util::atomic::write_atomic;
+use crate::util::mem::peak_rss_bytes;
+
+/// Name of the epoch history inside the `last/` checkpoint (as the neural trainer's).
+const METRICS_IN_CHECKPOINT: &str = "metrics.jsonl";
+
+/// Trains (or, with `--resume` on a finished run, re-scores) a tree run.
+pub fn train_trees(cfg: &ExperimentConfig, trees: &GbdtConfig, data: &PreparedData, run: &RunDir, opts: TrainOptions) -> Result<Option<RunSummary>> {
+    let rd = RunData::new(cfg, data)?;
+    let Some(_lock) = open_run(cfg, run, &rd, opts)? else { return Ok(None) };
+    if let Some((weights, state, history)) = finished_checkpoint(cfg, run, opts)? {
+        let model = Gbdt::from_weights(&weights, &rd.card.channels, rd.card.dims.tasks)?;
+        return finish_trees(cfg, run, &rd, &Predictor::Trees(model), &state, &history).map(Some);
+    }
+    let start = Instant::now();
+    let model = fit_trees(cfg, trees, &rd)?;
+    let seconds = start.elapsed().as_secs_f64();
+    let predictor = Predictor::Trees(model);
+    let (state, history) = save_fitted(cfg, run, &rd, &predictor, seconds)?;
+    finish_trees(cfg, run, &rd, &predictor, &state, &history).map(Some)
+}
+
+/// Trains (or resumes) a stack run: its members, then the weights.
+pub fn train_stack(cfg: &ExperimentConfig, stack: &StackConfig, data: &PreparedData, run: &RunDir, opts: TrainOptions) -> Result<Option<RunSummary>> {
+    let rd = RunData::new(cfg, data)?;
+    let Some(_lock) = open_run(cfg, run, &rd, opts)? else { return Ok(None) };
+    if let Some((weights, state, history)) = finished_checkpoint(cfg, run, opts)? {
+        let predictor = Predictor::from_weights(&cfg.model, &rd.card.dims, &rd.card.channels, &weights, &Device::Cpu)?;
+        return finish_trees(cfg, run, &rd, &predictor, &state, &history).map(Some);
+    }
+    let start = Instant::now();
+    let neural_run = RunDir::new(run.root.join("neural"));
+    let trees_run = RunDir::new(run.root.join("trees"));
+    for (member, member_run) in [(*stack.neural.clone(), &neural_run), (ModelConfig::Gbdt(stack.trees.clone()), &trees_run)] {
+        let member_cfg = member_config(cfg, member, member_run)?;
+        let member_opts = TrainOptions { resume: member_run.has_checkpoint(), stop_after: opts.stop_after };
+        eprintln!("stack member: {} in {}", member_cfg.model.label(), member_run.root.display());
+        if train(&member_cfg, data, member_run, member_opts)?.is_none() {
+            return Ok(None);
+        }
+    }
+    let neural = member_predictor(&neural_run)?;
+    let trees = member_predictor(&trees_run)?;
+    let val = rd.seqs(&rd.val);
+    let p_neural = neural.predict(&val, &rd.view)?;
+    let p_trees = trees.predict(&val, &rd.view)?;
+    let neural_weight = match stack.neural_weight {
+        Some(w) => vec![w; rd.card.dims.tasks],
+        None => fit_weights(&p_neural, &p_trees, &rd.labels(&rd.val))?,
+    };
+    let (Predictor::Neural(neural), Predictor::Trees(trees)) = (neural.predictor, trees.predictor) else {
+        bail!("a stack member is not of the kind its config names");
+    };
+    let predictor = Predictor::Stack { neural, trees, neural_weight };
+    let (state, history) = save_fitted(cfg, run, &rd, &predictor, start.elapsed().as_secs_f64())?;
+    finish_trees(cfg, run, &rd, &predictor, &state, &history).map(Some)
+}
+
+/// Locks the run folder and checks it can be started or resumed (config and data the
+/// same); a fresh run gets its `config.yaml` and `model.json`. `None`: `stop_after: 0`.
+fn open_run(cfg: &ExperimentConfig, run: &RunDir, rd: &RunData, opts: TrainOptions) -> Result<Option<RunLock>> {
+    if opts.resume && !run.root.is_dir() {
+        bail!(nothing_to_resume(run));
+    }
+    if opts.stop_after == Some(0) {
+        return Ok(None);
+    }
+    std::fs::create_dir_all(&run.root).with_context(|| format!("cannot create {}", run.root.display()))?;
+    let lock = RunLock::acquire(&run.root)?;
+    let leftovers = lock.remove_leftovers()?;
+    if !leftovers.is_empty() {
+        eprintln!("removed leftovers of an interrupted run from {}: {}", run.root.display(), leftovers.join(", "));
+    }
+    match (run.has_checkpoint(), opts.resume) {
+        (true, false) => bail!(
+            "run folder {} already holds a checkpoint: pass --resume to continue it, or choose another --out / output.run_name",
+            run.root.display()
+        ),
+        (false, true) => bail!(nothing_to_resume(run)),
+        (true, true) => check_resumable(cfg, run, rd)?,
+        (false, false) => {
+            write_atomic(&run.config(), cfg.to_yaml()?.as_bytes())?;
+            run.write_card(&rd.card)?;
+        }
+    }
+    Ok(Some(lock))
+}
+
+/// The finished run's best weights, state and history when `--resume` finds one.
+fn finished_checkpoint(
+    cfg: &ExperimentConfig,
+    run: &RunDir,
+    opts: TrainOptions,
+) -> Result<Option<(HashMap<String, Tensor>, TrainerState, Vec<EpochRecord>)>> {
+    if !(opts.resume && run.has_checkpoint()) {
+        return Ok(None);
+    }
+    let last = load_checkpoint(&run.last(), &Device::Cpu)?;
+    if !last.state.finished {
+        bail!("{} holds an unfinished {} checkpoint, which this version never writes: remove the folder and train again", run.root.display(), cfg.model.label());
+    }
+    let best = load_checkpoint(&run.best(), &Device::Cpu)?;
+    let history = match last.extra.get(METRICS_IN_CHECKPOINT) {
+        Some(bytes) => parse_records(&String::from_utf8_lossy(bytes))?,
+        None => Vec::new(),
+    };
+    eprintln!("{} is finished; scoring it again", run.root.display());
+    Ok(Some((best.weights, last.state, history)))
+}
+
+fn parse_records(text: &str) -> Result<Vec<EpochRecord>> {
+    text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).context("a metrics record does not parse")).collect()
+}
+
+/// The features of the records `idx` and their (N, K) labels.
+fn table_of(rd: &RunData, features: &SummaryFeatures, idx: &[usize]) -> (Vec<f32>, Vec<f32>) {
+    let x = features.matrix(&rd.seqs(idx), &rd.view);
+    let y = rd.labels(idx).into_iter().flatten().collect();
+    (x, y)
+}
+
+/// The summary features of the run's view: a channel is static when the data lists it
+/// among its static descriptors.
+pub fn run_features(rd: &RunData) -> SummaryFeatures {
+    let is_static = rd.card.channels.iter().map(|c| rd.data.static_names.contains(c)).collect();
+    SummaryFeatures::new(rd.card.channels.clone(), is_static)
+}
+
+/// Boosters for every task on the fold's training split, stopped on its validation split.
+fn fit_trees(cfg: &ExperimentConfig, trees: &GbdtConfig, rd: &RunData) -> Result<Gbdt> {
+    let features = run_features(rd);
+    let k = rd.card.dims.tasks;
+    let (train_x, train_y) = table_of(rd, &features, &rd.train);
+    let (val_x, val_y) = table_of(rd, &features, &rd.val);
+    eprintln!(
+        "gbdt: {} features of {} training and {} validation records, {} task(s), at most {} trees each",
+        features.width(),
+        rd.train.len(),
+        rd.val.len(),
+        k,
+        trees.num_iterations
+    );
+    let train_table = Table { x: &train_x, labels: &train_y, tasks: k };
+    let val_table = Table { x: &val_x, labels: &val_y, tasks: k };
+    Gbdt::train(trees, features, &train_table, &val_table, cfg.training.seed, cfg.training.threads)
+}
+
+/// Saves a fitted model as the run's `best/` and finished `last/` checkpoints with its
+/// one metrics record (train and validation scores, seconds, memory).
+fn save_fitted(cfg: &ExperimentConfig, run: &RunDir, rd: &RunData, predictor: &Predictor, seconds: f64) -> Result<(TrainerState, Vec<EpochRecord>)> {
+    let score = |idx: &[usize]| -> Result<_> {
+        let probs = predictor.predict(&rd.seqs(idx), rd.card.dims.tasks, &rd.view, cfg.training.eval_batch_size, &Device::Cpu)?;
+        scored(cfg, rd, idx, probs)
+    };
+    let (_, train_loss, _) = score(&rd.train)?;
+    let (val, val_loss, _) = score(&rd.val)?;
+    let record = EpochRecord {
+        epoch: 0,
+        train_loss,
+        val_loss,
+        val_auroc: val.mean_auroc,
+        val_auprc: val.mean_auprc,
+        seconds,
+        train_samples_per_sec: rd.train.len() as f64 / seconds.max(1e-9),
+        peak_rss_mib: peak_rss_bytes().unwrap_or(0) as f64 / (1024.0 * 1024.0),
+        solver: Default::default(),
+    };
+    eprintln!("{}: val AUROC {:.4}  AUPRC {:.4}  {:.1}s", cfg.model.label(), val.mean_auroc, val.mean_auprc, seconds);
+    let state = TrainerState {
+        epochs_done: 1,
+        best_epoch: Some(0),
+        best_val_auroc: val.mean_auroc,
+        epochs_since_best: 0,
+        adam_step: 0,
+        finished: true,
+        files: Default::default(),
+    };
+    let history = vec![record];
+    let weights = predictor.weights()?;
+    let metrics = history_text(&history)?;
+    save_checkpoint(&run.best(), &weights, None, &state)?;
+    save_checkpoint_with(&run.last(), &weights, None, &state, &[(METRICS_IN_CHECKPOINT, metrics.as_bytes())])?;
+    write_atomic(&run.metrics(), metrics.as_bytes())?;
+    write_curves(cfg, run, &history, CurveMarks { best_epoch: Some(0), test_auroc: None })?;
+    Ok((state, history))
+}
+
+/// Scores the model on the test fold and writes the run's outcome files.
+fn finish_trees(cfg: &ExperimentConfig, run: &RunDir, rd: &RunData, predictor: &Predictor, state: &TrainerState, history: &[EpochRecord]) -> Result<RunSummary> {
+    let probs = predictor.predict(&rd.seqs(&rd.test), rd.card.dims.tasks, &rd.view, cfg.training.eval_batch_size, &Device::Cpu)?;
+    let (test, _, predictions) = scored(cfg, rd, &rd.test, probs)?;
+    let extras = match predictor {
+        Predictor::Trees(t) => SummaryExtras { boosting_rounds: Some(t.rounds()), neural_weight: None },
+        Predictor::Stack { trees, neural_weight, .. } => SummaryExtras { boosting_rounds: Some(trees.rounds()), neural_weight: Some(neural_weight.clone()) },
+        Predictor::Neural(_) => SummaryExtras::default(),
+    };
+    write_outcome(cfg, run, state, history, test, &predictions, extras)
+}
+
+/// A stack member's config: the stack's with the member's model and run name.
+fn member_config(cfg: &ExperimentConfig, member: ModelConfig, member_run: &RunDir) -> Result<ExperimentConfig> {
+    let mut member_cfg = cfg.clone();
+    member_cfg.model = member;
+    let leaf = member_run.root.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    member_cfg.output.run_name = Some(format!("{}-{leaf}", cfg.run_name()));
+    member_cfg.validate().map_err(|e| anyhow::anyhow!("the stack's {leaf} member: {e}"))?;
+    Ok(member_cfg)
+}
+
+fn member_predictor(run: &RunDir) -> Result<TrainedModel> {
+    TrainedModel::from_run(&run.root, &Device::Cpu).with_context(|| format!("loading the stack member {}", run.root.display()))
+}
+
+/// The neural weight per task with the best validation AUROC ([`fit_neural_weight`]).
+fn fit_weights(p_neural: &[f64], p_trees: &[f64], labels: &[Vec<f32>]) -> Result<Vec<f64>> {
+    let k = labels.first().map_or(0, Vec::len);
+    (0..k)
+        .map(|t| {
+            let column = |p: &[f64]| p.iter().skip(t).step_by(k).copied().collect::<Vec<f64>>();
+            let y: Vec<f64> = labels.iter().map(|row| row[t] as f64).collect();
+            fit_neural_weight(&column(p_neural), &column(p_trees), &y).map_err(|e| anyhow::anyhow!("fitting the stack's weight of task {t}: {e}"))
+        })
+        .collect()
+}
+
+/// The grid weight whose stack has the highest AUROC on (`p_neural`, `p_trees`, `y`),
+/// one task's validation predictions; ties go to the weight nearest 0.5 (an equal mix).
+pub fn fit_neural_weight(p_neural: &[f64], p_trees: &[f64], y: &[f64]) -> Result<f64, String> {
+    let mut best: Option<(f64, f64)> = None;
+    for w in weight_grid() {
+        let p: Vec<f64> = p_neural.iter().zip(p_trees).map(|(&a, &b)| combine(a, b, w)).collect();
+        let score = auroc(&p, y).map_err(|e| e.to_string())?;
+        let better = match best {
+            None => true,
+            Some((bw, bs)) => score > bs + 1e-12 || ((score - bs).abs() <= 1e-12 && (w - 0.5).abs() < (bw - 0.5).abs()),
+        };
+        if better {
+            best = Some((w, score));
+        }
+    }
+    Ok(best.expect("the grid is not empty").0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_fitted_weight_follows_the_member_that_ranks() {
+        // The neural member ranks perfectly, the trees' scores are reversed: w = 1 wins.
+        let y = [0.0, 0.0, 1.0, 1.0];
+        let neural = [0.1, 0.2, 0.8, 0.9];
+        let trees = [0.9, 0.8, 0.2, 0.1];
+        assert_eq!(fit_neural_weight(&neural, &trees, &y).unwrap(), 1.0);
+        assert_eq!(fit_neural_weight(&trees, &neural, &y).unwrap(), 0.0);
+        // Both rank perfectly: every weight ties, and the tie goes to 0.5.
+        assert_eq!(fit_neural_weight(&neural, &neural, &y).unwrap(), 0.5);
+    }
+}
