@@ -63,3 +63,18 @@ fn seeds_pool_into_one_row_and_other_rows_are_kept() {
     run(args(&runs, &out, &["grud"], &[0], true)).unwrap();
     assert_eq!(read_rows(&out.with_extension("json"), "mortality").unwrap().len(), 1);
 }
+
+#[test]
+fn a_fold_or_seed_given_twice_is_refused_naming_the_flag_and_the_value() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (runs, out) = (tmp.path().join("runs"), tmp.path().join("results/mortality"));
+    write_run(&runs, "mortality-grud-fold0-seed0", "grud", 0, 0, 0.80);
+    write_run(&runs, "mortality-grud-fold1-seed0", "grud", 1, 0, 0.82);
+    let mut twice = args(&runs, &out, &["grud"], &[0], false);
+    twice.folds = vec![0, 0, 0, 1];
+    let err = format!("{:#}", run(twice).unwrap_err());
+    assert!(err.contains("--folds") && err.contains("0 more than once"), "{err}");
+    let err = format!("{:#}", run(args(&runs, &out, &["grud"], &[0, 0], false)).unwrap_err());
+    assert!(err.contains("--seeds") && err.contains("0 more than once"), "{err}");
+    assert!(!out.with_extension("json").exists() && !out.with_extension("md").exists(), "nothing written");
+}

@@ -3,7 +3,8 @@
 //! Runs are `<runs>/<problem>-<entry>-fold<k>-seed<s>/summary.json` (older folders
 //! without the seed, `<problem>-<entry>-fold<k>`, are read when their summary records
 //! that seed). By default only the given entries' rows of an existing table are
-//! replaced; `--replace` rewrites the table from the given entries alone.
+//! replaced; `--replace` rewrites the table from the given entries alone. A fold or seed
+//! given twice is refused (its runs would be counted twice).
 
 use std::path::{Path, PathBuf};
 
@@ -63,7 +64,19 @@ fn find_run(runs: &Path, problem: &str, entry: &str, fold: usize, seed: u64) -> 
     Ok(None)
 }
 
+/// Refuses a value given twice in a list flag: its runs would be counted twice.
+fn check_distinct<T: PartialEq + std::fmt::Display>(flag: &str, values: &[T]) -> Result<()> {
+    for (i, v) in values.iter().enumerate() {
+        if values[..i].contains(v) {
+            anyhow::bail!("--{flag} lists {v} more than once: its runs would be counted twice; give each value once");
+        }
+    }
+    Ok(())
+}
+
 pub fn run(args: SummarizeArgs) -> Result<()> {
+    check_distinct("folds", &args.folds)?;
+    check_distinct("seeds", &args.seeds)?;
     let mut rows = Vec::new();
     for entry in &args.entries {
         let mut summaries = Vec::new();
