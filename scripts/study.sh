@@ -98,12 +98,13 @@ if [ "${1:-}" != --collect ] && [ -n "$pending" ]; then
 fi
 
 # Collect every run of the list finished at HEAD's code and rebuild the tables from the records.
+# --replace: such a run supersedes the record an older commit left (collect names each one it replaces).
 finished=()
 while read -r run _; do
   study_out_run_is_current "$OUT" "$run" && finished+=("$OUT/$run")
 done <<<"$all"
 if [ ${#finished[@]} -gt 0 ]; then
-  "$ODEGRUD" collect --runs "${finished[@]}" --out "$RECORDS" >/dev/null
+  "$ODEGRUD" collect --replace --runs "${finished[@]}" --out "$RECORDS" >/dev/null
 elif [ ! -d "$RECORDS" ]; then
   echo "study: no finished run yet" >&2; exit 0
 else

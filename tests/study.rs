@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use odegrud::cli::collect::{run as collect, CollectArgs};
 use odegrud::study::record::{collect_run, read_records};
 use odegrud::study::staleness::check;
 use odegrud::study::tables::{build, markdown, table_paths, write};
@@ -213,6 +214,73 @@ fn runs_without_provenance_or_with_a_foreign_name_are_not_collected() {
     std::fs::write(&path, summary.to_string()).unwrap();
     let err = format!("{:#}", collect_run(&run, &dir.path().join("runs")).unwrap_err());
     assert!(err.contains("records no commit"), "{err}");
+}
+
+fn collect_args(runs: &[&Path], out: &Path, replace: bool) -> CollectArgs {
+    CollectArgs { runs: runs.iter().map(|p| p.to_path_buf()).collect(), out: out.to_path_buf(), replace }
+}
+
+/// Every file under `dir` with its contents (empty when `dir` does not exist).
+fn tree(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries {
+            let path = e.unwrap().path();
+            if path.is_dir() {
+                out.extend(tree(&path));
+            } else {
+                out.push((path.clone(), std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn collect_refuses_two_run_folders_of_one_record_naming_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = write_run(&dir.path().join("a"), "grud", 0, 0, 1.0, "abc", 3);
+    let b = write_run(&dir.path().join("b"), "grud", 0, 0, 2.0, "abc", 3);
+    let records = dir.path().join("runs");
+    let err = format!("{:#}", collect(collect_args(&[&a, &b], &records, false)).unwrap_err());
+    assert!(err.contains(&a.display().to_string()) && err.contains(&b.display().to_string()), "{err}");
+    assert!(err.contains("mortality/grud/fold0-seed0"), "{err}");
+    assert!(tree(&records).is_empty(), "nothing written");
+    let err = format!("{:#}", collect(collect_args(&[&a, &b], &records, true)).unwrap_err());
+    assert!(err.contains("are both the record"), "--replace does not choose between them: {err}");
+}
+
+#[test]
+fn collect_refuses_to_change_an_existing_record_without_replace() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = write_run(&dir.path().join("c"), "grud", 0, 0, 1.0, "abc", 3);
+    let records = dir.path().join("runs");
+    collect(collect_args(&[&run], &records, false)).unwrap();
+    let before = tree(&records);
+    collect(collect_args(&[&run], &records, false)).expect("the same run again changes nothing");
+    assert_eq!(tree(&records), before);
+    let config = std::fs::read_to_string(run.join("config.yaml")).unwrap().replace("epochs: 5", "epochs: 7");
+    std::fs::write(run.join("config.yaml"), config).unwrap();
+    let err = format!("{:#}", collect(collect_args(&[&run], &records, false)).unwrap_err());
+    assert!(err.contains("mortality/grud/fold0-seed0") && err.contains("differs in config.yaml") && err.contains("--replace"), "{err}");
+    assert_eq!(tree(&records), before, "a refused collect writes nothing");
+    collect(collect_args(&[&run], &records, true)).unwrap();
+    let record = records.join("mortality/grud/fold0-seed0/config.yaml");
+    assert!(std::fs::read_to_string(record).unwrap().contains("epochs: 7"), "--replace replaces it");
+}
+
+#[test]
+fn collect_is_all_or_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let parent = dir.path().join("c");
+    write_run(&parent, "grud", 0, 0, 1.0, "abc", 3);
+    let broken = write_run(&parent, "grud", 1, 0, 1.0, "abc", 3);
+    std::fs::remove_file(broken.join("config.yaml")).unwrap();
+    let records = dir.path().join("runs");
+    let err = format!("{:#}", collect(collect_args(&[&parent], &records, false)).unwrap_err());
+    assert!(err.contains("config.yaml"), "{err}");
+    assert!(tree(&records).is_empty(), "the good run before the broken one is not written either: {:?}", tree(&records));
 }
 
 /// The repository's own committed study tables match results/runs/ and were trained

@@ -2,7 +2,8 @@
 //! run's `summary.json` (test metrics, version, commit, dirty flag, command),
 //! `config.yaml` (the resolved config, so the epoch cap is known) and `predictions.csv`
 //! (`record_id,fold,seed,label_<task>...,prob_<task>...`, one row per test record).
-//! [`collect_run`] writes one from a run folder; [`read_records`] reads them all back.
+//! [`record_of_run`] builds one from a run folder in memory, [`collect_run`] writes it;
+//! [`read_records`] reads them all back.
 
 use std::path::{Path, PathBuf};
 
@@ -87,25 +88,94 @@ fn read_predictions(path: &Path, seed: u64) -> Result<Predictions> {
     Predictions::parse(&plain).with_context(|| format!("{} is not a study predictions file (columns as numbered without `seed`)", path.display()))
 }
 
-/// Copies the finished run folder `run` into its record under `root`; returns the
-/// record folder. Refuses runs without a summary, a recorded commit or command.
-pub fn collect_run(run: &Path, root: &Path) -> Result<PathBuf> {
-    let summary = read_summary(&run.join("summary.json"))?;
+/// The record of one run folder, built in memory: nothing is written until [`Self::write`].
+#[derive(Debug, Clone)]
+pub struct PendingRecord {
+    /// The run folder it is made from.
+    pub run: PathBuf,
+    /// The record folder it belongs in.
+    pub dir: PathBuf,
+    /// (file name, contents) of each of the record's files.
+    pub files: Vec<(&'static str, Vec<u8>)>,
+}
+
+/// What a [`PendingRecord`] would do to the record folder already there.
+#[derive(Debug, Clone, PartialEq)]
+pub enum RecordChange {
+    /// No record file exists yet.
+    New,
+    /// Every record file exists with the same contents.
+    Unchanged,
+    /// These files are missing or differ.
+    Differs(Vec<&'static str>),
+}
+
+impl PendingRecord {
+    /// Compares the record with the files already in its folder.
+    pub fn change(&self) -> Result<RecordChange> {
+        let mut differ = Vec::new();
+        let mut existing = 0;
+        for (name, contents) in &self.files {
+            let path = self.dir.join(name);
+            if !path.exists() {
+                differ.push(*name);
+                continue;
+            }
+            existing += 1;
+            if std::fs::read(&path).with_context(|| format!("cannot read {}", path.display()))? != *contents {
+                differ.push(*name);
+            }
+        }
+        Ok(match (existing, differ.is_empty()) {
+            (0, _) => RecordChange::New,
+            (_, true) => RecordChange::Unchanged,
+            _ => RecordChange::Differs(differ),
+        })
+    }
+
+    /// Writes the record's files (each atomically), replacing any there.
+    pub fn write(&self) -> Result<()> {
+        std::fs::create_dir_all(&self.dir).with_context(|| format!("cannot create {}", self.dir.display()))?;
+        for (name, contents) in &self.files {
+            write_atomic(&self.dir.join(name), contents)?;
+        }
+        Ok(())
+    }
+}
+
+/// Builds the record of the finished run folder `run` under `root` without writing it.
+/// Refuses runs without a summary, a recorded commit or command.
+pub fn record_of_run(run: &Path, root: &Path) -> Result<PendingRecord> {
+    let summary_path = run.join("summary.json");
+    let summary = read_summary(&summary_path)?;
     let provenance = summary.provenance.as_ref().with_context(|| {
         format!("{} records no commit (trained by an older odegrud): retrain it to commit it as a study run", run.display())
     })?;
     if provenance.command.is_empty() {
         bail!("{} records no command line (trained by an older odegrud): retrain it", run.display());
     }
-    let entry = entry_of(&summary).with_context(|| format!("in {}", run.join("summary.json").display()))?;
-    let config = std::fs::read_to_string(run.join("config.yaml")).with_context(|| format!("cannot read {}", run.join("config.yaml").display()))?;
-    let predictions = std::fs::read_to_string(run_predictions_path(run)).with_context(|| format!("cannot read {}", run_predictions_path(run).display()))?;
-    let dir = record_dir(root, &summary.problem, &entry, summary.fold, summary.seed);
-    std::fs::create_dir_all(&dir).with_context(|| format!("cannot create {}", dir.display()))?;
-    write_atomic(&dir.join("summary.json"), std::fs::read(run.join("summary.json"))?.as_slice())?;
-    write_atomic(&dir.join("config.yaml"), config.as_bytes())?;
-    write_atomic(&dir.join("predictions.csv"), with_seed_column(&predictions, summary.seed).as_bytes())?;
-    Ok(dir)
+    let entry = entry_of(&summary).with_context(|| format!("in {}", summary_path.display()))?;
+    let config = std::fs::read(run.join("config.yaml")).with_context(|| format!("cannot read {}", run.join("config.yaml").display()))?;
+    let predictions = std::fs::read_to_string(run_predictions_path(run))
+        .with_context(|| format!("cannot read {}", run_predictions_path(run).display()))?;
+    let summary_bytes = std::fs::read(&summary_path).with_context(|| format!("cannot read {}", summary_path.display()))?;
+    Ok(PendingRecord {
+        run: run.to_path_buf(),
+        dir: record_dir(root, &summary.problem, &entry, summary.fold, summary.seed),
+        files: vec![
+            ("summary.json", summary_bytes),
+            ("config.yaml", config),
+            ("predictions.csv", with_seed_column(&predictions, summary.seed).into_bytes()),
+        ],
+    })
+}
+
+/// Copies the finished run folder `run` into its record under `root`, replacing any
+/// record there (`odegrud collect` checks first); returns the record folder.
+pub fn collect_run(run: &Path, root: &Path) -> Result<PathBuf> {
+    let record = record_of_run(run, root)?;
+    record.write()?;
+    Ok(record.dir)
 }
 
 /// Reads one record folder; errors name the file.
