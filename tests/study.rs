@@ -283,6 +283,73 @@ fn collect_is_all_or_nothing() {
     assert!(tree(&records).is_empty(), "the good run before the broken one is not written either: {:?}", tree(&records));
 }
 
+/// Rewrites the JSON file at `path` with `edit` applied.
+fn edit_json(path: &Path, edit: impl Fn(&mut serde_json::Value)) {
+    let mut value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    edit(&mut value);
+    std::fs::write(path, serde_json::to_string_pretty(&value).unwrap()).unwrap();
+}
+
+/// The error of reading the records of a scratch study after `edit` of its record
+/// `mortality/<entry>/fold0-seed0` (the record folder is passed); the records are
+/// read back fine before the edit.
+fn error_after_edit(entry: &str, edit: impl Fn(&Path)) -> (String, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, _, current) = scratch_repo(dir.path());
+    let records = collected(dir.path(), &current);
+    read_records(&records).expect("the records as collected are consistent");
+    let record = records.join("mortality").join(entry).join("fold0-seed0");
+    edit(&record);
+    let err = format!("{:#}", read_records(&records).unwrap_err());
+    (err, record.strip_prefix(dir.path()).unwrap().to_path_buf())
+}
+
+#[test]
+fn a_summary_whose_metrics_its_predictions_do_not_give_is_refused_naming_both_values() {
+    // The mean AUROC the table's column is made of, edited to 0.99.
+    let (err, record) = error_after_edit("grud", |r| edit_json(&r.join("summary.json"), |s| s["test"]["mean_auroc"] = 0.99.into()));
+    assert!(err.contains(&record.join("summary.json").display().to_string()) && err.contains("mean test AUROC is 0.99"), "{err}");
+    assert!(err.contains("predictions.csv gives 0."), "{err}");
+    // The task's AUROC alone.
+    let (err, _) = error_after_edit("grud", |r| {
+        edit_json(&r.join("summary.json"), |s| s["test"]["tasks"]["in_hospital_death"]["auroc"] = 0.99.into())
+    });
+    assert!(err.contains("test AUROC of in_hospital_death is 0.99"), "{err}");
+    // Flipped probabilities: the summary's AUROC stays, the predictions' is 1 - it.
+    let (err, record) = error_after_edit("ode_grud", |r| {
+        let path = r.join("predictions.csv");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines = text.lines();
+        let mut out = format!("{}\n", lines.next().unwrap());
+        for line in lines {
+            let (head, p) = line.rsplit_once(',').unwrap();
+            out.push_str(&format!("{head},{:.9}\n", 1.0 - p.parse::<f64>().unwrap()));
+        }
+        std::fs::write(&path, out).unwrap();
+    });
+    assert!(
+        err.contains(&record.join("summary.json").display().to_string()) && err.contains("test AUROC of in_hospital_death is 0.9"),
+        "{err}"
+    );
+    assert!(err.contains(&record.join("predictions.csv").display().to_string()) && err.contains("gives 0.0"), "{err}");
+}
+
+#[test]
+fn a_summary_whose_model_is_not_its_entrys_is_refused() {
+    let (err, record) = error_after_edit("ode_grud", |r| edit_json(&r.join("summary.json"), |s| s["model"] = "grud".into()));
+    assert!(
+        err.contains(&record.join("summary.json").display().to_string())
+            && err.contains("model `grud` does not match the entry `ode_grud`"),
+        "{err}"
+    );
+    // A resolution entry or a control of a model is that model's.
+    let dir = tempfile::tempdir().unwrap();
+    let run = write_run(&dir.path().join("c"), "grud_res10min", 0, 0, 1.0, "abc", 3);
+    edit_json(&run.join("summary.json"), |s| s["model"] = "grud".into());
+    collect_run(&run, &dir.path().join("runs")).unwrap();
+    assert_eq!(read_records(&dir.path().join("runs")).unwrap()[0].summary.model, "grud");
+}
+
 /// The repository's own committed study tables match results/runs/ and were trained
 /// at a commit whose code equals HEAD's (with no runs committed, no table may exist).
 #[test]

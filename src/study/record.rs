@@ -3,13 +3,15 @@
 //! `config.yaml` (the resolved config, so the epoch cap is known) and `predictions.csv`
 //! (`record_id,fold,seed,label_<task>...,prob_<task>...`, one row per test record).
 //! [`record_of_run`] builds one from a run folder in memory, [`collect_run`] writes it;
-//! [`read_records`] reads them all back.
+//! [`read_records`] reads them all back, refusing a record whose summary disagrees with
+//! its predictions or its entry.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context, Result};
 
 use crate::train::config::ExperimentConfig;
+use crate::train::metrics::{binary_metrics, BinaryMetrics};
 use crate::train::predictions::{run_predictions_path, Predictions};
 use crate::train::report::read_summary;
 use crate::train::trainer::RunSummary;
@@ -178,6 +180,59 @@ pub fn collect_run(run: &Path, root: &Path) -> Result<PathBuf> {
     Ok(record.dir)
 }
 
+/// How far a summary's metric may be from the one its predictions give.
+pub const METRIC_TOLERANCE: f64 = 1e-9;
+
+/// Refuses a record whose summary disagrees with its own predictions (per-task AUROC and
+/// AUPRC, and their means) or whose `model` is not its entry's: the tables take the
+/// summary's metrics and pool the predictions, so an edit to one alone would move half
+/// the table.
+fn check_consistent(dir: &Path, entry: &str, summary: &RunSummary, predictions: &Predictions) -> Result<()> {
+    let summary_path = dir.join("summary.json");
+    let predictions_path = dir.join("predictions.csv");
+    if summary.model != entry && !entry.starts_with(&format!("{}_", summary.model)) {
+        bail!(
+            "{}: model `{}` does not match the entry `{entry}` of the run's name and folder (an entry is its model's name or starts with it, as grud_res10min, ode_grud_control): the record was edited or mislabelled; collect the run again (odegrud collect --replace)",
+            summary_path.display(),
+            summary.model
+        );
+    }
+    let tasks: Vec<&str> = summary.test.tasks.iter().map(|t| t.0.as_str()).collect();
+    if tasks != predictions.tasks.iter().map(String::as_str).collect::<Vec<_>>() {
+        bail!(
+            "{} scores the tasks {tasks:?}, {} predicts {:?}: collect the run again (odegrud collect --replace)",
+            summary_path.display(),
+            predictions_path.display(),
+            predictions.tasks
+        );
+    }
+    let mut recomputed = Vec::with_capacity(tasks.len());
+    for (k, (task, stated)) in summary.test.tasks.iter().enumerate() {
+        let (labels, probs) = predictions.task(k);
+        let m = binary_metrics(&probs, &labels).with_context(|| format!("{}, task {task}", predictions_path.display()))?;
+        agree(&summary_path, &predictions_path, &format!("test AUROC of {task}"), stated.auroc, m.auroc)?;
+        agree(&summary_path, &predictions_path, &format!("test AUPRC of {task}"), stated.auprc, m.auprc)?;
+        recomputed.push(m);
+    }
+    let mean = |f: fn(&BinaryMetrics) -> f64| recomputed.iter().map(f).sum::<f64>() / recomputed.len() as f64;
+    agree(&summary_path, &predictions_path, "mean test AUROC", summary.test.mean_auroc, mean(|m| m.auroc))?;
+    agree(&summary_path, &predictions_path, "mean test AUPRC", summary.test.mean_auprc, mean(|m| m.auprc))
+}
+
+/// Refuses a summary's `what` (`stated`) that is not what the predictions give
+/// (`recomputed`) within [`METRIC_TOLERANCE`] (a NaN on either side disagrees).
+fn agree(summary: &Path, predictions: &Path, what: &str, stated: f64, recomputed: f64) -> Result<()> {
+    let close = (stated - recomputed).abs() <= METRIC_TOLERANCE;
+    if !close {
+        bail!(
+            "{}: {what} is {stated}, but {} gives {recomputed}: one of them was edited or the record is damaged; collect the run again (odegrud collect --replace)",
+            summary.display(),
+            predictions.display()
+        );
+    }
+    Ok(())
+}
+
 /// Reads one record folder; errors name the file.
 pub fn read_record(dir: &Path) -> Result<RunRecord> {
     let summary = read_summary(&dir.join("summary.json"))?;
@@ -193,6 +248,7 @@ pub fn read_record(dir: &Path) -> Result<RunRecord> {
     if !dir.ends_with(&expected) {
         bail!("{} holds the run {}, which belongs in .../{}", dir.display(), summary.run, expected.display());
     }
+    check_consistent(dir, &entry, &summary, &predictions)?;
     let adjoint = config.model.solver().is_some_and(|s| s.adjoint);
     Ok(RunRecord { entry, epoch_cap: config.training.epochs, adjoint, summary, predictions })
 }
