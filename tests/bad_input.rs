@@ -353,6 +353,24 @@ fn empty_files_stray_files_and_huge_values_are_named_in_strict_mode() {
 }
 
 #[test]
+fn a_record_id_beyond_u32_is_refused_not_clamped_onto_another_id() {
+    let text = |id: &str| format!("Time,Parameter,Value\n00:00,RecordID,{id}\n00:05,HR,70\n");
+    for bad in ["99999999999", "4294967296", "4294967296.4", "4294967295.5", "-1", "1.5"] {
+        let err = format!("{:#}", parse_record_text("set-t/stay.txt", &text(bad), false).unwrap_err());
+        assert!(
+            err.contains(&format!("RecordID \"{bad}\" is not a whole number from 0 to 4294967295")) && err.contains("line 2"),
+            "{bad}: {err}"
+        );
+        // Lenient: the line is skipped and counted; the id comes from the file name.
+        let (rec, issues) = parse_record_text("set-t/7.txt", &text(bad), true).unwrap();
+        assert_eq!((rec.record_id, issues.count()), (7, 1), "{bad}");
+    }
+    for (good, id) in [("4294967295", u32::MAX), ("132539", 132539), ("132539.0", 132539)] {
+        assert_eq!(parse_record_text("set-t/stay.txt", &text(good), false).unwrap().0.record_id, id, "{good}");
+    }
+}
+
+#[test]
 fn an_archive_cut_at_a_member_boundary_is_an_error_not_half_the_records() {
     let tmp = tempfile::tempdir().unwrap();
     let files: Vec<(&str, Vec<u8>)> = vec![("1.txt", record(1).into_bytes()), ("2.txt", record(2).into_bytes())];

@@ -142,6 +142,18 @@ fn id_from_name(name: &str) -> Option<u32> {
     stem.parse().ok()
 }
 
+/// A RecordID value as an id: a whole number from 0 to `u32::MAX`, written as an integer,
+/// maybe with a zero fraction (`132539.0`). Read from the text, not through a float, so
+/// that nothing else (`4294967296`, `4294967296.4`) is rounded or clamped onto an id.
+fn parse_record_id(v: &str) -> Option<u32> {
+    let whole = match v.split_once('.') {
+        Some((whole, fraction)) if fraction.bytes().all(|b| b == b'0') => whole,
+        Some(_) => return None,
+        None => v,
+    };
+    whole.parse().ok()
+}
+
 /// Parses one record file's text. `name` is used in error messages and to check RecordID.
 ///
 /// A malformed line (wrong field count, bad time, non-numeric value, unknown parameter) is
@@ -219,11 +231,10 @@ pub fn parse_record_text(name: &str, text: &str, lenient: bool) -> Result<(Parse
         };
         match param {
             Param::RecordId => {
-                if value < 0.0 || value.fract() != 0.0 || value > u32::MAX as f32 {
-                    problem(format!("RecordID {v:?} is not a non-negative integer"), &mut issues)?;
+                let Some(id) = parse_record_id(v) else {
+                    problem(format!("RecordID {v:?} is not a whole number from 0 to {}", u32::MAX), &mut issues)?;
                     continue;
-                }
-                let id: u32 = v.parse().unwrap_or(value as u32);
+                };
                 if let Some(prev) = record_id {
                     if prev != id {
                         bail!("{name} line {lineno}: a second RecordID {id} differs from {prev}");
