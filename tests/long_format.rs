@@ -202,6 +202,34 @@ fn bad_input_is_a_named_error_or_a_counted_skip() {
 }
 
 #[test]
+fn an_unterminated_quote_is_one_bad_line_not_the_rest_of_the_file() {
+    let good = good_obs();
+    // Line 6 is `2,0.5,HR,80`: its quote never closes.
+    let obs = good.replace("2,0.5,HR,80\n", "2,0.5,\"HR,80\n");
+    assert_ne!(obs, good);
+    let tmp = tempfile::tempdir().unwrap();
+    let card = tiny(tmp.path(), &obs, OUTCOMES, VARS);
+    let err = format!("{:#}", prep(&card, false).unwrap_err());
+    assert!(err.contains("obs.csv line 6") && err.contains("unterminated quote"), "{err}");
+    assert!(!err.contains("2,2.25") && !err.contains("6,0,age"), "the rest of the file is not quoted: {err}");
+    let d = prep(&card, true).unwrap();
+    assert_eq!((d.len(), d.report.lines_skipped), (6, 1), "one line skipped, every stay kept");
+    let whole = prep(&tiny(tmp.path(), &good, OUTCOMES, VARS), false).unwrap();
+    for i in [0, 2, 3, 4, 5] {
+        assert_eq!(d.sequences[i].dense(), whole.sequences[i].dense(), "stay {} keeps every row", i + 1);
+    }
+    // The same in the outcomes table: one row (stay 4) skipped.
+    let card = tiny(tmp.path(), &good, &OUTCOMES.replace("4,1\n", "4,\"1\n"), VARS);
+    let err = format!("{:#}", prep(&card, false).unwrap_err());
+    assert!(err.contains("out.csv line 5") && err.contains("unterminated quote") && !err.contains("5,0"), "{err}");
+    let d = prep(&card, true).unwrap();
+    assert_eq!((d.len(), d.report.outcome_lines_skipped), (5, 1));
+    // A quote that closes on its line, or one inside an unquoted field, is no problem.
+    let quoted = good.replace("2,0.5,HR,80\n", "2,0.5,\"HR\",80\n");
+    assert_eq!(prep(&tiny(tmp.path(), &quoted, OUTCOMES, VARS), false).unwrap().sequences[1].dense(), whole.sequences[1].dense());
+}
+
+#[test]
 fn missing_columns_and_bad_cards_name_the_key() {
     let tmp = tempfile::tempdir().unwrap();
     let obs = good_obs().replacen("id,time,variable,value", "id,t,variable,value", 1);

@@ -4,6 +4,8 @@
 //!
 //! Every problem is an error naming the file, line and column, or under `lenient` a skipped
 //! row listed in [`LineIssues`]; [`super::long_format`] turns the rows into prepared data.
+//! A quote left open is a problem of its own line, not a field that swallows the rest of
+//! the file.
 
 use super::dataset_card::{CardVariable, LoadedCard};
 use super::record::{LineIssue, LineIssues};
@@ -101,6 +103,51 @@ fn csv_reader(bytes: &[u8]) -> csv::Reader<&[u8]> {
     csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).flexible(true).from_reader(bytes)
 }
 
+/// Whether `line` leaves a quoted field open, as the CSV reader reads it: a `"` that starts
+/// a field opens it, `""` inside is a quote, and a lone `"` closes it (a quote inside an
+/// unquoted field is text). The reader would take the following lines into that field.
+fn leaves_quote_open(line: &[u8]) -> bool {
+    let (mut quoted, mut field_start) = (false, true);
+    let mut bytes = line.iter().peekable();
+    while let Some(&b) = bytes.next() {
+        if quoted {
+            if b == b'"' && bytes.next_if_eq(&&b'"').is_none() {
+                quoted = false;
+            }
+        } else if b == b'"' && field_start {
+            quoted = true;
+        }
+        field_start = !quoted && b == b',';
+    }
+    quoted
+}
+
+/// The table's bytes with every line that leaves a quote open emptied (its line break
+/// kept, so line numbers stay), each one reported: under `lenient` one skipped line, not
+/// the rest of the file; strict, an error naming the line. An open quote in the header is
+/// always an error. Borrowed unchanged when every quote closes on its line.
+fn close_quotes<'a>(bytes: &'a [u8], problems: &mut Problems) -> Result<std::borrow::Cow<'a, [u8]>> {
+    const REASON: &str = "unterminated quote (a quoted field must close on its own line)";
+    let mut out: Option<Vec<u8>> = None;
+    let mut start = 0;
+    for (i, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let end = start + line.len();
+        if leaves_quote_open(line) {
+            let content = String::from_utf8_lossy(line).trim_end_matches('\r').to_string();
+            if i == 0 {
+                bail!("{} line 1: {REASON} in the header, got {content:?}", problems.file);
+            }
+            problems.report(i as u64 + 1, None, REASON.to_string(), content)?;
+            let kept = out.get_or_insert_with(|| bytes[..start].to_vec());
+            kept.extend_from_slice(&bytes[end..(end + 1).min(bytes.len())]);
+        } else if let Some(kept) = out.as_mut() {
+            kept.extend_from_slice(&bytes[start..(end + 1).min(bytes.len())]);
+        }
+        start = end + 1;
+    }
+    Ok(out.map_or(std::borrow::Cow::Borrowed(bytes), std::borrow::Cow::Owned))
+}
+
 /// The header's column names (a UTF-8 BOM removed).
 fn header(r: &mut csv::Reader<&[u8]>, file: &str) -> Result<Vec<String>> {
     let h = r.headers().with_context(|| format!("{file} line 1: cannot read the header"))?;
@@ -147,6 +194,12 @@ impl Problems {
         } else {
             bail!("{at}: {reason}, got {content:?}")
         }
+    }
+
+    /// The skipped lines in line order (an unterminated quote is found before the rows).
+    fn into_issues(mut self) -> LineIssues {
+        self.issues.lines.sort_by_key(|l| l.line);
+        self.issues
     }
 }
 
@@ -214,6 +267,8 @@ fn read_observations(
     let file = path.display().to_string();
     let (bytes, _) = read_table(path, "observations")?;
     let c = &card.card.columns;
+    let mut problems = Problems::new(&file, lenient);
+    let bytes = close_quotes(&bytes, &mut problems)?;
     let mut r = csv_reader(&bytes);
     let cols = header(&mut r, &file)?;
     let ci = column(&cols, &c.id, "columns.id", &file, &card.path)?;
@@ -222,7 +277,6 @@ fn read_observations(
     let cx = column(&cols, &c.value, "columns.value", &file, &card.path)?;
     let unit = card.card.time_unit;
     let window = card.window_minutes();
-    let mut problems = Problems::new(&file, lenient);
     let mut rows = Vec::with_capacity(bytes.len() / 20);
     let mut rec = csv::ByteRecord::new();
     loop {
@@ -298,7 +352,7 @@ fn read_observations(
             Err((col, reason)) => problems.report(line, Some(&col), reason, row_text(&rec))?,
         }
     }
-    Ok((rows, problems.issues))
+    Ok((rows, problems.into_issues()))
 }
 
 fn in_range(v: &CardVariable, x: f32) -> bool {
@@ -316,6 +370,8 @@ fn read_statics(
 ) -> Result<(Vec<Row>, LineIssues)> {
     let file = path.display().to_string();
     let (bytes, _) = read_table(path, "statics")?;
+    let mut problems = Problems::new(&file, lenient);
+    let bytes = close_quotes(&bytes, &mut problems)?;
     let mut r = csv_reader(&bytes);
     let cols = header(&mut r, &file)?;
     let id_col = &card.card.columns.id;
@@ -326,7 +382,6 @@ fn read_statics(
         vars.push((k, v));
     }
     implausible.resize(table.vars.len().max(implausible.len()), 0);
-    let mut problems = Problems::new(&file, lenient);
     let mut seen: HashMap<u32, u64> = HashMap::new();
     let mut rows = Vec::new();
     let mut rec = csv::ByteRecord::new();
@@ -375,7 +430,7 @@ fn read_statics(
             }
         }
     }
-    Ok((rows, problems.issues))
+    Ok((rows, problems.into_issues()))
 }
 
 /// Reads observations (and statics) and checks for duplicate observations.
@@ -440,13 +495,14 @@ pub(super) struct ReadOutcomes {
 pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>, lenient: bool) -> Result<(ReadOutcomes, String)> {
     let file = path.display().to_string();
     let (bytes, sha) = read_table(path, "outcomes")?;
+    let mut problems = Problems::new(&file, lenient);
+    let bytes = close_quotes(&bytes, &mut problems)?;
     let mut r = csv_reader(&bytes);
     let cols = header(&mut r, &file)?;
     let id_col = &card.card.columns.id;
     let ci = column(&cols, id_col, "columns.id", &file, &card.path)?;
     let label_cols: Vec<usize> =
         card.card.labels.iter().map(|l| column(&cols, l, "labels", &file, &card.path)).collect::<Result<_>>()?;
-    let mut problems = Problems::new(&file, lenient);
     let mut out = ReadOutcomes { labels: BTreeMap::new(), rows: 0, unknown_ids: Vec::new(), issues: LineIssues::default() };
     let mut lines: HashMap<u32, u64> = HashMap::new();
     let mut rec = csv::ByteRecord::new();
@@ -499,6 +555,6 @@ pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>
         out.rows += 1;
         out.labels.insert(id, labels);
     }
-    out.issues = problems.issues;
+    out.issues = problems.into_issues();
     Ok((out, sha))
 }
