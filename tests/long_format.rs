@@ -230,6 +230,27 @@ fn an_unterminated_quote_is_one_bad_line_not_the_rest_of_the_file() {
 }
 
 #[test]
+fn a_huge_bad_field_is_quoted_in_a_few_hundred_bytes() {
+    let huge = "9".repeat(1_000_000) + "x";
+    let obs = format!("{}2,1,HR,{huge}\n", good_obs());
+    let tmp = tempfile::tempdir().unwrap();
+    let card = tiny(tmp.path(), &obs, OUTCOMES, VARS);
+    let err = format!("{:#}", prep(&card, false).unwrap_err());
+    assert!(err.len() < 1000 && err.contains("obs.csv line 20") && err.contains("non-numeric value"), "{} bytes: {}", err.len(), &err[..300]);
+    assert!(err.contains(&format!("of {} bytes", huge.len())), "{err}");
+    let d = prep(&card, true).unwrap();
+    let listed: usize = d.report.skipped_lines_first.iter().map(String::len).sum();
+    assert!(d.report.lines_skipped == 1 && listed < 1000, "{listed} bytes in the report");
+    assert!(d.report.skipped_lines_first[0].contains("bytes in all"), "{:?}", d.report.skipped_lines_first);
+    // A PhysioNet-format record: the same.
+    let text = format!("Time,Parameter,Value\n00:00,RecordID,7\n00:05,HR,{huge}\n");
+    let err = format!("{:#}", odegrud::data::parse_record_text("set-t/7.txt", &text, false).unwrap_err());
+    assert!(err.len() < 1000 && err.contains("line 3") && err.contains(&format!("of {} bytes", huge.len() + 9)), "{} bytes", err.len());
+    let (_, issues) = odegrud::data::parse_record_text("set-t/7.txt", &text, true).unwrap();
+    assert!(issues.lines[0].content.len() < 300 && issues.lines[0].reason.len() < 300, "{:?}", issues.lines[0].reason);
+}
+
+#[test]
 fn missing_columns_and_bad_cards_name_the_key() {
     let tmp = tempfile::tempdir().unwrap();
     let obs = good_obs().replacen("id,time,variable,value", "id,t,variable,value", 1);

@@ -5,6 +5,7 @@
 //! form the problem. Unknown keys are errors naming the card, line and key. File paths in
 //! the card are relative to the card's folder.
 
+use crate::util::excerpt::quoted;
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
@@ -35,14 +36,14 @@ impl TimeUnit {
     /// Parses one time cell into minutes since the start of the record (not yet floored).
     pub fn minutes(&self, cell: &str) -> std::result::Result<f64, String> {
         let num = |s: &str| -> std::result::Result<f64, String> {
-            s.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| format!("non-numeric time {s:?}"))
+            s.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| format!("non-numeric time {}", quoted(s)))
         };
         match self {
             TimeUnit::Hours => Ok(num(cell)? * 60.0),
             TimeUnit::Minutes => num(cell),
             TimeUnit::Seconds => Ok(num(cell)? / 60.0),
             TimeUnit::HoursMinutes => {
-                let bad = || format!("bad time {cell:?} (expected HH:MM, e.g. 07:30 or 47:05)");
+                let bad = || format!("bad time {} (expected HH:MM, e.g. 07:30 or 47:05)", quoted(cell));
                 let (h, m) = cell.split_once(':').ok_or_else(bad)?;
                 let digits = |t: &str| !t.is_empty() && t.bytes().all(|b| b.is_ascii_digit());
                 if !digits(h) || m.len() != 2 || !digits(m) || h.len() > 5 {
@@ -50,7 +51,7 @@ impl TimeUnit {
                 }
                 let (h, m): (f64, f64) = (h.parse().map_err(|_| bad())?, m.parse().map_err(|_| bad())?);
                 if m >= 60.0 {
-                    return Err(format!("bad time {cell:?} (minutes must be below 60)"));
+                    return Err(format!("bad time {} (minutes must be below 60)", quoted(cell)));
                 }
                 Ok(h * 60.0 + m)
             }

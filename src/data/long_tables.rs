@@ -9,6 +9,7 @@
 
 use super::dataset_card::{CardVariable, LoadedCard};
 use super::record::{LineIssue, LineIssues};
+use crate::util::excerpt::{excerpt, quoted};
 use anyhow::{bail, Context, Result};
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -67,7 +68,8 @@ impl VariableTable {
         }
         match self.spec {
             VariableSpec::Listed(_) => Err(format!(
-                "variable {name:?} is not in the card's variables (add it there, or skip such rows with --lenient)"
+                "variable {} is not in the card's variables (add it there, or skip such rows with --lenient)",
+                quoted(name)
             )),
             VariableSpec::Fixed(_) => Ok(None),
             VariableSpec::Derived => {
@@ -135,7 +137,7 @@ fn close_quotes<'a>(bytes: &'a [u8], problems: &mut Problems) -> Result<std::bor
         if leaves_quote_open(line) {
             let content = String::from_utf8_lossy(line).trim_end_matches('\r').to_string();
             if i == 0 {
-                bail!("{} line 1: {REASON} in the header, got {content:?}", problems.file);
+                bail!("{} line 1: {REASON} in the header, got {}", problems.file, quoted(&content));
             }
             problems.report(i as u64 + 1, None, REASON.to_string(), content)?;
             let kept = out.get_or_insert_with(|| bytes[..start].to_vec());
@@ -189,10 +191,10 @@ impl Problems {
                 Some(c) => format!("column {c:?}: {reason}"),
                 None => reason,
             };
-            self.issues.lines.push(LineIssue { line: line as usize, reason, content });
+            self.issues.lines.push(LineIssue { line: line as usize, reason, content: excerpt(&content) });
             Ok(())
         } else {
-            bail!("{at}: {reason}, got {content:?}")
+            bail!("{at}: {reason}, got {}", quoted(&content))
         }
     }
 
@@ -208,11 +210,11 @@ fn row_text(rec: &csv::ByteRecord) -> String {
 }
 
 fn parse_id(cell: &str) -> std::result::Result<u32, String> {
-    cell.parse::<u32>().map_err(|_| format!("id {cell:?} is not a whole number from 0 to {}", u32::MAX))
+    cell.parse::<u32>().map_err(|_| format!("id {} is not a whole number from 0 to {}", quoted(cell), u32::MAX))
 }
 
 fn parse_value(cell: &str) -> std::result::Result<f32, String> {
-    cell.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| format!("non-numeric value {cell:?}"))
+    cell.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| format!("non-numeric value {}", quoted(cell)))
 }
 
 /// What a well-formed observation row turned into.
@@ -309,7 +311,8 @@ fn read_observations(
                 return Err((
                     c.time.clone(),
                     format!(
-                        "time {tcell:?} is outside the observation window [0, {} h] (window_hours in {})",
+                        "time {} is outside the observation window [0, {} h] (window_hours in {})",
+                        quoted(tcell),
                         card.card.window_hours,
                         card.path.display()
                     ),
@@ -325,7 +328,7 @@ fn read_observations(
             let value = utf8(&rec[cx]).and_then(parse_value).map_err(at(&c.value))?;
             let minute = (t.max(0.0) + 1e-9).floor() as u16;
             if table.vars[var as usize].is_static && minute != 0 {
-                return Err((c.time.clone(), format!("{name:?} is a static variable, observed at time 0 only")));
+                return Err((c.time.clone(), format!("{} is a static variable, observed at time 0 only", quoted(name))));
             }
             Ok(Parsed::Row(Row { id, minute, var, value, time_bits: t.max(0.0).to_bits(), line: line as u32 }))
         })();
@@ -378,7 +381,7 @@ fn read_statics(
     let ci = column(&cols, id_col, "columns.id", &file, &card.path)?;
     let mut vars: Vec<(usize, Option<u32>)> = Vec::new();
     for (k, name) in cols.iter().enumerate().filter(|&(k, _)| k != ci) {
-        let v = table.lookup(name, true).map_err(|e| anyhow::anyhow!("{file} line 1, column {name:?}: {e}"))?;
+        let v = table.lookup(name, true).map_err(|e| anyhow::anyhow!("{file} line 1, column {}: {e}", quoted(name)))?;
         vars.push((k, v));
     }
     implausible.resize(table.vars.len().max(implausible.len()), 0);
@@ -540,7 +543,7 @@ pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>
                     }
                 }
                 _ => {
-                    bad = Some((cols[k].clone(), format!("label {cell:?} must be 0, 1 or empty (missing)")));
+                    bad = Some((cols[k].clone(), format!("label {} must be 0, 1 or empty (missing)", quoted(&cell))));
                     break;
                 }
             }

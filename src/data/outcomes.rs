@@ -1,5 +1,6 @@
 //! Reading `Outcomes-*.txt`: `RecordID,SAPS-I,SOFA,Length_of_stay,Survival,In-hospital_death`.
 
+use crate::util::excerpt::quoted;
 use anyhow::{bail, Context, Result};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -31,7 +32,7 @@ pub fn parse_outcomes_text(name: &str, text: &str, lenient: bool) -> Result<(BTr
     let cols: Vec<&str> = header.trim().split(',').map(str::trim).collect();
     let col = |want: &str| -> Result<usize> {
         cols.iter().position(|c| *c == want).with_context(|| {
-            format!("{name} line 1: header lacks column {want:?}, got {:?}", header.trim())
+            format!("{name} line 1: header lacks column {want:?}, got {}", quoted(header.trim()))
         })
     };
     let (ci, cs, cf, cl, cv, cd) =
@@ -48,11 +49,11 @@ pub fn parse_outcomes_text(name: &str, text: &str, lenient: bool) -> Result<(BTr
             let num = |k: usize| -> std::result::Result<f32, String> {
                 super::record::parse_value(f[k]).map_err(|e| format!("{e} in column {}", cols[k]))
             };
-            let id: u32 = f[ci].parse().map_err(|_| format!("bad RecordID {:?}", f[ci]))?;
+            let id: u32 = f[ci].parse().map_err(|_| format!("bad RecordID {}", quoted(f[ci])))?;
             let death = match f[cd] {
                 "0" => false,
                 "1" => true,
-                other => return Err(format!("In-hospital_death must be 0 or 1, not {other:?}")),
+                other => return Err(format!("In-hospital_death must be 0 or 1, not {}", quoted(other))),
             };
             Ok(Outcome {
                 record_id: id,
@@ -70,10 +71,10 @@ pub fn parse_outcomes_text(name: &str, text: &str, lenient: bool) -> Result<(BTr
                 }
             }
             Err(reason) if lenient => {
-                eprintln!("warning: {name} line {}: {reason}, got {line:?}; skipped (--lenient)", i + 1);
+                eprintln!("warning: {name} line {}: {reason}, got {}; skipped (--lenient)", i + 1, quoted(line));
                 skipped += 1;
             }
-            Err(reason) => bail!("{name} line {}: {reason}, got {line:?}", i + 1),
+            Err(reason) => bail!("{name} line {}: {reason}, got {}", i + 1, quoted(line)),
         }
     }
     Ok((out, skipped))

@@ -1,6 +1,7 @@
 //! Parsing one PhysioNet 2012 record file (`Time,Parameter,Value` CSV).
 
 use super::channels::{self, Param, NUM_CHANNELS};
+use crate::util::excerpt::{excerpt, quoted};
 use anyhow::{bail, Result};
 
 /// The latest time a record may hold: 48:00, in minutes.
@@ -62,19 +63,19 @@ impl LineIssues {
 /// Parses `hh:mm` (00:00 to 48:00) into minutes.
 pub fn parse_time(s: &str) -> std::result::Result<u16, String> {
     let Some((h, m)) = s.split_once(':') else {
-        return Err(format!("bad time {s:?} (expected hh:mm)"));
+        return Err(format!("bad time {} (expected hh:mm)", quoted(s)));
     };
     let digits = |t: &str| !t.is_empty() && t.len() <= 2 && t.bytes().all(|b| b.is_ascii_digit());
     if !digits(h) || m.len() != 2 || !digits(m) {
-        return Err(format!("bad time {s:?} (expected hh:mm)"));
+        return Err(format!("bad time {} (expected hh:mm)", quoted(s)));
     }
     let (h, m): (u16, u16) = (h.parse().unwrap(), m.parse().unwrap());
     if m >= 60 {
-        return Err(format!("bad time {s:?} (minutes must be below 60)"));
+        return Err(format!("bad time {} (minutes must be below 60)", quoted(s)));
     }
     let t = h * 60 + m;
     if t > MAX_MINUTE {
-        return Err(format!("bad time {s:?} (records span 00:00 to 48:00)"));
+        return Err(format!("bad time {} (records span 00:00 to 48:00)", quoted(s)));
     }
     Ok(t)
 }
@@ -84,8 +85,8 @@ pub fn parse_time(s: &str) -> std::result::Result<u16, String> {
 pub fn parse_value(v: &str) -> std::result::Result<f32, String> {
     match v.parse::<f64>() {
         Ok(x) if x.is_finite() && x.abs() <= f32::MAX as f64 => Ok(x as f32),
-        Ok(x) if x.is_finite() => Err(format!("value {v:?} is out of range (beyond +-3.4e38)")),
-        _ => Err(format!("non-numeric value {v:?}")),
+        Ok(x) if x.is_finite() => Err(format!("value {} is out of range (beyond +-3.4e38)", quoted(v))),
+        _ => Err(format!("non-numeric value {}", quoted(v))),
     }
 }
 
@@ -181,10 +182,10 @@ pub fn parse_record_text(name: &str, text: &str, lenient: bool) -> Result<(Parse
         }
         let problem = |reason: String, issues: &mut LineIssues| -> Result<()> {
             if lenient {
-                issues.lines.push(LineIssue { line: lineno, reason, content: line.to_string() });
+                issues.lines.push(LineIssue { line: lineno, reason, content: excerpt(line) });
                 Ok(())
             } else {
-                bail!("{name} line {lineno}: {reason}, got {line:?}")
+                bail!("{name} line {lineno}: {reason}, got {}", quoted(line))
             }
         };
         if !seen_header {
@@ -215,7 +216,8 @@ pub fn parse_record_text(name: &str, text: &str, lenient: bool) -> Result<(Parse
         let Some(param) = channels::lookup(p) else {
             problem(
                 format!(
-                    "unknown parameter {p:?} (the {} known names are listed in src/data/channels.rs)",
+                    "unknown parameter {} (the {} known names are listed in src/data/channels.rs)",
+                    quoted(p),
                     channels::NUM_PARAMETERS
                 ),
                 &mut issues,
@@ -232,7 +234,7 @@ pub fn parse_record_text(name: &str, text: &str, lenient: bool) -> Result<(Parse
         match param {
             Param::RecordId => {
                 let Some(id) = parse_record_id(v) else {
-                    problem(format!("RecordID {v:?} is not a whole number from 0 to {}", u32::MAX), &mut issues)?;
+                    problem(format!("RecordID {} is not a whole number from 0 to {}", quoted(v), u32::MAX), &mut issues)?;
                     continue;
                 };
                 if let Some(prev) = record_id {

@@ -1,8 +1,9 @@
 //! Small shared helpers: seeded RNG, memory readings, large-stack threads, atomic
 //! writes, a checked matrix product on slices, the field names of a serde struct,
-//! process liveness.
+//! process liveness, input quoted in messages with a size limit.
 
 pub mod atomic;
+pub mod excerpt;
 pub mod gemm;
 pub mod mem;
 pub mod process;
