@@ -202,6 +202,55 @@ fn bad_input_is_a_named_error_or_a_counted_skip() {
 }
 
 #[test]
+fn an_unterminated_quote_is_one_bad_line_not_the_rest_of_the_file() {
+    let good = good_obs();
+    // Line 6 is `2,0.5,HR,80`: its quote never closes.
+    let obs = good.replace("2,0.5,HR,80\n", "2,0.5,\"HR,80\n");
+    assert_ne!(obs, good);
+    let tmp = tempfile::tempdir().unwrap();
+    let card = tiny(tmp.path(), &obs, OUTCOMES, VARS);
+    let err = format!("{:#}", prep(&card, false).unwrap_err());
+    assert!(err.contains("obs.csv line 6") && err.contains("unterminated quote"), "{err}");
+    assert!(!err.contains("2,2.25") && !err.contains("6,0,age"), "the rest of the file is not quoted: {err}");
+    let d = prep(&card, true).unwrap();
+    assert_eq!((d.len(), d.report.lines_skipped), (6, 1), "one line skipped, every stay kept");
+    let whole = prep(&tiny(tmp.path(), &good, OUTCOMES, VARS), false).unwrap();
+    for i in [0, 2, 3, 4, 5] {
+        assert_eq!(d.sequences[i].dense(), whole.sequences[i].dense(), "stay {} keeps every row", i + 1);
+    }
+    // The same in the outcomes table: one row (stay 4) skipped.
+    let card = tiny(tmp.path(), &good, &OUTCOMES.replace("4,1\n", "4,\"1\n"), VARS);
+    let err = format!("{:#}", prep(&card, false).unwrap_err());
+    assert!(err.contains("out.csv line 5") && err.contains("unterminated quote") && !err.contains("5,0"), "{err}");
+    let d = prep(&card, true).unwrap();
+    assert_eq!((d.len(), d.report.outcome_lines_skipped), (5, 1));
+    // A quote that closes on its line, or one inside an unquoted field, is no problem.
+    let quoted = good.replace("2,0.5,HR,80\n", "2,0.5,\"HR\",80\n");
+    assert_eq!(prep(&tiny(tmp.path(), &quoted, OUTCOMES, VARS), false).unwrap().sequences[1].dense(), whole.sequences[1].dense());
+}
+
+#[test]
+fn a_huge_bad_field_is_quoted_in_a_few_hundred_bytes() {
+    let huge = "9".repeat(1_000_000) + "x";
+    let obs = format!("{}2,1,HR,{huge}\n", good_obs());
+    let tmp = tempfile::tempdir().unwrap();
+    let card = tiny(tmp.path(), &obs, OUTCOMES, VARS);
+    let err = format!("{:#}", prep(&card, false).unwrap_err());
+    assert!(err.len() < 1000 && err.contains("obs.csv line 20") && err.contains("non-numeric value"), "{} bytes: {}", err.len(), &err[..300]);
+    assert!(err.contains(&format!("of {} bytes", huge.len())), "{err}");
+    let d = prep(&card, true).unwrap();
+    let listed: usize = d.report.skipped_lines_first.iter().map(String::len).sum();
+    assert!(d.report.lines_skipped == 1 && listed < 1000, "{listed} bytes in the report");
+    assert!(d.report.skipped_lines_first[0].contains("bytes in all"), "{:?}", d.report.skipped_lines_first);
+    // A PhysioNet-format record: the same.
+    let text = format!("Time,Parameter,Value\n00:00,RecordID,7\n00:05,HR,{huge}\n");
+    let err = format!("{:#}", odegrud::data::parse_record_text("set-t/7.txt", &text, false).unwrap_err());
+    assert!(err.len() < 1000 && err.contains("line 3") && err.contains(&format!("of {} bytes", huge.len() + 9)), "{} bytes", err.len());
+    let (_, issues) = odegrud::data::parse_record_text("set-t/7.txt", &text, true).unwrap();
+    assert!(issues.lines[0].content.len() < 300 && issues.lines[0].reason.len() < 300, "{:?}", issues.lines[0].reason);
+}
+
+#[test]
 fn missing_columns_and_bad_cards_name_the_key() {
     let tmp = tempfile::tempdir().unwrap();
     let obs = good_obs().replacen("id,time,variable,value", "id,t,variable,value", 1);

@@ -8,6 +8,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use odegrud::cli::collect::{run as collect, CollectArgs};
 use odegrud::study::record::{collect_run, read_records};
 use odegrud::study::staleness::check;
 use odegrud::study::tables::{build, markdown, table_paths, write};
@@ -213,6 +214,140 @@ fn runs_without_provenance_or_with_a_foreign_name_are_not_collected() {
     std::fs::write(&path, summary.to_string()).unwrap();
     let err = format!("{:#}", collect_run(&run, &dir.path().join("runs")).unwrap_err());
     assert!(err.contains("records no commit"), "{err}");
+}
+
+fn collect_args(runs: &[&Path], out: &Path, replace: bool) -> CollectArgs {
+    CollectArgs { runs: runs.iter().map(|p| p.to_path_buf()).collect(), out: out.to_path_buf(), replace }
+}
+
+/// Every file under `dir` with its contents (empty when `dir` does not exist).
+fn tree(dir: &Path) -> Vec<(PathBuf, Vec<u8>)> {
+    let mut out = Vec::new();
+    if let Ok(entries) = std::fs::read_dir(dir) {
+        for e in entries {
+            let path = e.unwrap().path();
+            if path.is_dir() {
+                out.extend(tree(&path));
+            } else {
+                out.push((path.clone(), std::fs::read(&path).unwrap()));
+            }
+        }
+    }
+    out.sort();
+    out
+}
+
+#[test]
+fn collect_refuses_two_run_folders_of_one_record_naming_both() {
+    let dir = tempfile::tempdir().unwrap();
+    let a = write_run(&dir.path().join("a"), "grud", 0, 0, 1.0, "abc", 3);
+    let b = write_run(&dir.path().join("b"), "grud", 0, 0, 2.0, "abc", 3);
+    let records = dir.path().join("runs");
+    let err = format!("{:#}", collect(collect_args(&[&a, &b], &records, false)).unwrap_err());
+    assert!(err.contains(&a.display().to_string()) && err.contains(&b.display().to_string()), "{err}");
+    assert!(err.contains("mortality/grud/fold0-seed0"), "{err}");
+    assert!(tree(&records).is_empty(), "nothing written");
+    let err = format!("{:#}", collect(collect_args(&[&a, &b], &records, true)).unwrap_err());
+    assert!(err.contains("are both the record"), "--replace does not choose between them: {err}");
+}
+
+#[test]
+fn collect_refuses_to_change_an_existing_record_without_replace() {
+    let dir = tempfile::tempdir().unwrap();
+    let run = write_run(&dir.path().join("c"), "grud", 0, 0, 1.0, "abc", 3);
+    let records = dir.path().join("runs");
+    collect(collect_args(&[&run], &records, false)).unwrap();
+    let before = tree(&records);
+    collect(collect_args(&[&run], &records, false)).expect("the same run again changes nothing");
+    assert_eq!(tree(&records), before);
+    let config = std::fs::read_to_string(run.join("config.yaml")).unwrap().replace("epochs: 5", "epochs: 7");
+    std::fs::write(run.join("config.yaml"), config).unwrap();
+    let err = format!("{:#}", collect(collect_args(&[&run], &records, false)).unwrap_err());
+    assert!(err.contains("mortality/grud/fold0-seed0") && err.contains("differs in config.yaml") && err.contains("--replace"), "{err}");
+    assert_eq!(tree(&records), before, "a refused collect writes nothing");
+    collect(collect_args(&[&run], &records, true)).unwrap();
+    let record = records.join("mortality/grud/fold0-seed0/config.yaml");
+    assert!(std::fs::read_to_string(record).unwrap().contains("epochs: 7"), "--replace replaces it");
+}
+
+#[test]
+fn collect_is_all_or_nothing() {
+    let dir = tempfile::tempdir().unwrap();
+    let parent = dir.path().join("c");
+    write_run(&parent, "grud", 0, 0, 1.0, "abc", 3);
+    let broken = write_run(&parent, "grud", 1, 0, 1.0, "abc", 3);
+    std::fs::remove_file(broken.join("config.yaml")).unwrap();
+    let records = dir.path().join("runs");
+    let err = format!("{:#}", collect(collect_args(&[&parent], &records, false)).unwrap_err());
+    assert!(err.contains("config.yaml"), "{err}");
+    assert!(tree(&records).is_empty(), "the good run before the broken one is not written either: {:?}", tree(&records));
+}
+
+/// Rewrites the JSON file at `path` with `edit` applied.
+fn edit_json(path: &Path, edit: impl Fn(&mut serde_json::Value)) {
+    let mut value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
+    edit(&mut value);
+    std::fs::write(path, serde_json::to_string_pretty(&value).unwrap()).unwrap();
+}
+
+/// The error of reading the records of a scratch study after `edit` of its record
+/// `mortality/<entry>/fold0-seed0` (the record folder is passed); the records are
+/// read back fine before the edit.
+fn error_after_edit(entry: &str, edit: impl Fn(&Path)) -> (String, PathBuf) {
+    let dir = tempfile::tempdir().unwrap();
+    let (_, _, current) = scratch_repo(dir.path());
+    let records = collected(dir.path(), &current);
+    read_records(&records).expect("the records as collected are consistent");
+    let record = records.join("mortality").join(entry).join("fold0-seed0");
+    edit(&record);
+    let err = format!("{:#}", read_records(&records).unwrap_err());
+    (err, record.strip_prefix(dir.path()).unwrap().to_path_buf())
+}
+
+#[test]
+fn a_summary_whose_metrics_its_predictions_do_not_give_is_refused_naming_both_values() {
+    // The mean AUROC the table's column is made of, edited to 0.99.
+    let (err, record) = error_after_edit("grud", |r| edit_json(&r.join("summary.json"), |s| s["test"]["mean_auroc"] = 0.99.into()));
+    assert!(err.contains(&record.join("summary.json").display().to_string()) && err.contains("mean test AUROC is 0.99"), "{err}");
+    assert!(err.contains("predictions.csv gives 0."), "{err}");
+    // The task's AUROC alone.
+    let (err, _) = error_after_edit("grud", |r| {
+        edit_json(&r.join("summary.json"), |s| s["test"]["tasks"]["in_hospital_death"]["auroc"] = 0.99.into())
+    });
+    assert!(err.contains("test AUROC of in_hospital_death is 0.99"), "{err}");
+    // Flipped probabilities: the summary's AUROC stays, the predictions' is 1 - it.
+    let (err, record) = error_after_edit("ode_grud", |r| {
+        let path = r.join("predictions.csv");
+        let text = std::fs::read_to_string(&path).unwrap();
+        let mut lines = text.lines();
+        let mut out = format!("{}\n", lines.next().unwrap());
+        for line in lines {
+            let (head, p) = line.rsplit_once(',').unwrap();
+            out.push_str(&format!("{head},{:.9}\n", 1.0 - p.parse::<f64>().unwrap()));
+        }
+        std::fs::write(&path, out).unwrap();
+    });
+    assert!(
+        err.contains(&record.join("summary.json").display().to_string()) && err.contains("test AUROC of in_hospital_death is 0.9"),
+        "{err}"
+    );
+    assert!(err.contains(&record.join("predictions.csv").display().to_string()) && err.contains("gives 0.0"), "{err}");
+}
+
+#[test]
+fn a_summary_whose_model_is_not_its_entrys_is_refused() {
+    let (err, record) = error_after_edit("ode_grud", |r| edit_json(&r.join("summary.json"), |s| s["model"] = "grud".into()));
+    assert!(
+        err.contains(&record.join("summary.json").display().to_string())
+            && err.contains("model `grud` does not match the entry `ode_grud`"),
+        "{err}"
+    );
+    // A resolution entry or a control of a model is that model's.
+    let dir = tempfile::tempdir().unwrap();
+    let run = write_run(&dir.path().join("c"), "grud_res10min", 0, 0, 1.0, "abc", 3);
+    edit_json(&run.join("summary.json"), |s| s["model"] = "grud".into());
+    collect_run(&run, &dir.path().join("runs")).unwrap();
+    assert_eq!(read_records(&dir.path().join("runs")).unwrap()[0].summary.model, "grud");
 }
 
 /// The repository's own committed study tables match results/runs/ and were trained

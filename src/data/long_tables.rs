@@ -4,9 +4,12 @@
 //!
 //! Every problem is an error naming the file, line and column, or under `lenient` a skipped
 //! row listed in [`LineIssues`]; [`super::long_format`] turns the rows into prepared data.
+//! A quote left open is a problem of its own line, not a field that swallows the rest of
+//! the file.
 
 use super::dataset_card::{CardVariable, LoadedCard};
 use super::record::{LineIssue, LineIssues};
+use crate::util::excerpt::{excerpt, quoted};
 use anyhow::{bail, Context, Result};
 use sha2::{Digest, Sha256};
 use std::collections::{BTreeMap, HashMap, HashSet};
@@ -65,7 +68,8 @@ impl VariableTable {
         }
         match self.spec {
             VariableSpec::Listed(_) => Err(format!(
-                "variable {name:?} is not in the card's variables (add it there, or skip such rows with --lenient)"
+                "variable {} is not in the card's variables (add it there, or skip such rows with --lenient)",
+                quoted(name)
             )),
             VariableSpec::Fixed(_) => Ok(None),
             VariableSpec::Derived => {
@@ -99,6 +103,51 @@ pub(super) fn hex(d: impl AsRef<[u8]>) -> String {
 
 fn csv_reader(bytes: &[u8]) -> csv::Reader<&[u8]> {
     csv::ReaderBuilder::new().has_headers(true).trim(csv::Trim::All).flexible(true).from_reader(bytes)
+}
+
+/// Whether `line` leaves a quoted field open, as the CSV reader reads it: a `"` that starts
+/// a field opens it, `""` inside is a quote, and a lone `"` closes it (a quote inside an
+/// unquoted field is text). The reader would take the following lines into that field.
+fn leaves_quote_open(line: &[u8]) -> bool {
+    let (mut quoted, mut field_start) = (false, true);
+    let mut bytes = line.iter().peekable();
+    while let Some(&b) = bytes.next() {
+        if quoted {
+            if b == b'"' && bytes.next_if_eq(&&b'"').is_none() {
+                quoted = false;
+            }
+        } else if b == b'"' && field_start {
+            quoted = true;
+        }
+        field_start = !quoted && b == b',';
+    }
+    quoted
+}
+
+/// The table's bytes with every line that leaves a quote open emptied (its line break
+/// kept, so line numbers stay), each one reported: under `lenient` one skipped line, not
+/// the rest of the file; strict, an error naming the line. An open quote in the header is
+/// always an error. Borrowed unchanged when every quote closes on its line.
+fn close_quotes<'a>(bytes: &'a [u8], problems: &mut Problems) -> Result<std::borrow::Cow<'a, [u8]>> {
+    const REASON: &str = "unterminated quote (a quoted field must close on its own line)";
+    let mut out: Option<Vec<u8>> = None;
+    let mut start = 0;
+    for (i, line) in bytes.split(|&b| b == b'\n').enumerate() {
+        let end = start + line.len();
+        if leaves_quote_open(line) {
+            let content = String::from_utf8_lossy(line).trim_end_matches('\r').to_string();
+            if i == 0 {
+                bail!("{} line 1: {REASON} in the header, got {}", problems.file, quoted(&content));
+            }
+            problems.report(i as u64 + 1, None, REASON.to_string(), content)?;
+            let kept = out.get_or_insert_with(|| bytes[..start].to_vec());
+            kept.extend_from_slice(&bytes[end..(end + 1).min(bytes.len())]);
+        } else if let Some(kept) = out.as_mut() {
+            kept.extend_from_slice(&bytes[start..(end + 1).min(bytes.len())]);
+        }
+        start = end + 1;
+    }
+    Ok(out.map_or(std::borrow::Cow::Borrowed(bytes), std::borrow::Cow::Owned))
 }
 
 /// The header's column names (a UTF-8 BOM removed).
@@ -142,11 +191,17 @@ impl Problems {
                 Some(c) => format!("column {c:?}: {reason}"),
                 None => reason,
             };
-            self.issues.lines.push(LineIssue { line: line as usize, reason, content });
+            self.issues.lines.push(LineIssue { line: line as usize, reason, content: excerpt(&content) });
             Ok(())
         } else {
-            bail!("{at}: {reason}, got {content:?}")
+            bail!("{at}: {reason}, got {}", quoted(&content))
         }
+    }
+
+    /// The skipped lines in line order (an unterminated quote is found before the rows).
+    fn into_issues(mut self) -> LineIssues {
+        self.issues.lines.sort_by_key(|l| l.line);
+        self.issues
     }
 }
 
@@ -155,11 +210,11 @@ fn row_text(rec: &csv::ByteRecord) -> String {
 }
 
 fn parse_id(cell: &str) -> std::result::Result<u32, String> {
-    cell.parse::<u32>().map_err(|_| format!("id {cell:?} is not a whole number from 0 to {}", u32::MAX))
+    cell.parse::<u32>().map_err(|_| format!("id {} is not a whole number from 0 to {}", quoted(cell), u32::MAX))
 }
 
 fn parse_value(cell: &str) -> std::result::Result<f32, String> {
-    cell.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| format!("non-numeric value {cell:?}"))
+    cell.parse::<f32>().ok().filter(|v| v.is_finite()).ok_or_else(|| format!("non-numeric value {}", quoted(cell)))
 }
 
 /// What a well-formed observation row turned into.
@@ -214,6 +269,8 @@ fn read_observations(
     let file = path.display().to_string();
     let (bytes, _) = read_table(path, "observations")?;
     let c = &card.card.columns;
+    let mut problems = Problems::new(&file, lenient);
+    let bytes = close_quotes(&bytes, &mut problems)?;
     let mut r = csv_reader(&bytes);
     let cols = header(&mut r, &file)?;
     let ci = column(&cols, &c.id, "columns.id", &file, &card.path)?;
@@ -222,7 +279,6 @@ fn read_observations(
     let cx = column(&cols, &c.value, "columns.value", &file, &card.path)?;
     let unit = card.card.time_unit;
     let window = card.window_minutes();
-    let mut problems = Problems::new(&file, lenient);
     let mut rows = Vec::with_capacity(bytes.len() / 20);
     let mut rec = csv::ByteRecord::new();
     loop {
@@ -255,7 +311,8 @@ fn read_observations(
                 return Err((
                     c.time.clone(),
                     format!(
-                        "time {tcell:?} is outside the observation window [0, {} h] (window_hours in {})",
+                        "time {} is outside the observation window [0, {} h] (window_hours in {})",
+                        quoted(tcell),
                         card.card.window_hours,
                         card.path.display()
                     ),
@@ -271,7 +328,7 @@ fn read_observations(
             let value = utf8(&rec[cx]).and_then(parse_value).map_err(at(&c.value))?;
             let minute = (t.max(0.0) + 1e-9).floor() as u16;
             if table.vars[var as usize].is_static && minute != 0 {
-                return Err((c.time.clone(), format!("{name:?} is a static variable, observed at time 0 only")));
+                return Err((c.time.clone(), format!("{} is a static variable, observed at time 0 only", quoted(name))));
             }
             Ok(Parsed::Row(Row { id, minute, var, value, time_bits: t.max(0.0).to_bits(), line: line as u32 }))
         })();
@@ -298,7 +355,7 @@ fn read_observations(
             Err((col, reason)) => problems.report(line, Some(&col), reason, row_text(&rec))?,
         }
     }
-    Ok((rows, problems.issues))
+    Ok((rows, problems.into_issues()))
 }
 
 fn in_range(v: &CardVariable, x: f32) -> bool {
@@ -316,17 +373,18 @@ fn read_statics(
 ) -> Result<(Vec<Row>, LineIssues)> {
     let file = path.display().to_string();
     let (bytes, _) = read_table(path, "statics")?;
+    let mut problems = Problems::new(&file, lenient);
+    let bytes = close_quotes(&bytes, &mut problems)?;
     let mut r = csv_reader(&bytes);
     let cols = header(&mut r, &file)?;
     let id_col = &card.card.columns.id;
     let ci = column(&cols, id_col, "columns.id", &file, &card.path)?;
     let mut vars: Vec<(usize, Option<u32>)> = Vec::new();
     for (k, name) in cols.iter().enumerate().filter(|&(k, _)| k != ci) {
-        let v = table.lookup(name, true).map_err(|e| anyhow::anyhow!("{file} line 1, column {name:?}: {e}"))?;
+        let v = table.lookup(name, true).map_err(|e| anyhow::anyhow!("{file} line 1, column {}: {e}", quoted(name)))?;
         vars.push((k, v));
     }
     implausible.resize(table.vars.len().max(implausible.len()), 0);
-    let mut problems = Problems::new(&file, lenient);
     let mut seen: HashMap<u32, u64> = HashMap::new();
     let mut rows = Vec::new();
     let mut rec = csv::ByteRecord::new();
@@ -375,7 +433,7 @@ fn read_statics(
             }
         }
     }
-    Ok((rows, problems.issues))
+    Ok((rows, problems.into_issues()))
 }
 
 /// Reads observations (and statics) and checks for duplicate observations.
@@ -440,13 +498,14 @@ pub(super) struct ReadOutcomes {
 pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>, lenient: bool) -> Result<(ReadOutcomes, String)> {
     let file = path.display().to_string();
     let (bytes, sha) = read_table(path, "outcomes")?;
+    let mut problems = Problems::new(&file, lenient);
+    let bytes = close_quotes(&bytes, &mut problems)?;
     let mut r = csv_reader(&bytes);
     let cols = header(&mut r, &file)?;
     let id_col = &card.card.columns.id;
     let ci = column(&cols, id_col, "columns.id", &file, &card.path)?;
     let label_cols: Vec<usize> =
         card.card.labels.iter().map(|l| column(&cols, l, "labels", &file, &card.path)).collect::<Result<_>>()?;
-    let mut problems = Problems::new(&file, lenient);
     let mut out = ReadOutcomes { labels: BTreeMap::new(), rows: 0, unknown_ids: Vec::new(), issues: LineIssues::default() };
     let mut lines: HashMap<u32, u64> = HashMap::new();
     let mut rec = csv::ByteRecord::new();
@@ -484,7 +543,7 @@ pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>
                     }
                 }
                 _ => {
-                    bad = Some((cols[k].clone(), format!("label {cell:?} must be 0, 1 or empty (missing)")));
+                    bad = Some((cols[k].clone(), format!("label {} must be 0, 1 or empty (missing)", quoted(&cell))));
                     break;
                 }
             }
@@ -499,6 +558,6 @@ pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>
         out.rows += 1;
         out.labels.insert(id, labels);
     }
-    out.issues = problems.issues;
+    out.issues = problems.into_issues();
     Ok((out, sha))
 }

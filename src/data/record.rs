@@ -1,6 +1,7 @@
 //! Parsing one PhysioNet 2012 record file (`Time,Parameter,Value` CSV).
 
 use super::channels::{self, Param, NUM_CHANNELS};
+use crate::util::excerpt::{excerpt, quoted};
 use anyhow::{bail, Result};
 
 /// The latest time a record may hold: 48:00, in minutes.
@@ -62,19 +63,19 @@ impl LineIssues {
 /// Parses `hh:mm` (00:00 to 48:00) into minutes.
 pub fn parse_time(s: &str) -> std::result::Result<u16, String> {
     let Some((h, m)) = s.split_once(':') else {
-        return Err(format!("bad time {s:?} (expected hh:mm)"));
+        return Err(format!("bad time {} (expected hh:mm)", quoted(s)));
     };
     let digits = |t: &str| !t.is_empty() && t.len() <= 2 && t.bytes().all(|b| b.is_ascii_digit());
     if !digits(h) || m.len() != 2 || !digits(m) {
-        return Err(format!("bad time {s:?} (expected hh:mm)"));
+        return Err(format!("bad time {} (expected hh:mm)", quoted(s)));
     }
     let (h, m): (u16, u16) = (h.parse().unwrap(), m.parse().unwrap());
     if m >= 60 {
-        return Err(format!("bad time {s:?} (minutes must be below 60)"));
+        return Err(format!("bad time {} (minutes must be below 60)", quoted(s)));
     }
     let t = h * 60 + m;
     if t > MAX_MINUTE {
-        return Err(format!("bad time {s:?} (records span 00:00 to 48:00)"));
+        return Err(format!("bad time {} (records span 00:00 to 48:00)", quoted(s)));
     }
     Ok(t)
 }
@@ -84,8 +85,8 @@ pub fn parse_time(s: &str) -> std::result::Result<u16, String> {
 pub fn parse_value(v: &str) -> std::result::Result<f32, String> {
     match v.parse::<f64>() {
         Ok(x) if x.is_finite() && x.abs() <= f32::MAX as f64 => Ok(x as f32),
-        Ok(x) if x.is_finite() => Err(format!("value {v:?} is out of range (beyond +-3.4e38)")),
-        _ => Err(format!("non-numeric value {v:?}")),
+        Ok(x) if x.is_finite() => Err(format!("value {} is out of range (beyond +-3.4e38)", quoted(v))),
+        _ => Err(format!("non-numeric value {}", quoted(v))),
     }
 }
 
@@ -142,6 +143,18 @@ fn id_from_name(name: &str) -> Option<u32> {
     stem.parse().ok()
 }
 
+/// A RecordID value as an id: a whole number from 0 to `u32::MAX`, written as an integer,
+/// maybe with a zero fraction (`132539.0`). Read from the text, not through a float, so
+/// that nothing else (`4294967296`, `4294967296.4`) is rounded or clamped onto an id.
+fn parse_record_id(v: &str) -> Option<u32> {
+    let whole = match v.split_once('.') {
+        Some((whole, fraction)) if fraction.bytes().all(|b| b == b'0') => whole,
+        Some(_) => return None,
+        None => v,
+    };
+    whole.parse().ok()
+}
+
 /// Parses one record file's text. `name` is used in error messages and to check RecordID.
 ///
 /// A malformed line (wrong field count, bad time, non-numeric value, unknown parameter) is
@@ -169,10 +182,10 @@ pub fn parse_record_text(name: &str, text: &str, lenient: bool) -> Result<(Parse
         }
         let problem = |reason: String, issues: &mut LineIssues| -> Result<()> {
             if lenient {
-                issues.lines.push(LineIssue { line: lineno, reason, content: line.to_string() });
+                issues.lines.push(LineIssue { line: lineno, reason, content: excerpt(line) });
                 Ok(())
             } else {
-                bail!("{name} line {lineno}: {reason}, got {line:?}")
+                bail!("{name} line {lineno}: {reason}, got {}", quoted(line))
             }
         };
         if !seen_header {
@@ -203,7 +216,8 @@ pub fn parse_record_text(name: &str, text: &str, lenient: bool) -> Result<(Parse
         let Some(param) = channels::lookup(p) else {
             problem(
                 format!(
-                    "unknown parameter {p:?} (the {} known names are listed in src/data/channels.rs)",
+                    "unknown parameter {} (the {} known names are listed in src/data/channels.rs)",
+                    quoted(p),
                     channels::NUM_PARAMETERS
                 ),
                 &mut issues,
@@ -219,11 +233,10 @@ pub fn parse_record_text(name: &str, text: &str, lenient: bool) -> Result<(Parse
         };
         match param {
             Param::RecordId => {
-                if value < 0.0 || value.fract() != 0.0 || value > u32::MAX as f32 {
-                    problem(format!("RecordID {v:?} is not a non-negative integer"), &mut issues)?;
+                let Some(id) = parse_record_id(v) else {
+                    problem(format!("RecordID {} is not a whole number from 0 to {}", quoted(v), u32::MAX), &mut issues)?;
                     continue;
-                }
-                let id: u32 = v.parse().unwrap_or(value as u32);
+                };
                 if let Some(prev) = record_id {
                     if prev != id {
                         bail!("{name} line {lineno}: a second RecordID {id} differs from {prev}");
