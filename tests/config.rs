@@ -300,7 +300,8 @@ fn every_kind_round_trips_and_its_tag_is_its_name() {
         let json = serde_json::to_value(&cfg).unwrap();
         assert_eq!(json["kind"], kind.name(), "{kind:?}");
         assert_eq!(serde_json::from_value::<ModelConfig>(json).unwrap(), cfg);
-        assert_eq!(cfg.hidden(), 8);
+        // The trees have no hidden size; the stack's is its neural member's (GRU-D's).
+        assert_eq!(cfg.hidden(), if kind == ModelKind::Gbdt { 0 } else { 8 }, "{kind:?}");
         assert_eq!(cfg.solver().is_some(), kind.name().contains("ode"), "{kind:?}");
         cfg.validate().unwrap();
     }

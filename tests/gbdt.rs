@@ -56,7 +56,7 @@ fn summary_features_use_the_views_columns_and_z_scores() {
 
 #[test]
 fn tree_and_stack_configs_refuse_what_they_do_not_use() {
-    let base = "data:\n  set: a\n  problem: mortality\n";
+    let base = "data:\n  set: a\n  problem: mortality\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n";
     let err = ExperimentConfig::from_yaml(&format!("{base}model:\n  kind: gbdt\n  hidden: 8\n"), "t.yaml", &[]).unwrap_err();
     assert!(format!("{err:#}").contains("model.hidden"), "{err:#}");
     let err = ExperimentConfig::from_yaml(&format!("{base}model:\n  kind: gbdt\n  feature_fraction: 1.5\n"), "t.yaml", &[]).unwrap_err();
@@ -123,7 +123,7 @@ fn a_tree_run_trains_evaluates_exports_and_predicts_like_a_neural_one() {
     assert_eq!(resumed["test"], summary["test"]);
     // evaluate gives the run's own test score; export + predict give its predictions.
     let run_s = run.to_str().unwrap();
-    let eval: serde_json::Value = serde_json::from_str(&ok(&odegrud(tmp.path(), &["evaluate", "--run", run_s, "--json"]), "evaluate")).unwrap();
+    let eval: serde_json::Value = serde_json::from_str(&ok(&odegrud(tmp.path(), &["evaluate", "--run", run_s, "--json", "--records", r, "--outcomes", o]), "evaluate")).unwrap();
     assert_eq!(eval["auroc"].as_f64().unwrap(), auroc);
     let model = tmp.path().join("gbdt.safetensors");
     ok(&odegrud(tmp.path(), &["export", "--run", run_s, "--out", model.to_str().unwrap()]), "export");
@@ -133,7 +133,7 @@ fn a_tree_run_trains_evaluates_exports_and_predicts_like_a_neural_one() {
     for (id, p) in predictions(&run) {
         assert!((by_id[&id] - p).abs() < 1e-6, "record {id}: predict {} against the run's {p}", by_id[&id]);
     }
-    // The exported boosters are checked: a changed byte of tree text is refused or changes nothing silently? refused.
+    // A damaged booster text in the exported file is refused, not used.
     let mut bytes = std::fs::read(&model).unwrap();
     let at = bytes.windows(5).position(|w| w == b"Tree=").expect("the booster text is in the file");
     bytes[at] = b'X';

@@ -335,7 +335,7 @@ fn every_model_trains_on_the_synthetic_dataset() {
         .filter(|n| n.ends_with(".yaml"))
         .collect();
     names.sort();
-    assert_eq!(names.len(), 10, "{names:?}");
+    assert_eq!(names.len(), 12, "{names:?}: the 10 neural models, the trees and the stack");
     let mut losses = BTreeMap::new();
     for name in names {
         let cfg = synthetic_config(&name, tmp.path());

@@ -242,7 +242,7 @@ fn models_that_read_no_carried_values_give_the_same_results_without_them() {
     assert!(lean.delta.is_empty() && lean.x_last_missing.is_empty() && !full.delta.is_empty());
     let dims = Dims { channels: 2, tasks: 1 };
     let mut lean_kinds = Vec::new();
-    for kind in ModelKind::ALL {
+    for kind in ModelKind::ALL.into_iter().filter(ModelKind::is_neural) {
         let inst = Instance::new(&ModelConfig::plain(kind, 8), &dims, 5, &Device::Cpu).unwrap();
         if inst.model.reads_carried() {
             continue;

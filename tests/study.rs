@@ -63,6 +63,8 @@ fn write_run(runs: &Path, entry: &str, fold: usize, seed: u64, strength: f64, co
             git_dirty: commit.ends_with("-dirty"),
             command: format!("odegrud train --config configs/mortality/{entry}.yaml --fold {fold} --seed {seed} --set output.run_name={name}"),
         }),
+        boosting_rounds: None,
+        neural_weight: None,
     };
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap()).unwrap();
     let config = std::fs::read_to_string(repo_root().join("configs/mortality/grud.yaml")).unwrap().replace("epochs: 40", "epochs: 5");
@@ -375,8 +377,9 @@ fn the_slurm_array_runs_exactly_the_local_runners_runs() {
     let env = [("OUT", out_s), ("RECORDS", records.to_str().unwrap())];
     let local = script(&["scripts/study.sh", "--list"], &env);
     let lines: Vec<&str> = local.lines().collect();
-    // 10 models x 2 problems x 5 folds x 3 seeds, the control's 15, the ablation's 3 x 2 x 5.
-    assert_eq!(lines.len(), 300 + 15 + 30, "{local}");
+    // 12 models (10 neural, the trees, the stack) x 2 problems x 5 folds x 3 seeds, the
+    // control's 15, the ablation's 3 x 2 x 5.
+    assert_eq!(lines.len(), 360 + 15 + 30, "{local}");
     assert!(lines.iter().all(|l| l.contains(" training.epochs=60 training.patience=10")), "one budget for every run");
     assert!(local.contains("mortality-ode_grud_control-fold4-seed2 configs/mortality/ablations/ode_grud_control.yaml 4 2 "));
     assert!(local.contains("mortality-ext_ode_grud_res1min-fold0-seed0 configs/mortality/ext_ode_grud.yaml 0 0 training.epochs=60 training.patience=10 data.resolution_minutes=1"));
@@ -503,7 +506,7 @@ fn a_stale_row_is_current_when_a_witness_at_heads_code_reproduces_one_of_its_run
 #[test]
 fn a_paired_witness_on_another_machine_chains_the_records_to_heads_code() {
     let dir = tempfile::tempdir().unwrap();
-    let Scratch { repo, old, mid, records, tables: tables_dir } = scratch_with_tables(dir.path(), |old, _| old.to_string());
+    let Scratch { repo, mid, records, tables: tables_dir, .. } = scratch_with_tables(dir.path(), |old, _| old.to_string());
     // The earlier machine's witnesses: both entries reproduced at `mid` (ode_grud's capped runs each).
     for (name, entry, strength, fold, epochs) in [("a", "grud", 1.0, 0, 3), ("b", "ode_grud", 3.0, 0, 5), ("c", "ode_grud", 3.0, 1, 5)] {
         let (w, _) = witness_run(&repo, &write_run(&dir.path().join(name), entry, fold, 0, strength, &mid, epochs), &records).unwrap();

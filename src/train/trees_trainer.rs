@@ -281,12 +281,18 @@ mod tests {
 
     #[test]
     fn the_fitted_weight_follows_the_member_that_ranks() {
-        // The neural member ranks perfectly, the trees' scores are reversed: w = 1 wins.
+        // The neural member ranks perfectly, the trees' logits are its negation: the stack is
+        // (2w - 1) logit(neural), perfect for every w > 0.5, and of those ties 0.55 is nearest 0.5.
         let y = [0.0, 0.0, 1.0, 1.0];
         let neural = [0.1, 0.2, 0.8, 0.9];
         let trees = [0.9, 0.8, 0.2, 0.1];
-        assert_eq!(fit_neural_weight(&neural, &trees, &y).unwrap(), 1.0);
-        assert_eq!(fit_neural_weight(&trees, &neural, &y).unwrap(), 0.0);
+        assert_eq!(fit_neural_weight(&neural, &trees, &y).unwrap(), 0.55);
+        assert_eq!(fit_neural_weight(&trees, &neural, &y).unwrap(), 0.45);
+        // Trees that rank one pair wrong, a neural member with small logits that ranks all:
+        // the stack is perfect from w = 0.6 on (0.75 below), so 0.6.
+        let trees = [0.1, 0.6, 0.5, 0.9];
+        let neural = [0.45, 0.46, 0.54, 0.55];
+        assert_eq!(fit_neural_weight(&neural, &trees, &y).unwrap(), 0.6);
         // Both rank perfectly: every weight ties, and the tie goes to 0.5.
         assert_eq!(fit_neural_weight(&neural, &neural, &y).unwrap(), 0.5);
     }
