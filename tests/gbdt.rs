@@ -89,6 +89,19 @@ fn predictions(run: &Path) -> Vec<(u32, f64)> {
     }).collect()
 }
 
+/// `odegrud predict --model MODEL --record RECORDS` in `cwd`, by record id.
+fn predicted(cwd: &Path, model: &Path, records: &str) -> std::collections::HashMap<u32, f64> {
+    let printed = ok(&odegrud(cwd, &["predict", "--model", model.to_str().unwrap(), "--record", records]), "predict");
+    printed
+        .lines()
+        .skip(1)
+        .map(|l| {
+            let c: Vec<&str> = l.split('\t').collect();
+            (c[0].parse().unwrap(), c[1].parse().unwrap())
+        })
+        .collect()
+}
+
 fn write_config(dir: &Path, name: &str, model: &str) -> PathBuf {
     let path = dir.join(format!("{name}.yaml"));
     let yaml = format!("data:\n  set: x\n  problem: mortality\n{model}optimizer:\n  lr: 0.01\ntraining:\n  epochs: 3\n  batch_size: 16\n  patience: 10\n");
@@ -127,9 +140,7 @@ fn a_tree_run_trains_evaluates_exports_and_predicts_like_a_neural_one() {
     assert_eq!(eval["auroc"].as_f64().unwrap(), auroc);
     let model = tmp.path().join("gbdt.safetensors");
     ok(&odegrud(tmp.path(), &["export", "--run", run_s, "--out", model.to_str().unwrap()]), "export");
-    let printed = ok(&odegrud(tmp.path(), &["predict", "--model", model.to_str().unwrap(), "--record", r]), "predict");
-    let by_id: std::collections::HashMap<u32, f64> =
-        printed.lines().skip(1).map(|l| { let c: Vec<&str> = l.split('\t').collect(); (c[0].parse().unwrap(), c[1].parse().unwrap()) }).collect();
+    let by_id = predicted(tmp.path(), &model, r);
     for (id, p) in predictions(&run) {
         assert!((by_id[&id] - p).abs() < 1e-6, "record {id}: predict {} against the run's {p}", by_id[&id]);
     }
@@ -151,14 +162,20 @@ fn a_tree_run_trains_evaluates_exports_and_predicts_like_a_neural_one() {
 }
 
 #[test]
-fn a_stack_is_its_members_mixed_by_the_fitted_weight() {
+fn a_stack_is_its_members_mixed_by_its_weight() {
     let tmp = tempfile::tempdir().unwrap();
     let (records, outcomes) = write_synthetic_set(tmp.path(), 160, 4);
     let (r, o) = (records.to_str().unwrap(), outcomes.to_str().unwrap());
     let out = tmp.path().join("runs");
     let o_dir = out.to_str().unwrap();
     let trees = "  num_iterations: 40\n  early_stopping_rounds: 10\n  min_data_in_leaf: 5\n";
-    let stack = write_config(tmp.path(), "stack", &format!("model:\n  kind: stack\n  neural: {{kind: grud, hidden: 8}}\n  trees:\n{}", trees.replace("  ", "    ")));
+    // A fixed weight away from 0.5, so that a mix the wrong way round shows (the fit itself
+    // is tested in src/train/trees_trainer.rs).
+    let stack = write_config(
+        tmp.path(),
+        "stack",
+        &format!("model:\n  kind: stack\n  neural: {{kind: grud, hidden: 8}}\n  neural_weight: 0.3\n  trees:\n{}", trees.replace("  ", "    ")),
+    );
     let grud = write_config(tmp.path(), "grud", "model:\n  kind: grud\n  hidden: 8\n");
     let summary: serde_json::Value = serde_json::from_str(&ok(
         &odegrud(tmp.path(), &["train", "--config", stack.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]),
@@ -168,7 +185,7 @@ fn a_stack_is_its_members_mixed_by_the_fitted_weight() {
     ok(&odegrud(tmp.path(), &["train", "--config", grud.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]), "train GRU-D");
     let run = out.join("mortality-stack_grud-fold0-seed0");
     let w = summary["neural_weight"][0].as_f64().unwrap();
-    assert!((0.0..=1.0).contains(&w), "{summary}");
+    assert_eq!(w, 0.3, "{summary}");
     // The neural member is GRU-D trained alone, to the bit.
     assert_eq!(predictions(&run.join("neural")), predictions(&out.join("mortality-grud-fold0-seed0")));
     // The stack's test probabilities are its members' mixed by the weight.
@@ -180,9 +197,7 @@ fn a_stack_is_its_members_mixed_by_the_fitted_weight() {
     // Exported, it predicts what the run scored.
     let model = tmp.path().join("stack.safetensors");
     ok(&odegrud(tmp.path(), &["export", "--run", run.to_str().unwrap(), "--out", model.to_str().unwrap()]), "export");
-    let printed = ok(&odegrud(tmp.path(), &["predict", "--model", model.to_str().unwrap(), "--record", r]), "predict");
-    let by_id: std::collections::HashMap<u32, f64> =
-        printed.lines().skip(1).map(|l| { let c: Vec<&str> = l.split('\t').collect(); (c[0].parse().unwrap(), c[1].parse().unwrap()) }).collect();
+    let by_id = predicted(tmp.path(), &model, r);
     for (id, p) in st {
         assert!((by_id[&id] - p).abs() < 1e-6, "record {id}");
     }
