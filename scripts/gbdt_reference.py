@@ -1,10 +1,11 @@
 #!/usr/bin/env python3
-"""Reference check of odegrud's GBDT (LightGBM 4.7.0 via the Rust crate lightgbm3) against
-Python's lightgbm 4.7.0 and an untuned XGBoost; called by scripts/gbdt_reference.sh, which
-makes the venv (lightgbm==4.7.0 xgboost==3.2.0 numpy pandas scikit-learn pyyaml).
+"""Reference check of odegrud's GBDT (LightGBM 4.7.0 through its C API (lightgbm3-sys;
+prediction through lightgbm3)) against Python's lightgbm 4.7.0 and an untuned XGBoost; called
+by scripts/gbdt_reference.sh, which makes the venv (lightgbm==4.7.0 xgboost==3.2.0 numpy
+pandas scikit-learn pyyaml).
 
     gbdt_reference.py --problem P --seed S --md OUT.md [--tol 0.005] [--dtype float32]
-                      [--emulate-lightgbm3] [--commit C] [--command CMD]
+                      [--commit C] [--command CMD]
                       --case FOLD RUN_DIR FEATURES_CSV [--case ...]
 
 Per case (a fold) and per task (`label_<task>` columns; one booster per task):
@@ -20,20 +21,17 @@ Per case (a fold) and per task (`label_<task>` columns; one booster per task):
     split=test predicted with the best iteration;
   * odegrud: RUN_DIR/predictions.csv (`prob_<task>` per record_id) and the test AUROC of
     RUN_DIR/summary.json (`test.tasks.<task>.auroc`); compared per record (max |dp|) and by
-    AUROC (scikit-learn's roc_auc_score on the Python side);
+    AUROC (scikit-learn's roc_auc_score on the Python side); the trees it kept per task are
+    summary.json's `boosting_rounds` (a list in task order), shown beside Python's best
+    iteration;
   * XGBoost: 400 trees, max_depth 4, learning_rate 0.03, subsample 0.8, colsample_bytree
     0.6, min_child_weight 3, tree_method hist, missing NaN, seed S, trained on every
-    non-test record (train + val), scored on the test split;
-  * with --emulate-lightgbm3, a third LightGBM: lightgbm3 1.0.11's Booster::train_with_valid
-    and predict replayed through the C API (Datasets made with an empty parameter string
-    as Dataset::from_slice does, its own early-stopping loop and rollback), to tell a
-    parameter mismatch from a Dataset-construction one when the check fails.
+    non-test record (train + val), scored on the test split.
 Writes a markdown table (per fold and task, then means) to --md with a header naming the
 command, date, versions and commit, prints it and the verdict, and exits 1 when any fold's
 (and task's) odegrud and Python test AUROC differ by more than --tol, 2 on bad inputs.
 """
 import argparse
-import ctypes
 import datetime
 import json
 import math
@@ -147,102 +145,14 @@ def read_predictions(path):
 
 
 def odegrud_best_iteration(summary, task, tasks):
-    """The trees odegrud kept for a task (1-based best iteration, as LightGBM's), and a mark.
+    """The trees odegrud kept for a task (its best iteration, 1-based as LightGBM's), or None.
 
-    Looked for at test.tasks.<task>.best_iteration, then top-level best_iteration /
-    best_iterations / rounds (an int for one task, a {task: n} map, or a list in task order),
-    then (one task) best_epoch + 1, marked with a dagger.
+    Read from summary.json's `boosting_rounds`: a list, trees kept per task in task order.
     """
-    t = summary.get("test", {}).get("tasks", {}).get(task, {})
-    if isinstance(t.get("best_iteration"), int):
-        return t["best_iteration"], ""
-    for key in ("best_iteration", "best_iterations", "rounds"):
-        v = summary.get(key)
-        if isinstance(v, int) and len(tasks) == 1:
-            return v, ""
-        if isinstance(v, dict) and isinstance(v.get(task), int):
-            return v[task], ""
-        if isinstance(v, list) and tasks and len(v) == len(tasks) and isinstance(v[tasks.index(task)], int):
-            return v[tasks.index(task)], ""
-    if len(tasks) == 1 and isinstance(summary.get("best_epoch"), int):
-        return summary["best_epoch"] + 1, "†"
-    return None, ""
-
-
-# ---- lightgbm3 1.0.11 replayed through the C API (--emulate-lightgbm3) -----------------------
-
-def _lgb3_dataset(lib, x, y, reference=None):
-    x = np.ascontiguousarray(x)
-    dtype = {np.dtype(np.float32): 0, np.dtype(np.float64): 1}[x.dtype]  # C_API_DTYPE_FLOAT32/64
-    handle = ctypes.c_void_p()
-    lgb.basic._safe_call(lib.LGBM_DatasetCreateFromMat(
-        x.ctypes.data_as(ctypes.c_void_p), ctypes.c_int(dtype), ctypes.c_int32(x.shape[0]),
-        ctypes.c_int32(x.shape[1]), ctypes.c_int(1), lgb.basic._c_str(""), reference, ctypes.byref(handle)))
-    label = np.ascontiguousarray(y, dtype=np.float32)
-    lgb.basic._safe_call(lib.LGBM_DatasetSetField(
-        handle, lgb.basic._c_str("label"), label.ctypes.data_as(ctypes.c_void_p),
-        ctypes.c_int(len(label)), ctypes.c_int(0)))
-    return handle
-
-
-def lightgbm3_train_predict(params, x_tr, y_tr, x_va, y_va, x_te):
-    """Booster::train_with_valid + Booster::predict of lightgbm3 1.0.11, step for step.
-
-    It reads `num_iterations` (default 100) and `early_stopping_rounds` by those names only,
-    builds both Datasets with parameters "" (the validation one with the training one as
-    reference), stops after early_stopping_rounds rounds without
-    a strictly better first validation metric and rolls those rounds back; a run that reaches
-    num_iterations keeps every tree. Returns (test probabilities, trees kept).
-    """
-    lib = lgb.basic._LIB
-    fmt = {True: "true", False: "false"}
-    text = " ".join(f"{k}={fmt[v] if isinstance(v, bool) else v}" for k, v in sorted(params.items()))
-    n_iter = int(params.get("num_iterations", 100))
-    stop = params.get("early_stopping_rounds")
-    dtr = _lgb3_dataset(lib, x_tr, y_tr)
-    dva = _lgb3_dataset(lib, x_va, y_va, reference=dtr)  # from_slice_with_reference(.., Some(&train_set))
-    booster = ctypes.c_void_p()
-    try:
-        lgb.basic._safe_call(lib.LGBM_BoosterCreate(dtr, lgb.basic._c_str(text), ctypes.byref(booster)))
-        lgb.basic._safe_call(lib.LGBM_BoosterAddValidData(booster, dva))
-        n_evals = ctypes.c_int()
-        lgb.basic._safe_call(lib.LGBM_BoosterGetEvalCounts(booster, ctypes.byref(n_evals)))
-        best, without = None, 0
-        for it in range(1, n_iter + 1):
-            finished = ctypes.c_int()
-            lgb.basic._safe_call(lib.LGBM_BoosterUpdateOneIter(booster, ctypes.byref(finished)))
-            if finished.value:
-                break
-            if stop is None or n_evals.value == 0:
-                continue
-            out = (ctypes.c_double * n_evals.value)()
-            out_len = ctypes.c_int()
-            lgb.basic._safe_call(lib.LGBM_BoosterGetEval(booster, ctypes.c_int(1), ctypes.byref(out_len), out))
-            score = out[0]
-            if best is None or score > best:  # metric auc: higher is better
-                best, without = score, 0
-            else:
-                without += 1
-                if without >= stop:
-                    for _ in range(min(without, it)):
-                        lgb.basic._safe_call(lib.LGBM_BoosterRollbackOneIter(booster))
-                    break
-        trees = ctypes.c_int()
-        lgb.basic._safe_call(lib.LGBM_BoosterGetCurrentIteration(booster, ctypes.byref(trees)))
-        x = np.ascontiguousarray(x_te)
-        res = np.zeros(x.shape[0], dtype=np.float64)
-        out_len = ctypes.c_int64()
-        lgb.basic._safe_call(lib.LGBM_BoosterPredictForMat(
-            booster, x.ctypes.data_as(ctypes.c_void_p), ctypes.c_int(0 if x.dtype == np.float32 else 1),
-            ctypes.c_int32(x.shape[0]), ctypes.c_int32(x.shape[1]), ctypes.c_int(1), ctypes.c_int(0),
-            ctypes.c_int(0), ctypes.c_int(trees.value), lgb.basic._c_str(""), ctypes.byref(out_len),
-            res.ctypes.data_as(ctypes.POINTER(ctypes.c_double))))
-        return res, trees.value
-    finally:
-        if booster.value:
-            lib.LGBM_BoosterFree(booster)
-        lib.LGBM_DatasetFree(dva)
-        lib.LGBM_DatasetFree(dtr)
+    v = summary.get("boosting_rounds")
+    if isinstance(v, list) and len(v) == len(tasks) and isinstance(v[tasks.index(task)], int):
+        return v[tasks.index(task)]
+    return None
 
 
 # ---- one fold ---------------------------------------------------------------------------------
@@ -310,18 +220,15 @@ def check_case(fold, run_dir, features_csv, args):
         auc_od_csv = roc_auc_score(y_te, p_od)
         if abs(auc_od_csv - auc_od) > 1e-6:
             notes.append(f"fold {fold}, {task}: summary.json's AUROC {auc_od:.6f}, predictions.csv's {auc_od_csv:.6f}")
-        best_od, mark = odegrud_best_iteration(summary, task, tasks)
+        best_od = odegrud_best_iteration(summary, task, tasks)
         # XGBoost on every non-test record.
         fit = has & (split != "test")
         clf = xgb.XGBClassifier(**XGB_SETTINGS, missing=np.nan, random_state=args.seed, n_jobs=threads)
         clf.fit(x[fit], y[fit])
         auc_xgb = roc_auc_score(y_te, clf.predict_proba(x[te])[:, 1])
         row = dict(fold=fold, task=task, auc_od=auc_od, auc_py=auc_py, dp=float(dp[worst]), dp_record=int(te_ids[worst]),
-                   best_od=best_od, best_mark=mark, best_py=best, auc_xgb=auc_xgb,
+                   best_od=best_od, best_py=best, auc_xgb=auc_xgb,
                    n=(int(tr.sum()), int(va.sum()), int(te.sum())), n_features=len(features))
-        if args.emulate_lightgbm3:
-            p3, trees3 = lightgbm3_train_predict(params, x[tr], y[tr], x[va], y[va], x[te])
-            row.update(dp3_od=float(np.max(np.abs(p3 - p_od))), dp3_py=float(np.max(np.abs(p3 - p_py))), trees3=trees3)
         rows.append(row)
         print(f"fold {fold} {task}: odegrud {auc_od:.4f}, Python LightGBM {auc_py:.4f} (best iteration {best_od} / {best}), "
               f"max |dp| {dp[worst]:.3g} (record {te_ids[worst]}), XGBoost {auc_xgb:.4f}", file=sys.stderr)
@@ -334,18 +241,14 @@ def fmt_iter(v):
     return "—" if v is None else (f"{v:.1f}" if isinstance(v, float) and not float(v).is_integer() else f"{int(v)}")
 
 
-def table(rows, emulate):
+def table(rows):
     head = ["fold", "task", "odegrud LightGBM AUROC", "Python LightGBM AUROC", "Δ AUROC", "max \\|Δp\\|",
             "best iteration odegrud / Python", "XGBoost AUROC"]
-    if emulate:
-        head += ["lightgbm3 loop: max \\|Δp\\| vs odegrud / vs Python, trees"]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
 
     def line(r, fold, task):
         cells = [fold, task, f"{r['auc_od']:.4f}", f"{r['auc_py']:.4f}", f"{r['auc_od'] - r['auc_py']:+.4f}",
-                 f"{r['dp']:.2g}", f"{fmt_iter(r['best_od'])}{r['best_mark']} / {fmt_iter(r['best_py'])}", f"{r['auc_xgb']:.4f}"]
-        if emulate:
-            cells.append(f"{r['dp3_od']:.2g} / {r['dp3_py']:.2g}, {fmt_iter(r['trees3'])}")
+                 f"{r['dp']:.2g}", f"{fmt_iter(r['best_od'])} / {fmt_iter(r['best_py'])}", f"{r['auc_xgb']:.4f}"]
         out.append("| " + " | ".join(cells) + " |")
 
     for r in rows:
@@ -359,9 +262,7 @@ def table(rows, emulate):
             vs = [r[key] for r in rs]
             return None if any(v is None for v in vs) else float(np.mean(vs))
         m = dict(auc_od=mean("auc_od"), auc_py=mean("auc_py"), dp=max(r["dp"] for r in rs), best_od=mean("best_od"),
-                 best_mark=rs[0]["best_mark"], best_py=mean("best_py"), auc_xgb=mean("auc_xgb"))
-        if emulate:
-            m.update(dp3_od=max(r["dp3_od"] for r in rs), dp3_py=max(r["dp3_py"] for r in rs), trees3=mean("trees3"))
+                 best_py=mean("best_py"), auc_xgb=mean("auc_xgb"))
         folds = len({r["fold"] for r in rs})
         line(m, f"**mean of {folds}**", f"**{name}**")
     return "\n".join(out)
@@ -376,7 +277,6 @@ def main():
     ap.add_argument("--tol", type=float, default=0.005, help="largest |AUROC odegrud - AUROC Python| that passes")
     ap.add_argument("--dtype", choices=["float32", "float64"], default="float32",
                     help="dtype of the feature matrix handed to LightGBM (odegrud's f32, to match it bit for bit)")
-    ap.add_argument("--emulate-lightgbm3", action="store_true")
     ap.add_argument("--commit", default=None, help="odegrud's commit (default: git rev-parse --short HEAD)")
     ap.add_argument("--odegrud-version", default="unknown")
     ap.add_argument("--command", default=None)
@@ -402,8 +302,6 @@ def main():
         which = ", ".join(f"fold {r['fold']} {r['task']}: {r['auc_od'] - r['auc_py']:+.4f}" for r in bad)
         verdict = (f"**FAIL**: {len(bad)} of {len(rows)} fold/task AUROCs differ by more than {args.tol} between odegrud and Python "
                    f"LightGBM ({which}).")
-        if not args.emulate_lightgbm3:
-            verdict += " Rerun with EMULATE=1 to see whether lightgbm3's own loop and Datasets account for it."
     else:
         verdict = (f"**PASS**: every fold's odegrud and Python LightGBM test AUROC agree within {args.tol} "
                    f"(largest difference {abs(worst['auc_od'] - worst['auc_py']):.2g}, fold {worst['fold']} {worst['task']}).")
@@ -421,13 +319,6 @@ def main():
     when = datetime.datetime.now().astimezone().strftime("%Y-%m-%d %H:%M %Z")
     versions = (f"LightGBM {lgb.__version__}, XGBoost {xgb.__version__}, numpy {np.__version__}, pandas {pd.__version__}, "
                 f"scikit-learn {sklearn.__version__}, Python {platform.python_version()}")
-    marks = []
-    if any(r["best_mark"] for r in rows):
-        marks.append("† odegrud's best iteration read as summary.json's `best_epoch` + 1 (no `best_iteration` in it).")
-    if args.emulate_lightgbm3:
-        marks.append("lightgbm3 loop: lightgbm3 1.0.11's `Booster::train_with_valid` + `predict` replayed through the C API "
-                     "(Datasets built with an empty parameter string, its own early stopping, no rollback when it reaches "
-                     "num_iterations); trees = iterations kept.")
     md = "\n".join([
         f"# {args.problem}: odegrud's GBDT against Python LightGBM and XGBoost",
         "",
@@ -436,14 +327,13 @@ def main():
         f"fold {rows[0]['fold']}: {n[0]} train, {n[1]} val, {n[2]} test records), dtype {args.dtype}.",
         "",
         f"LightGBM, both sides: {params_text}; trained on the train split, early stopping on the val split "
-        "(first metric, AUC), the test split predicted with the best iteration. odegrud's AUROC is summary.json's, "
-        "Python's scikit-learn's `roc_auc_score`; max |Δp| is over the test records (predictions.csv holds 9 decimals). "
+        "(first metric, AUC), the test split predicted with the best iteration. odegrud's AUROC and best iteration are "
+        "summary.json's (`test.tasks.<task>.auroc`, `boosting_rounds`), Python's AUROC scikit-learn's `roc_auc_score`; max |Δp| is over the test records (predictions.csv holds 9 decimals). "
         f"XGBoost: {', '.join(f'{k}={v}' for k, v in XGB_SETTINGS.items())}, missing NaN, seed {args.seed}, "
         "trained on train + val, untuned.",
         "",
-        table(rows, args.emulate_lightgbm3),
+        table(rows),
         "",
-        *([" ".join(marks), ""] if marks else []),
         verdict,
         *(["", "Notes: " + "; ".join(notes) + "."] if notes else []),
         "",

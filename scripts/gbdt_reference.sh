@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
-# Reference check of odegrud's gradient-boosted trees (`kind: gbdt`: LightGBM 4.7.0 via
-# the Rust crate lightgbm3) against Python's lightgbm 4.7.0, the same C++ library, and an
-# untuned XGBoost baseline. Per fold it trains odegrud's GBDT, writes the features odegrud
-# computed for that fold, and runs scripts/gbdt_reference.py on them, which
+# Reference check of odegrud's gradient-boosted trees (`kind: gbdt`: LightGBM 4.7.0 through
+# its C API (lightgbm3-sys; prediction through lightgbm3)) against Python's lightgbm 4.7.0,
+# the same C++ library, and an untuned XGBoost baseline. Per fold it trains odegrud's GBDT,
+# writes the features odegrud computed for that fold, and runs scripts/gbdt_reference.py on
+# them, which
 #   * trains Python LightGBM with exactly the parameters of the run's resolved config.yaml
 #     (its `model:` keys but `kind`, plus objective=binary, metric=auc, seed, deterministic,
 #     force_row_wise, num_threads, verbosity=-1) on split=train, early stopping on split=val,
@@ -21,11 +22,7 @@
 #              PHYSIONET_DIR (default ../shared/data/physionet2012, see scripts/common.sh),
 #              TOL     (default 0.005: the largest AUROC difference that passes),
 #              DTYPE   (default float32, as odegrud hands LightGBM its features (f32); the
-#                       CSV must hold them round-trip exact, e.g. Rust's `{}` of an f32),
-#              EMULATE (set to 1 to add a column: the Python side replaying lightgbm3's own
-#                       training loop through the C API, Dataset built without parameters as
-#                       lightgbm3's Dataset::from_slice does; tells a parameter mismatch
-#                       from a Dataset-construction one when the check fails).
+#                       CSV must hold them round-trip exact, e.g. Rust's `{}` of an f32).
 # Time: the first call makes the venv (pip: lightgbm, xgboost with its ~300 MB NCCL wheel,
 # numpy, pandas, scikit-learn, pyyaml; about a minute, 1.1 GB). Then per fold odegrud's
 # training and feature extraction, and seconds of Python per task (one LightGBM and one
@@ -41,7 +38,6 @@ ODEGRUD=${ODEGRUD:-target/release/odegrud}
 OUT=${OUT:-/tmp/gbdt_reference}
 TOL=${TOL:-0.005}
 DTYPE=${DTYPE:-float32}
-EMULATE=${EMULATE:-0}
 PYTHON=${PYTHON:-python3}
 source scripts/common.sh
 
@@ -114,10 +110,8 @@ done
 # 5. The comparison, the table and the verdict (the exit status).
 commit=$(git rev-parse --short HEAD)
 git diff --quiet HEAD -- 2>/dev/null || commit="$commit (with uncommitted changes)"
-emulate=()
-[ "$EMULATE" = 1 ] && emulate=(--emulate-lightgbm3)
 exec "$VENV/bin/python" scripts/gbdt_reference.py --problem "$problem" --seed "$seed" \
-    --tol "$TOL" --dtype "$DTYPE" "${emulate[@]}" \
+    --tol "$TOL" --dtype "$DTYPE" \
     --md "results/gbdt_reference_$problem.md" --commit "$commit" \
     --odegrud-version "$("$ODEGRUD" --version 2>/dev/null || echo unknown)" \
     --command "scripts/gbdt_reference.sh $problem \"$folds\" $seed" "${cases[@]}"
