@@ -284,9 +284,15 @@ study_train_command() {  # ODEGRUD OUT LINE...
 
 # Writes each (config, resolution) cache the given run lines need, one after another, so
 # that parallel runs only read it.
+# bench-train builds a neural model, so a config of the trees or the stack prepares through
+# its problem's grud.yaml, whose data section is the same (tests/study.rs checks it).
 study_prepare_caches() {  # ODEGRUD OUT LINES
   [ -n "$3" ] || return 0
-  echo "$3" | awk '{res="60"; for (i=5;i<=NF;i++) if ($i ~ /^data.resolution_minutes=/) {split($i,a,"="); res=a[2]}; print $2, res}' | sort -u |
+  echo "$3" | awk '{res="60"; for (i=5;i<=NF;i++) if ($i ~ /^data.resolution_minutes=/) {split($i,a,"="); res=a[2]}; print $2, res}' |
+    while read -r cfg res; do
+      grep -Eq '^  kind: (gbdt|stack)$' "$cfg" && cfg="$(dirname "$cfg")/grud.yaml"
+      echo "$cfg $res"
+    done | sort -u |
     while read -r cfg res; do
       "$1" bench-train --config "$cfg" --epochs 0 --set "output.dir=$2" --set "data.resolution_minutes=$res" >/dev/null
     done

@@ -662,3 +662,20 @@ fn the_readme_quotes_the_committed_study_summaries() {
     }
     assert!(quoted > 0 || !root.join("results/runs").is_dir(), "results/runs holds records but results/study has no summary table");
 }
+
+/// The runner prepares the caches of the trees' and the stack's runs through their
+/// problem's grud.yaml (bench-train builds a neural model): their data sections must be
+/// the same, or the runs would read another cache than the one prepared.
+#[test]
+fn the_trees_and_the_stack_read_the_data_their_problems_grud_reads() {
+    use odegrud::train::config::ExperimentConfig;
+    for problem in ["mortality", "multitask", "synthetic"] {
+        let load = |name: &str| ExperimentConfig::load(&repo_root().join(format!("configs/{problem}/{name}.yaml")), &[]).unwrap();
+        let grud = load("grud");
+        for other in ["gbdt", "stack_grud"] {
+            assert_eq!(load(other).data, grud.data, "configs/{problem}/{other}.yaml");
+        }
+    }
+    let lib = std::fs::read_to_string(repo_root().join("scripts/study_lib.sh")).unwrap();
+    assert!(lib.contains("kind: (gbdt|stack)") && lib.contains("grud.yaml"), "study_prepare_caches maps them to grud.yaml");
+}
