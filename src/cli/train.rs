@@ -4,24 +4,17 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
+use super::config_args::ConfigArgs;
 use super::data_args::DataArgs;
 use crate::train::checkpoint::RunDir;
-use crate::train::config::ExperimentConfig;
 use crate::train::session::load_data;
 use crate::train::trainer::{train, TrainOptions};
 use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
-    /// Experiment config (YAML), e.g. configs/mortality/grud.yaml.
-    #[arg(long)]
-    pub config: PathBuf,
-    /// Override a config value: --set optimizer.lr=5e-4 (repeatable).
-    #[arg(long = "set", value_name = "SECTION.KEY=VALUE")]
-    pub overrides: Vec<String>,
-    /// Cross-validation fold (sets training.fold).
-    #[arg(long)]
-    pub fold: Option<usize>,
+    #[command(flatten)]
+    pub cfg: ConfigArgs,
     /// Seed of initialisation, dropout and shuffling (sets training.seed).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -36,12 +29,10 @@ pub struct TrainArgs {
 }
 
 impl TrainArgs {
-    /// The flags that change the config, as `--set` overrides (so the saved config records them).
-    fn overrides(&self) -> Vec<String> {
-        let mut all = self.overrides.clone();
-        if let Some(f) = self.fold {
-            all.push(format!("training.fold={f}"));
-        }
+    /// The flags besides `--config`, `--set` and `--fold` that change the config, as
+    /// overrides (so the saved config records them).
+    fn more_overrides(&self) -> Vec<String> {
+        let mut all = Vec::new();
         if let Some(s) = self.seed {
             all.push(format!("training.seed={s}"));
         }
@@ -53,7 +44,7 @@ impl TrainArgs {
 }
 
 pub fn run(args: TrainArgs) -> Result<()> {
-    let cfg = ExperimentConfig::load(&args.config, &args.overrides())?;
+    let cfg = args.cfg.load(&args.more_overrides())?;
     let data = load_data(&cfg, &args.data)?;
     let run = RunDir::new(cfg.output.dir.join(cfg.run_name()));
     eprintln!("run folder: {}", run.root.display());
