@@ -202,3 +202,69 @@ fn a_stack_is_its_members_mixed_by_its_weight() {
         assert!((by_id[&id] - p).abs() < 1e-6, "record {id}");
     }
 }
+
+/// The `train_loss` of each epoch in a run's metrics.jsonl.
+fn train_losses(run: &Path) -> Vec<f64> {
+    let text = std::fs::read_to_string(run.join("metrics.jsonl")).unwrap();
+    text.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["train_loss"].as_f64().unwrap()).collect()
+}
+
+#[test]
+fn a_residual_stack_trains_its_neural_member_on_the_trees_logits() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (records, outcomes) = write_synthetic_set(tmp.path(), 160, 4);
+    let (r, o) = (records.to_str().unwrap(), outcomes.to_str().unwrap());
+    let out = tmp.path().join("runs");
+    let o_dir = out.to_str().unwrap();
+    let trees = "    num_iterations: 40\n    early_stopping_rounds: 10\n    min_data_in_leaf: 5\n";
+    // Weight 1 fixed: the stack is the neural member's logit plus the trees'.
+    let residual = write_config(
+        tmp.path(),
+        "residual",
+        &format!("model:\n  kind: stack\n  mode: residual\n  inner_folds: 3\n  neural: {{kind: grud, hidden: 8}}\n  neural_weight: 1.0\n  trees:\n{trees}"),
+    );
+    let grud = write_config(tmp.path(), "grud", "model:\n  kind: grud\n  hidden: 8\n");
+    let summary: serde_json::Value = serde_json::from_str(&ok(
+        &odegrud(tmp.path(), &["train", "--config", residual.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]),
+        "train the residual stack",
+    ))
+    .unwrap();
+    assert_eq!(summary["model"], "residual_grud", "{summary}");
+    ok(&odegrud(tmp.path(), &["train", "--config", grud.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]), "train GRU-D");
+    let run = out.join("mortality-residual_grud-fold0-seed0");
+    let alone = out.join("mortality-grud-fold0-seed0");
+    // The same GRU-D, seed and batches, so only the trees' logits in the loss make the
+    // member's first epoch differ from GRU-D's alone; the trees learn the synthetic signal,
+    // so with their logits the loss starts lower.
+    let (member, plain) = (train_losses(&run.join("neural")), train_losses(&alone));
+    assert!(member[0] < plain[0] - 0.02, "member {member:?}, GRU-D alone {plain:?}");
+    // The member's own scores are of the sum too: its test predictions are the stack's, and
+    // both are its logits plus the trees' member's.
+    let (nn, tr, st) = (predictions(&run.join("neural")), predictions(&run.join("trees")), predictions(&run));
+    let trees_alone: Vec<f64> = tr.iter().map(|p| p.1).collect();
+    assert!(nn.iter().zip(&st).all(|(a, s)| a.0 == s.0 && (a.1 - s.1).abs() < 1e-6), "the member scores the sum the stack predicts");
+    assert!(st.iter().zip(&trees_alone).any(|(s, t)| (s.1 - t).abs() > 1e-3), "the neural member moves the trees' probabilities");
+    // Exported, it predicts what the run scored.
+    let model = tmp.path().join("residual.safetensors");
+    ok(&odegrud(tmp.path(), &["export", "--run", run.to_str().unwrap(), "--out", model.to_str().unwrap()]), "export");
+    let by_id = predicted(tmp.path(), &model, r);
+    for (id, p) in st {
+        assert!((by_id[&id] - p).abs() < 1e-6, "record {id}");
+    }
+}
+
+#[test]
+fn a_residual_stack_needs_two_inner_folds() {
+    let base = "data:\n  set: a\n  problem: mortality\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n";
+    let err = ExperimentConfig::from_yaml(&format!("{base}model:\n  kind: stack\n  mode: residual\n  inner_folds: 1\n  neural: {{kind: grud}}\n"), "t.yaml", &[]).unwrap_err();
+    assert!(format!("{err:#}").contains("model.inner_folds = 1"), "{err:#}");
+    let err = ExperimentConfig::from_yaml(&format!("{base}model:\n  kind: stack\n  mode: boosted\n  neural: {{kind: grud}}\n"), "t.yaml", &[]).unwrap_err();
+    assert!(format!("{err:#}").contains("boosted"), "{err:#}");
+    // A mix stack's saved config has neither key, as before they existed.
+    let mix = ExperimentConfig::from_yaml(&format!("{base}model:\n  kind: stack\n  neural: {{kind: grud}}\n"), "t.yaml", &[]).unwrap();
+    let yaml = mix.to_yaml().unwrap();
+    assert!(!yaml.lines().any(|l| l.starts_with("  mode:") || l.starts_with("  inner_folds:")), "{yaml}");
+    let residual = ExperimentConfig::from_yaml(&format!("{base}model:\n  kind: stack\n  mode: residual\n  neural: {{kind: grud}}\n"), "t.yaml", &[]).unwrap();
+    assert!(residual.to_yaml().unwrap().lines().any(|l| l == "  mode: residual"));
+    assert_eq!(residual.model.label(), "residual_grud");
+}

@@ -14,6 +14,7 @@ pub use super::ode::latent_ode::{EncoderKind, LatentOdeConfig};
 pub use super::ode::ode_grud::{IntervalMode, OdeGrudConfig};
 pub use super::ode::ode_rnn::OdeRnnConfig;
 pub use super::gbdt::GbdtConfig;
+pub use super::stack::StackMode;
 use crate::ode::SolverConfig;
 use crate::util::serde_fields::field_names;
 
@@ -151,6 +152,7 @@ impl ModelConfig {
     pub fn label(&self) -> String {
         match self {
             ModelConfig::LatentOde(c) => c.variant_label().into(),
+            ModelConfig::Stack(c) if c.mode == StackMode::Residual => format!("residual_{}", c.neural.label()),
             ModelConfig::Stack(c) => format!("stack_{}", c.neural.label()),
             other => other.kind().name().into(),
         }
@@ -336,12 +338,29 @@ pub struct StackConfig {
     /// the validation split over the grid 0, 0.05, ..., 1.
     #[serde(default)]
     pub neural_weight: Option<f64>,
+    /// `mix` (the default): members trained alone, logits mixed; `residual`: the neural
+    /// member trained on what the trees miss ([`crate::models::stack`]). Not written out
+    /// when `mix`, so the configs saved before the key existed read back as written.
+    #[serde(default, skip_serializing_if = "StackMode::is_mix")]
+    pub mode: StackMode,
+    /// `residual` only: the training split is cut into this many parts, and each part's
+    /// tree logits (the neural member's offsets) come from boosters trained on the others.
+    #[serde(default = "default_inner_folds", skip_serializing_if = "is_default_inner_folds")]
+    pub inner_folds: usize,
+}
+
+fn default_inner_folds() -> usize {
+    5
+}
+
+fn is_default_inner_folds(k: &usize) -> bool {
+    *k == default_inner_folds()
 }
 
 impl StackConfig {
     /// The stack of `neural` with the default trees and fitted weights.
     pub fn over(neural: ModelConfig) -> Self {
-        Self { neural: Box::new(neural), trees: GbdtConfig::default(), neural_weight: None }
+        Self { neural: Box::new(neural), trees: GbdtConfig::default(), neural_weight: None, mode: StackMode::Mix, inner_folds: default_inner_folds() }
     }
 
     pub fn validate(&self) -> Result<(), String> {
@@ -350,6 +369,9 @@ impl StackConfig {
         }
         self.neural.validate().map_err(|e| e.replacen("model.", "model.neural.", 1))?;
         self.trees.validate().map_err(|e| e.replacen("model.", "model.trees.", 1))?;
+        if self.mode == StackMode::Residual && self.inner_folds < 2 {
+            return Err(format!("model.inner_folds = {} must be at least 2 (the parts of the training split whose tree logits come from the others)", self.inner_folds));
+        }
         match self.neural_weight {
             Some(w) if !(0.0..=1.0).contains(&w) => Err(format!("model.neural_weight = {w} must be in [0, 1], or null to fit it")),
             _ => Ok(()),

@@ -37,7 +37,7 @@ pub const BOOTSTRAP_SEED: u64 = 11;
 /// Latent ODE family, the paper's two models), then the control, the tree model and the
 /// stack; a tuned row after its untuned one; any other entry after these, a resolution
 /// entry after its model.
-const ORDER: [&str; 15] = [
+const ORDER: [&str; 16] = [
     "grud",
     "grud_tuned",
     "gru_mean",
@@ -53,6 +53,7 @@ const ORDER: [&str; 15] = [
     "gbdt",
     "gbdt_tuned",
     "stack_grud",
+    "residual_grud",
 ];
 
 /// `<model>_res<minutes>min` -> (model, minutes).

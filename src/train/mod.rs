@@ -9,6 +9,7 @@ pub mod export;
 pub mod feature_table;
 pub mod inference;
 pub mod lock;
+pub mod logit_offsets;
 pub mod loss;
 pub mod metrics;
 pub mod observer;

@@ -12,7 +12,7 @@ use super::inference::predict;
 use crate::data::batch::ChannelView;
 use crate::data::Sequence;
 use crate::models::gbdt::Gbdt;
-use crate::models::stack::combine;
+use crate::models::stack::StackMode;
 use crate::models::{Dims, Instance, ModelConfig};
 
 /// Prefix of the neural member's tensors in a stack.
@@ -26,8 +26,8 @@ pub const STACK_WEIGHT_KEY: &str = "stack.neural_weight";
 pub enum Predictor {
     Neural(Instance),
     Trees(Gbdt),
-    /// Members and the neural weight per task.
-    Stack { neural: Instance, trees: Gbdt, neural_weight: Vec<f64> },
+    /// Members, the neural weight per task, and how they combine (the config's `mode`).
+    Stack { neural: Instance, trees: Gbdt, neural_weight: Vec<f64>, mode: StackMode },
 }
 
 impl Predictor {
@@ -43,7 +43,7 @@ impl Predictor {
                 if w.len() != dims.tasks || w.iter().any(|w| !(0.0..=1.0).contains(w)) {
                     bail!("`{STACK_WEIGHT_KEY}` must hold {} weights in [0, 1], it holds {w:?}: the file is corrupt", dims.tasks);
                 }
-                Predictor::Stack { neural, trees, neural_weight: w }
+                Predictor::Stack { neural, trees, neural_weight: w, mode: stack.mode }
             }
             neural => {
                 let instance = Instance::new(neural, dims, 0, device)?;
@@ -58,7 +58,7 @@ impl Predictor {
         Ok(match self {
             Predictor::Neural(instance) => instance.snapshot()?,
             Predictor::Trees(trees) => trees.to_weights()?,
-            Predictor::Stack { neural, trees, neural_weight } => stack_weights(&neural.snapshot()?, &trees.to_weights()?, neural_weight)?,
+            Predictor::Stack { neural, trees, neural_weight, .. } => stack_weights(&neural.snapshot()?, &trees.to_weights()?, neural_weight)?,
         })
     }
 
@@ -75,19 +75,19 @@ impl Predictor {
         match self {
             Predictor::Neural(instance) => predict(instance.model.as_ref(), seqs, tasks, view, batch_size, device),
             Predictor::Trees(trees) => trees.predict_features(&trees.features.matrix(seqs, view)),
-            Predictor::Stack { neural, trees, neural_weight } => {
+            Predictor::Stack { neural, trees, neural_weight, mode } => {
                 let p_neural = predict(neural.model.as_ref(), seqs, tasks, view, batch_size, device)?;
                 let p_trees = trees.predict_features(&trees.features.matrix(seqs, view))?;
-                Ok(stacked(&p_neural, &p_trees, neural_weight))
+                Ok(stacked(*mode, &p_neural, &p_trees, neural_weight))
             }
         }
     }
 }
 
 /// The stack's (N, K) probabilities from its members' and the (K,) weights.
-pub fn stacked(p_neural: &[f64], p_trees: &[f64], neural_weight: &[f64]) -> Vec<f64> {
+pub fn stacked(mode: StackMode, p_neural: &[f64], p_trees: &[f64], neural_weight: &[f64]) -> Vec<f64> {
     let k = neural_weight.len();
-    p_neural.iter().zip(p_trees).enumerate().map(|(i, (&a, &b))| combine(a, b, neural_weight[i % k])).collect()
+    p_neural.iter().zip(p_trees).enumerate().map(|(i, (&a, &b))| mode.combine(a, b, neural_weight[i % k])).collect()
 }
 
 /// A stack's tensors from its members' and its weights.

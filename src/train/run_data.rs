@@ -5,6 +5,7 @@ use anyhow::{bail, Context, Result};
 
 use super::checkpoint::ModelCard;
 use super::config::{ExperimentConfig, Problem};
+use super::logit_offsets::LogitOffsets;
 use super::provenance::Provenance;
 use super::training_data::TrainingData;
 use crate::data::batch::ChannelView;
@@ -19,6 +20,8 @@ pub struct RunData<'a> {
     pub train: Vec<usize>,
     pub val: Vec<usize>,
     pub test: Vec<usize>,
+    /// A residual stack's tree logits, added to the neural member's (none otherwise).
+    pub logit_offsets: Option<LogitOffsets>,
 }
 
 impl<'a> RunData<'a> {
@@ -43,7 +46,7 @@ impl<'a> RunData<'a> {
             provenance: Some(Provenance::current()),
             dataset_card: super::session::dataset_card_text(cfg)?,
         };
-        Ok(Self { data, view, card, train: split.train.clone(), val: split.val.clone(), test: split.test.clone() })
+        Ok(Self { data, view, card, train: split.train.clone(), val: split.val.clone(), test: split.test.clone(), logit_offsets: None })
     }
 
     pub(super) fn seqs(&self, idx: &[usize]) -> Vec<&'a Sequence> {

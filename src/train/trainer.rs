@@ -23,6 +23,7 @@ use super::run_outcome::{scored, write_curves, write_outcome, RunSummary, Summar
 use super::observer::Interrupted;
 use super::run_start::{check_can_start, check_resumable, nothing_to_resume, TrainOptions};
 use super::inference::predict;
+use super::logit_offsets::LogitOffsets;
 use super::loss::bce_with_logits;
 use super::metrics::TaskMetrics;
 use super::optim::Adam;
@@ -38,10 +39,17 @@ use crate::util::rng::Rng;
 /// Trains (or resumes) the neural model of `cfg` in `run` and returns its summary (`None`
 /// when `stop_after` ended the call before training finished). Any kind: [`super::run::train`].
 pub fn train_neural(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, opts: TrainOptions) -> Result<Option<RunSummary>> {
+    train_neural_on(cfg, data, run, opts, None)
+}
+
+/// [`train_neural`] with the model's logits added to `offsets` (a residual stack's
+/// neural member): in the loss, and in every score, early stopping's included.
+pub fn train_neural_on(cfg: &ExperimentConfig, data: &PreparedData, run: &RunDir, opts: TrainOptions, offsets: Option<LogitOffsets>) -> Result<Option<RunSummary>> {
     let resume = opts.resume;
     std::env::set_var("RAYON_NUM_THREADS", cfg.training.threads.to_string());
     let device = Device::Cpu;
-    let rd = RunData::new(cfg, data)?;
+    let mut rd = RunData::new(cfg, data)?;
+    rd.logit_offsets = offsets;
     let inst = Instance::new(&cfg.model, &rd.card.dims, cfg.training.seed, &device)?;
     let mut adam = Adam::new(inst.named_vars(), &cfg.optimizer)?;
     if resume && !run.root.is_dir() {
@@ -182,7 +190,11 @@ pub fn train_pass(
         let mut ctx = ForwardCtx { train: true, rng: &mut dropout_rng, epoch };
         let out = inst.model.forward(&batch, &mut ctx)?;
         pass.solver += out.stats;
-        let mut loss = bce_with_logits(&out.logits, &batch.labels)?;
+        let logits = match &rd.logit_offsets {
+            Some(offsets) => out.logits.broadcast_add(&offsets.batch(idx, &device)?.to_dtype(out.logits.dtype())?)?,
+            None => out.logits,
+        };
+        let mut loss = bce_with_logits(&logits, &batch.labels)?;
         if let Some(aux) = &out.aux_loss {
             loss = (loss + aux)?;
         }
@@ -273,7 +285,10 @@ fn score_with_predictions(
     device: &Device,
 ) -> Result<(TaskMetrics, f64, Predictions)> {
     let k = rd.card.dims.tasks;
-    let probs = predict(inst.model.as_ref(), &rd.seqs(idx), k, &rd.view, cfg.training.eval_batch_size, device)?;
+    let mut probs = predict(inst.model.as_ref(), &rd.seqs(idx), k, &rd.view, cfg.training.eval_batch_size, device)?;
+    if let Some(offsets) = &rd.logit_offsets {
+        probs = offsets.shift_probabilities(idx, &probs)?;
+    }
     scored(cfg, rd, idx, probs)
 }
 

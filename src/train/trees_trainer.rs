@@ -11,7 +11,7 @@
 //! `trees/`; each resumable as usual), then fits the neural weight per task on the
 //! validation split and scores the stack on the test fold.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 use std::time::Instant;
 
 use anyhow::{bail, Context, Result};
@@ -27,11 +27,13 @@ use super::session::TrainedModel;
 use super::epoch_record::{history_text, EpochRecord};
 use super::run_data::RunData;
 use super::run_outcome::{scored, write_curves, write_outcome, RunSummary, SummaryExtras};
-use super::trainer::train_neural;
+use super::logit_offsets::LogitOffsets;
+use super::trainer::train_neural_on;
+use crate::util::rng::Rng;
 use crate::data::PreparedData;
 use crate::models::gbdt::{Gbdt, GbdtConfig, SummaryFeatures, Table};
 use crate::models::config::StackConfig;
-use crate::models::stack::{combine, weight_grid};
+use crate::models::stack::{weight_grid, StackMode};
 use crate::models::ModelConfig;
 use crate::plots::training::CurveMarks;
 use crate::util::atomic::write_atomic;
@@ -68,17 +70,21 @@ pub fn train_stack(cfg: &ExperimentConfig, stack: &StackConfig, data: &PreparedD
     let start = Instant::now();
     let neural_run = RunDir::new(run.root.join("neural"));
     let trees_run = RunDir::new(run.root.join("trees"));
-    for (member, member_run) in [(*stack.neural.clone(), &neural_run), (ModelConfig::Gbdt(stack.trees.clone()), &trees_run)] {
-        let member_cfg = member_config(cfg, member, member_run)?;
-        let member_opts = TrainOptions { resume: member_run.has_checkpoint(), ..opts };
-        eprintln!("stack member: {} in {}", member_cfg.model.label(), member_run.root.display());
-        let finished = match &member_cfg.model {
-            ModelConfig::Gbdt(trees) => train_trees(&member_cfg, trees, data, member_run, member_opts)?,
-            _ => train_neural(&member_cfg, data, member_run, member_opts)?,
-        };
-        if finished.is_none() {
-            return Ok(None);
+    let neural_cfg = member_config(cfg, *stack.neural.clone(), &neural_run)?;
+    let trees_cfg = member_config(cfg, ModelConfig::Gbdt(stack.trees.clone()), &trees_run)?;
+    let finished = match stack.mode {
+        StackMode::Mix => train_member(&neural_cfg, data, &neural_run, opts, None)? && train_member(&trees_cfg, data, &trees_run, opts, None)?,
+        // The trees first: the neural member is trained on their logits.
+        StackMode::Residual => {
+            train_member(&trees_cfg, data, &trees_run, opts, None)? && {
+                let Predictor::Trees(trees) = member_predictor(&trees_run)?.predictor else { bail!("the stack's tree member is not a tree model") };
+                let offsets = residual_offsets(cfg, stack, &rd, &trees)?;
+                train_member(&neural_cfg, data, &neural_run, opts, Some(offsets))?
+            }
         }
+    };
+    if !finished {
+        return Ok(None);
     }
     let neural = member_predictor(&neural_run)?;
     let trees = member_predictor(&trees_run)?;
@@ -87,12 +93,12 @@ pub fn train_stack(cfg: &ExperimentConfig, stack: &StackConfig, data: &PreparedD
     let p_trees = trees.predict(&val, &rd.view)?;
     let neural_weight = match stack.neural_weight {
         Some(w) => vec![w; rd.card.dims.tasks],
-        None => fit_weights(&p_neural, &p_trees, &rd.labels(&rd.val))?,
+        None => fit_weights(stack.mode, &p_neural, &p_trees, &rd.labels(&rd.val))?,
     };
     let (Predictor::Neural(neural), Predictor::Trees(trees)) = (neural.predictor, trees.predictor) else {
         bail!("a stack member is not of the kind its config names");
     };
-    let predictor = Predictor::Stack { neural, trees, neural_weight };
+    let predictor = Predictor::Stack { neural, trees, neural_weight, mode: stack.mode };
     lock.ensure_held()?;
     let (state, history) = save_fitted(cfg, run, &rd, &predictor, start.elapsed().as_secs_f64())?;
     finish_trees(cfg, run, &rd, &predictor, &state, &history).map(Some)
@@ -234,6 +240,56 @@ fn finish_trees(cfg: &ExperimentConfig, run: &RunDir, rd: &RunData, predictor: &
     write_outcome(cfg, run, state, history, test, &predictions, extras)
 }
 
+/// Trains (or resumes) one stack member in its run folder; `offsets` for a residual
+/// stack's neural member. False: `stop_after` ended the call first.
+fn train_member(member_cfg: &ExperimentConfig, data: &PreparedData, member_run: &RunDir, opts: TrainOptions, offsets: Option<LogitOffsets>) -> Result<bool> {
+    let member_opts = TrainOptions { resume: member_run.has_checkpoint(), ..opts };
+    eprintln!("stack member: {} in {}", member_cfg.model.label(), member_run.root.display());
+    let finished = match &member_cfg.model {
+        ModelConfig::Gbdt(trees) => train_trees(member_cfg, trees, data, member_run, member_opts)?,
+        _ => train_neural_on(member_cfg, data, member_run, member_opts, offsets)?,
+    };
+    Ok(finished.is_some())
+}
+
+/// A residual stack's offsets for its neural member: on the training split each record's
+/// tree logits from boosters trained on the other [`inner_parts`] of it (so the member
+/// never sees the trees' fit to its own labels), on the validation and test splits the
+/// tree member's (trained on the whole training split, as the stack predicts).
+fn residual_offsets(cfg: &ExperimentConfig, stack: &StackConfig, rd: &RunData, trees: &Gbdt) -> Result<LogitOffsets> {
+    let features = run_features(rd);
+    let k = rd.card.dims.tasks;
+    let (val_x, val_y) = table_of(rd, &features, &rd.val);
+    let val_table = Table { x: &val_x, labels: &val_y, tasks: k };
+    let mut offsets = LogitOffsets::new(k);
+    let parts = inner_parts(&rd.train, stack.inner_folds, cfg.training.seed);
+    for (p, held) in parts.iter().enumerate() {
+        let held_set: HashSet<usize> = held.iter().copied().collect();
+        let rest: Vec<usize> = rd.train.iter().copied().filter(|i| !held_set.contains(i)).collect();
+        let (x, y) = table_of(rd, &features, &rest);
+        let booster = Gbdt::train(&stack.trees, features.clone(), &Table { x: &x, labels: &y, tasks: k }, &val_table, cfg.training.seed, cfg.training.threads)
+            .with_context(|| format!("the residual stack's inner booster {p} of {}", parts.len()))?;
+        offsets.insert_probabilities(held, &booster.predict_features(&table_of(rd, &features, held).0)?);
+    }
+    eprintln!("residual stack: out-of-fold tree logits of {} training records from {} inner boosters", rd.train.len(), parts.len());
+    for idx in [&rd.val, &rd.test] {
+        offsets.insert_probabilities(idx, &trees.predict_features(&table_of(rd, &features, idx).0)?);
+    }
+    Ok(offsets)
+}
+
+/// `train` cut into `parts` disjoint parts of near-equal size that together hold every
+/// index once: dealt out in an order shuffled by (`seed`, "stack-inner-parts").
+pub fn inner_parts(train: &[usize], parts: usize, seed: u64) -> Vec<Vec<usize>> {
+    let mut order = train.to_vec();
+    Rng::derive(seed, "stack-inner-parts").shuffle(&mut order);
+    let mut out = vec![Vec::new(); parts];
+    for (j, i) in order.into_iter().enumerate() {
+        out[j % parts].push(i);
+    }
+    out
+}
+
 /// A stack member's config: the stack's with the member's model and run name.
 fn member_config(cfg: &ExperimentConfig, member: ModelConfig, member_run: &RunDir) -> Result<ExperimentConfig> {
     let mut member_cfg = cfg.clone();
@@ -249,23 +305,24 @@ fn member_predictor(run: &RunDir) -> Result<TrainedModel> {
 }
 
 /// The neural weight per task with the best validation AUROC ([`fit_neural_weight`]).
-fn fit_weights(p_neural: &[f64], p_trees: &[f64], labels: &[Vec<f32>]) -> Result<Vec<f64>> {
+fn fit_weights(mode: StackMode, p_neural: &[f64], p_trees: &[f64], labels: &[Vec<f32>]) -> Result<Vec<f64>> {
     let k = labels.first().map_or(0, Vec::len);
     (0..k)
         .map(|t| {
             let column = |p: &[f64]| p.iter().skip(t).step_by(k).copied().collect::<Vec<f64>>();
             let y: Vec<f64> = labels.iter().map(|row| row[t] as f64).collect();
-            fit_neural_weight(&column(p_neural), &column(p_trees), &y).map_err(|e| anyhow::anyhow!("fitting the stack's weight of task {t}: {e}"))
+            fit_neural_weight(mode, &column(p_neural), &column(p_trees), &y).map_err(|e| anyhow::anyhow!("fitting the stack's weight of task {t}: {e}"))
         })
         .collect()
 }
 
-/// The grid weight whose stack has the highest AUROC on (`p_neural`, `p_trees`, `y`),
-/// one task's validation predictions; ties go to the weight nearest 0.5 (an equal mix).
-pub fn fit_neural_weight(p_neural: &[f64], p_trees: &[f64], y: &[f64]) -> Result<f64, String> {
+/// The grid weight whose stack (combined as `mode` does) has the highest AUROC on
+/// (`p_neural`, `p_trees`, `y`), one task's validation predictions; ties go to the weight
+/// nearest 0.5.
+pub fn fit_neural_weight(mode: StackMode, p_neural: &[f64], p_trees: &[f64], y: &[f64]) -> Result<f64, String> {
     let mut best: Option<(f64, f64)> = None;
     for w in weight_grid() {
-        let p: Vec<f64> = p_neural.iter().zip(p_trees).map(|(&a, &b)| combine(a, b, w)).collect();
+        let p: Vec<f64> = p_neural.iter().zip(p_trees).map(|(&a, &b)| mode.combine(a, b, w)).collect();
         let score = auroc(&p, y).map_err(|e| e.to_string())?;
         let better = match best {
             None => true,
@@ -289,14 +346,40 @@ mod tests {
         let y = [0.0, 0.0, 1.0, 1.0];
         let neural = [0.1, 0.2, 0.8, 0.9];
         let trees = [0.9, 0.8, 0.2, 0.1];
-        assert_eq!(fit_neural_weight(&neural, &trees, &y).unwrap(), 0.55);
-        assert_eq!(fit_neural_weight(&trees, &neural, &y).unwrap(), 0.45);
+        assert_eq!(fit_neural_weight(StackMode::Mix, &neural, &trees, &y).unwrap(), 0.55);
+        assert_eq!(fit_neural_weight(StackMode::Mix, &trees, &neural, &y).unwrap(), 0.45);
         // Trees that rank one pair wrong, a neural member with small logits that ranks all:
         // the stack is perfect from w = 0.6 on (0.75 below), so 0.6.
         let trees = [0.1, 0.6, 0.5, 0.9];
         let neural = [0.45, 0.46, 0.54, 0.55];
-        assert_eq!(fit_neural_weight(&neural, &trees, &y).unwrap(), 0.6);
+        assert_eq!(fit_neural_weight(StackMode::Mix, &neural, &trees, &y).unwrap(), 0.6);
         // Both rank perfectly: every weight ties, and the tie goes to 0.5.
-        assert_eq!(fit_neural_weight(&neural, &neural, &y).unwrap(), 0.5);
+        assert_eq!(fit_neural_weight(StackMode::Mix, &neural, &neural, &y).unwrap(), 0.5);
+    }
+
+    #[test]
+    fn a_residual_weight_of_zero_is_chosen_when_the_neural_residual_only_harms() {
+        // Trees that rank perfectly and a neural residual that reverses them at full weight:
+        // only weights small enough to keep the trees' order are best, and of those 0.
+        let y = [0.0, 0.0, 1.0, 1.0];
+        let trees = [0.3, 0.4, 0.6, 0.7];
+        let neural = [0.99, 0.99, 0.01, 0.01];
+        let w = fit_neural_weight(StackMode::Residual, &neural, &trees, &y).unwrap();
+        let p: Vec<f64> = neural.iter().zip(&trees).map(|(&a, &b)| StackMode::Residual.combine(a, b, w)).collect();
+        assert_eq!(auroc(&p, &y).unwrap(), 1.0, "w {w}");
+        assert!(w < 0.1, "w {w}");
+    }
+
+    #[test]
+    fn inner_parts_deal_the_training_split_out_once() {
+        let train: Vec<usize> = (100..223).collect();
+        let parts = inner_parts(&train, 5, 3);
+        assert_eq!(parts.len(), 5);
+        assert!(parts.iter().all(|p| p.len() == 24 || p.len() == 25), "{:?}", parts.iter().map(Vec::len).collect::<Vec<_>>());
+        let mut all: Vec<usize> = parts.concat();
+        all.sort();
+        assert_eq!(all, train);
+        assert_eq!(parts, inner_parts(&train, 5, 3), "the same seed, the same parts");
+        assert_ne!(parts, inner_parts(&train, 5, 4), "another seed, other parts");
     }
 }
