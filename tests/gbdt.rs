@@ -161,28 +161,40 @@ fn a_tree_run_trains_evaluates_exports_and_predicts_like_a_neural_one() {
     assert_eq!(tests, predictions(&run).len(), "the test split is the run's test fold");
 }
 
+/// The tree settings of the stack tests: few rounds, small leaves, for 160 records.
+const SMALL_TREES: &str = "    num_iterations: 40\n    early_stopping_rounds: 10\n    min_data_in_leaf: 5\n";
+
+/// Trains a stack (`model`: its `model:` section) and GRU-D alone (hidden 8, as the stack's
+/// member) on one synthetic set in `tmp`: the stack's summary, the runs' folder, the records.
+fn train_stack_beside_grud(tmp: &Path, model: &str) -> (serde_json::Value, PathBuf, PathBuf) {
+    let (records, outcomes) = write_synthetic_set(tmp, 160, 4);
+    let (r, o) = (records.to_str().unwrap(), outcomes.to_str().unwrap());
+    let out = tmp.join("runs");
+    let o_dir = out.to_str().unwrap();
+    let stack = write_config(tmp, "stack", model);
+    let grud = write_config(tmp, "grud", "model:\n  kind: grud\n  hidden: 8\n");
+    let summary = ok(&odegrud(tmp, &["train", "--config", stack.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]), "train the stack");
+    ok(&odegrud(tmp, &["train", "--config", grud.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]), "train GRU-D");
+    (serde_json::from_str(&summary).unwrap(), out, records)
+}
+
+/// Exported, the run predicts what it scored.
+fn assert_export_predicts_the_run(tmp: &Path, run: &Path, records: &Path) {
+    let model = tmp.join("stack.safetensors");
+    ok(&odegrud(tmp, &["export", "--run", run.to_str().unwrap(), "--out", model.to_str().unwrap()]), "export");
+    let by_id = predicted(tmp, &model, records.to_str().unwrap());
+    for (id, p) in predictions(run) {
+        assert!((by_id[&id] - p).abs() < 1e-6, "record {id}");
+    }
+}
+
 #[test]
 fn a_stack_is_its_members_mixed_by_its_weight() {
     let tmp = tempfile::tempdir().unwrap();
-    let (records, outcomes) = write_synthetic_set(tmp.path(), 160, 4);
-    let (r, o) = (records.to_str().unwrap(), outcomes.to_str().unwrap());
-    let out = tmp.path().join("runs");
-    let o_dir = out.to_str().unwrap();
-    let trees = "  num_iterations: 40\n  early_stopping_rounds: 10\n  min_data_in_leaf: 5\n";
     // A fixed weight away from 0.5, so that a mix the wrong way round shows (the fit itself
     // is tested in src/train/trees_trainer.rs).
-    let stack = write_config(
-        tmp.path(),
-        "stack",
-        &format!("model:\n  kind: stack\n  neural: {{kind: grud, hidden: 8}}\n  neural_weight: 0.3\n  trees:\n{}", trees.replace("  ", "    ")),
-    );
-    let grud = write_config(tmp.path(), "grud", "model:\n  kind: grud\n  hidden: 8\n");
-    let summary: serde_json::Value = serde_json::from_str(&ok(
-        &odegrud(tmp.path(), &["train", "--config", stack.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]),
-        "train the stack",
-    ))
-    .unwrap();
-    ok(&odegrud(tmp.path(), &["train", "--config", grud.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]), "train GRU-D");
+    let (summary, out, records) =
+        train_stack_beside_grud(tmp.path(), &format!("model:\n  kind: stack\n  neural: {{kind: grud, hidden: 8}}\n  neural_weight: 0.3\n  trees:\n{SMALL_TREES}"));
     let run = out.join("mortality-stack_grud-fold0-seed0");
     let w = summary["neural_weight"][0].as_f64().unwrap();
     assert_eq!(w, 0.3, "{summary}");
@@ -194,13 +206,7 @@ fn a_stack_is_its_members_mixed_by_its_weight() {
         assert_eq!((a.0, b.0), (s.0, s.0));
         assert!((combine(a.1, b.1, w) - s.1).abs() < 1e-8, "record {}: {} from {} and {}", s.0, s.1, a.1, b.1);
     }
-    // Exported, it predicts what the run scored.
-    let model = tmp.path().join("stack.safetensors");
-    ok(&odegrud(tmp.path(), &["export", "--run", run.to_str().unwrap(), "--out", model.to_str().unwrap()]), "export");
-    let by_id = predicted(tmp.path(), &model, r);
-    for (id, p) in st {
-        assert!((by_id[&id] - p).abs() < 1e-6, "record {id}");
-    }
+    assert_export_predicts_the_run(tmp.path(), &run, &records);
 }
 
 /// The `train_loss` of each epoch in a run's metrics.jsonl.
@@ -212,45 +218,24 @@ fn train_losses(run: &Path) -> Vec<f64> {
 #[test]
 fn a_residual_stack_trains_its_neural_member_on_the_trees_logits() {
     let tmp = tempfile::tempdir().unwrap();
-    let (records, outcomes) = write_synthetic_set(tmp.path(), 160, 4);
-    let (r, o) = (records.to_str().unwrap(), outcomes.to_str().unwrap());
-    let out = tmp.path().join("runs");
-    let o_dir = out.to_str().unwrap();
-    let trees = "    num_iterations: 40\n    early_stopping_rounds: 10\n    min_data_in_leaf: 5\n";
     // Weight 1 fixed: the stack is the neural member's logit plus the trees'.
-    let residual = write_config(
+    let (summary, out, records) = train_stack_beside_grud(
         tmp.path(),
-        "residual",
-        &format!("model:\n  kind: stack\n  mode: residual\n  inner_folds: 3\n  neural: {{kind: grud, hidden: 8}}\n  neural_weight: 1.0\n  trees:\n{trees}"),
+        &format!("model:\n  kind: stack\n  mode: residual\n  inner_folds: 3\n  neural: {{kind: grud, hidden: 8}}\n  neural_weight: 1.0\n  trees:\n{SMALL_TREES}"),
     );
-    let grud = write_config(tmp.path(), "grud", "model:\n  kind: grud\n  hidden: 8\n");
-    let summary: serde_json::Value = serde_json::from_str(&ok(
-        &odegrud(tmp.path(), &["train", "--config", residual.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]),
-        "train the residual stack",
-    ))
-    .unwrap();
     assert_eq!(summary["model"], "residual_grud", "{summary}");
-    ok(&odegrud(tmp.path(), &["train", "--config", grud.to_str().unwrap(), "--records", r, "--outcomes", o, "--out", o_dir]), "train GRU-D");
     let run = out.join("mortality-residual_grud-fold0-seed0");
-    let alone = out.join("mortality-grud-fold0-seed0");
     // The same GRU-D, seed and batches, so only the trees' logits in the loss make the
     // member's first epoch differ from GRU-D's alone; the trees learn the synthetic signal,
     // so with their logits the loss starts lower.
-    let (member, plain) = (train_losses(&run.join("neural")), train_losses(&alone));
+    let (member, plain) = (train_losses(&run.join("neural")), train_losses(&out.join("mortality-grud-fold0-seed0")));
     assert!(member[0] < plain[0] - 0.02, "member {member:?}, GRU-D alone {plain:?}");
     // The member's own scores are of the sum too: its test predictions are the stack's, and
     // both are its logits plus the trees' member's.
     let (nn, tr, st) = (predictions(&run.join("neural")), predictions(&run.join("trees")), predictions(&run));
-    let trees_alone: Vec<f64> = tr.iter().map(|p| p.1).collect();
     assert!(nn.iter().zip(&st).all(|(a, s)| a.0 == s.0 && (a.1 - s.1).abs() < 1e-6), "the member scores the sum the stack predicts");
-    assert!(st.iter().zip(&trees_alone).any(|(s, t)| (s.1 - t).abs() > 1e-3), "the neural member moves the trees' probabilities");
-    // Exported, it predicts what the run scored.
-    let model = tmp.path().join("residual.safetensors");
-    ok(&odegrud(tmp.path(), &["export", "--run", run.to_str().unwrap(), "--out", model.to_str().unwrap()]), "export");
-    let by_id = predicted(tmp.path(), &model, r);
-    for (id, p) in st {
-        assert!((by_id[&id] - p).abs() < 1e-6, "record {id}");
-    }
+    assert!(st.iter().zip(&tr).any(|(s, t)| (s.1 - t.1).abs() > 1e-3), "the neural member moves the trees' probabilities");
+    assert_export_predicts_the_run(tmp.path(), &run, &records);
 }
 
 #[test]
