@@ -176,7 +176,7 @@ fn assert_refused(kind: &str, line: &str, key: &str) {
 #[test]
 fn grud_config_defaults_and_keys() {
     let cfg = load(&with_model("grud", &[]), &[]).unwrap();
-    assert_eq!(cfg.model, ModelConfig::Grud(GrudConfig { hidden: 64, dropout: 0.3, fused: true }));
+    assert_eq!(cfg.model, ModelConfig::Grud(GrudConfig { hidden: 64, dropout: 0.3, fused: true, ..Default::default() }));
     assert_resolved_shows_every_key::<GrudConfig>(&cfg);
     assert_refused("grud", "solver: {method: rk4}", "solver");
     assert_refused("grud", "interval: gap", "interval");

@@ -11,6 +11,7 @@ use common::*;
 use odegrud::data::batch::Batch;
 use odegrud::models::grud::grud::GruD;
 use odegrud::models::layers::init::SeededInit;
+use odegrud::models::layers::readout::{pool_states, Readout};
 use odegrud::models::{Dims, GrudConfig, ImputedGruConfig, ModelConfig};
 use odegrud::util::rng::Rng;
 
@@ -43,7 +44,7 @@ fn ragged_batch() -> Batch {
 /// A seeded GRU-D of `dtype`, with `model.fused` set to `fused`.
 fn grud_with(varmap: &VarMap, dtype: DType, fused: Option<bool>) -> GruD {
     let vb = SeededInit::var_builder(varmap, 3, dtype, &Device::Cpu);
-    let cfg = GrudConfig { hidden: HIDDEN, dropout: 0.0, fused: fused.unwrap_or(GrudConfig::default().fused) };
+    let cfg = GrudConfig { hidden: HIDDEN, dropout: 0.0, fused: fused.unwrap_or(GrudConfig::default().fused), ..Default::default() };
     GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 1 }, vb).unwrap()
 }
 
@@ -108,6 +109,59 @@ fn fused_kernel_matches_the_taped_recurrence_in_value_and_every_gradient() {
         let gap = relative_gap(&fused, &taped, 1e-6);
         assert!(gap < 1e-4, "{name}: gradients differ by {gap} (relative)\nfused {fused:?}\ntaped {taped:?}");
     }
+}
+
+/// `readout: pooled` reads every step's state: the fused kernel's states (T, B, H) and
+/// their gradient, through the pooling the head reads, match the taped scan's, the last
+/// step's states are [`GruD::encode`]'s, and the mean and maximum differ from it.
+#[test]
+fn fused_states_match_the_taped_scan_in_value_and_every_gradient_through_the_pooled_readout() {
+    let varmap = VarMap::new();
+    let model = grud_with_spread_decays(&varmap);
+    let batch = ragged_batch();
+    let s_fused = model.states_fused(&batch).unwrap();
+    let s_taped = model.states_taped(&batch).unwrap();
+    assert_eq!(s_fused.dims(), &[batch.steps(), batch.size(), HIDDEN]);
+    let gap = relative_gap(&values(&s_fused), &values(&s_taped), 1e-3);
+    assert!(gap < 1e-5, "states differ by {gap} (relative)");
+    assert_eq!(values(&s_fused.get(batch.steps() - 1).unwrap()), values(&model.encode_fused(&batch).unwrap()));
+
+    let pooled_fused = pool_states(&s_fused, &batch).unwrap();
+    let pooled_taped = pool_states(&s_taped, &batch).unwrap();
+    assert_eq!(pooled_fused.dims(), &[batch.size(), 3 * HIDDEN]);
+    let (last, mean) = (pooled_fused.narrow(1, 0, HIDDEN).unwrap(), pooled_fused.narrow(1, HIDDEN, HIDDEN).unwrap());
+    assert_ne!(values(&last), values(&mean), "the mean of the states is not the last one");
+    // Patient 2 has one real step: its mean and maximum are that step's state.
+    let row2 = values(&pooled_fused.get(2).unwrap());
+    assert_eq!(row2[..HIDDEN], row2[HIDDEN..2 * HIDDEN]);
+    assert_eq!(row2[..HIDDEN], row2[2 * HIDDEN..]);
+
+    let mut rng = Rng::new(11);
+    let weights: Vec<f32> = (0..batch.size() * 3 * HIDDEN).map(|_| rng.normal() as f32).collect();
+    let weights = Tensor::from_vec(weights, (batch.size(), 3 * HIDDEN), &Device::Cpu).unwrap();
+    let g_fused = (&pooled_fused * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+    let g_taped = (&pooled_taped * &weights).unwrap().sum_all().unwrap().backward().unwrap();
+    for (name, var) in sorted_vars(&varmap).iter().filter(|(n, _)| n.starts_with("front.")) {
+        let fused = values(g_fused.get(var.as_tensor()).unwrap_or_else(|| panic!("fused: no gradient for {name}")));
+        let taped = values(g_taped.get(var.as_tensor()).unwrap_or_else(|| panic!("taped: no gradient for {name}")));
+        assert!(taped.iter().any(|v| v.abs() > 1e-6), "{name}: the reference gradient is zero, the check would be vacuous");
+        let gap = relative_gap(&fused, &taped, 1e-6);
+        assert!(gap < 1e-4, "{name}: gradients differ by {gap} (relative)\nfused {fused:?}\ntaped {taped:?}");
+    }
+}
+
+/// A pooled GRU-D's head reads 3H inputs, and `readout: last` is not written into a saved
+/// config (so configs saved before the key read back as written) while `pooled` is.
+#[test]
+fn a_pooled_grud_has_a_three_times_wider_head_and_saves_its_readout() {
+    let varmap = VarMap::new();
+    let vb = SeededInit::var_builder(&varmap, 3, DType::F32, &Device::Cpu);
+    let cfg = GrudConfig { hidden: HIDDEN, dropout: 0.0, readout: Readout::Pooled, ..Default::default() };
+    GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 2 }, vb).unwrap();
+    let head = varmap.data().lock().unwrap()["head.linear.weight"].as_tensor().dims().to_vec();
+    assert_eq!(head, vec![2, 3 * HIDDEN]);
+    assert!(serde_json::to_string(&cfg).unwrap().contains(r#""readout":"pooled""#));
+    assert!(!serde_json::to_string(&GrudConfig::default()).unwrap().contains("readout"));
 }
 
 #[test]

@@ -9,10 +9,11 @@ use crate::data::batch::Batch;
 use crate::models::config::{check_hidden_and_dropout, default_dropout, default_fused, default_hidden};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::decay::{impute_with_decay, HiddenDecay, InputDecay};
-use crate::models::layers::gru_cell::{scan_steps, GruCell, InputPart};
+use crate::models::layers::gru_cell::{scan_steps, scan_steps_states, GruCell, InputPart};
 use crate::models::layers::head::Head;
+use crate::models::layers::readout::{pool_states, Readout};
 use super::grud_front_fused::{fused_grud_front, FrontDims, FrontStep};
-use super::grud_fused::fused_grud;
+use super::grud_fused::{fused_grud, fused_grud_states};
 use crate::models::layers::fused_host::{fused_ops_supported, pack};
 
 /// `model:` of kind `grud`.
@@ -29,11 +30,16 @@ pub struct GrudConfig {
     /// records it op by op on candle's tape, the reference it is tested against.
     #[serde(default = "default_fused")]
     pub fused: bool,
+    /// What the head reads: `last` (default, MODELS.md's GRU-D) the state at the last step,
+    /// `pooled` that state beside the mean and maximum over the steps ([`Readout`]).
+    /// Not written out when `last`, so configs saved before the key existed read back as written.
+    #[serde(default, skip_serializing_if = "Readout::is_last")]
+    pub readout: Readout,
 }
 
 impl Default for GrudConfig {
     fn default() -> Self {
-        Self { hidden: default_hidden(), dropout: default_dropout(), fused: default_fused() }
+        Self { hidden: default_hidden(), dropout: default_dropout(), fused: default_fused(), readout: Readout::Last }
     }
 }
 
@@ -104,7 +110,7 @@ pub fn decayed_step_inputs(
     Ok((h_hat, cell.input_part(&u)?))
 }
 
-/// GRU-D classifier. Parameters: `front.*`, `head.*`.
+/// GRU-D classifier. Parameters: `front.*`, `head.*` (input width `readout.width(H)`).
 #[derive(Debug, Clone)]
 pub struct GruD {
     front: GrudFront,
@@ -112,23 +118,29 @@ pub struct GruD {
     hidden: usize,
     /// `model.fused`: use the fused kernel where it runs (f32 on the CPU).
     fused: bool,
+    readout: Readout,
 }
 
 impl GruD {
     pub fn new(cfg: &GrudConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             front: GrudFront::new(dims, cfg.hidden, &vb.pp("front"))?,
-            head: Head::new(cfg.hidden, dims.tasks, cfg.dropout, vb.pp("head"))?,
+            head: Head::new(cfg.readout.width(cfg.hidden), dims.tasks, cfg.dropout, vb.pp("head"))?,
             hidden: cfg.hidden,
             fused: cfg.fused,
+            readout: cfg.readout,
         })
+    }
+
+    fn runs_fused(&self, batch: &Batch) -> bool {
+        let x = &batch.x[0];
+        self.fused && fused_ops_supported(x.dtype(), x.device())
     }
 
     /// The hidden state at each patient's last step, (B, H): the fused kernel for
     /// f32 on the CPU unless `model.fused` is false, else the taped recurrence.
     pub fn encode(&self, batch: &Batch) -> Result<Tensor> {
-        let x = &batch.x[0];
-        if self.fused && fused_ops_supported(x.dtype(), x.device()) {
+        if self.runs_fused(batch) {
             self.encode_fused(batch)
         } else {
             self.encode_taped(batch)
@@ -137,10 +149,40 @@ impl GruD {
 
     /// The recurrence as one op with a hand-written backward pass ([`super::grud_fused`]).
     pub fn encode_fused(&self, batch: &Batch) -> Result<Tensor> {
+        fused_grud(batch, self.hidden, &self.packed_params())
+    }
+
+    /// The state after every step, (T, B, H), by the fused kernel ([`fused_grud_states`]).
+    pub fn states_fused(&self, batch: &Batch) -> Result<Tensor> {
+        fused_grud_states(batch, self.hidden, &self.packed_params())
+    }
+
+    /// The state after every step, (T, B, H), recorded op by op on candle's tape.
+    pub fn states_taped(&self, batch: &Batch) -> Result<Tensor> {
+        scan_steps_states(batch, self.hidden, |t, h| {
+            let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
+            self.front.cell.update(&inp, &h_hat)
+        })
+    }
+
+    /// The head's input, (B, readout width): [`Self::encode`] for `readout: last`, else the
+    /// pooled states (fused kernel or tape as for `encode`).
+    pub fn readout(&self, batch: &Batch) -> Result<Tensor> {
+        match self.readout {
+            Readout::Last => self.encode(batch),
+            Readout::Pooled => {
+                let states = if self.runs_fused(batch) { self.states_fused(batch)? } else { self.states_taped(batch)? };
+                pool_states(&states, batch)
+            }
+        }
+    }
+
+    /// The fused kernel's eight parameters in their order.
+    fn packed_params(&self) -> [&Tensor; 8] {
         let (w_x, b_x) = self.front.decay_x.params();
         let (w_h, b_h) = self.front.decay_h.params();
         let [w_i, b_i, u_rz, u_n] = self.front.cell.params();
-        fused_grud(batch, self.hidden, &[w_x, b_x, w_h, b_h, w_i, b_i, u_rz, u_n])
+        [w_x, b_x, w_h, b_h, w_i, b_i, u_rz, u_n]
     }
 
     /// The recurrence recorded op by op on candle's tape: the reference the fused
@@ -155,7 +197,7 @@ impl GruD {
 
 impl Classifier for GruD {
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
-        let h = self.encode(batch)?;
+        let h = self.readout(batch)?;
         Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
     }
 }

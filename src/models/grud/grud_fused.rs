@@ -254,17 +254,31 @@ fn forward(steps: &FusedSteps, p: &GrudParams, threads: usize) -> (Vec<f32>, Tap
     (state, Tape { s, g_x, u, q, g_h, h_prev, h_hat, rz, rh, n })
 }
 
-/// The backward pass: the packed parameters' gradient from d loss / d h_last (B, H).
-fn backward(steps: &FusedSteps, p: &GrudParams, tape: &Tape, grad_last: &[f32], threads: usize) -> Vec<f32> {
+/// The states after every step, (T, B, H) step-major: the state before step t + 1 is
+/// the one after step t, so the tape's `h_prev` from step 1 on, then the last state.
+fn every_state(tape: &Tape, last: &[f32]) -> Vec<f32> {
+    let mut all = Vec::with_capacity(tape.h_prev.len());
+    all.extend_from_slice(&tape.h_prev[last.len()..]);
+    all.extend_from_slice(last);
+    all
+}
+
+/// The backward pass: the packed parameters' gradient from d loss / d output, where the
+/// output is h at the last step (B, H) or, with `every_step`, the state after each
+/// step (T, B, H), whose gradient joins the state's at that step.
+fn backward(steps: &FusedSteps, p: &GrudParams, tape: &Tape, grad_out: &[f32], every_step: bool, threads: usize) -> Vec<f32> {
     let FusedDims { batch: b, steps: t_len, hidden: h, .. } = steps.dims;
     let rows = steps.dims.rows();
     // d loss / d pre-activation of [r, z, n] for every row, filled step by step.
     let mut d_pre = vec![0f32; rows * 3 * h];
     let mut d_q = vec![0f32; rows * h];
-    let mut grad = grad_last.to_vec();
+    let mut grad = if every_step { vec![0f32; b * h] } else { grad_out.to_vec() };
     let (mut d_new, mut d_rh, mut d_hat) = (vec![0f32; b * h], vec![0f32; b * h], vec![0f32; b * h]);
     for t in (0..t_len).rev() {
         let (hb, gb) = (t * b * h, t * b * h + b * h);
+        if every_step {
+            grad.iter_mut().zip(&grad_out[hb..gb]).for_each(|(g, o)| *g += o);
+        }
         let (rz, n, hh) = (&tape.rz[t * b * 2 * h..(t + 1) * b * 2 * h], &tape.n[hb..gb], &tape.h_hat[hb..gb]);
         let d_pre_t = &mut d_pre[t * b * 3 * h..(t + 1) * b * 3 * h];
         // Padding rows pass the gradient straight through: their d_new is 0.
@@ -333,9 +347,11 @@ fn weight_gradients(steps: &FusedSteps, p: &GrudParams, tape: &Tape, d_pre: &[f3
     packed
 }
 
-/// The candle op: packed parameters (P) -> h at each sequence's last step (B, H).
+/// The candle op: packed parameters (P) -> h at each sequence's last step (B, H), or
+/// with `every_step` the state after every step (T, B, H).
 struct FusedGrudOp {
     steps: Arc<FusedSteps>,
+    every_step: bool,
     /// Filled by the forward pass, read by the backward pass.
     tape: Mutex<Option<Tape>>,
 }
@@ -348,19 +364,24 @@ impl CustomOp1 for FusedGrudOp {
     fn cpu_fwd(&self, storage: &CpuStorage, layout: &Layout) -> Result<(CpuStorage, Shape)> {
         let packed = packed_slice(storage, layout, &self.steps.dims)?;
         let (h_last, tape) = forward(&self.steps, &GrudParams::new(packed, &self.steps.dims), threads());
+        let FusedDims { batch, steps, hidden, .. } = self.steps.dims;
+        let (out, shape) = if self.every_step {
+            (every_state(&tape, &h_last), Shape::from((steps, batch, hidden)))
+        } else {
+            (h_last, Shape::from((batch, hidden)))
+        };
         *self.tape.lock().map_err(|_| candle_core::Error::Msg("fused-grud: tape lock poisoned".into()))? = Some(tape);
-        let FusedDims { batch, hidden, .. } = self.steps.dims;
-        Ok((CpuStorage::F32(h_last), Shape::from((batch, hidden))))
+        Ok((CpuStorage::F32(out), shape))
     }
 
     fn bwd(&self, arg: &Tensor, _res: &Tensor, grad_res: &Tensor) -> Result<Option<Tensor>> {
         let packed = arg.to_vec1::<f32>()?;
-        let grad_last = grad_res.flatten_all()?.to_vec1::<f32>()?;
+        let grad_out = grad_res.flatten_all()?.to_vec1::<f32>()?;
         let guard = self.tape.lock().map_err(|_| candle_core::Error::Msg("fused-grud: tape lock poisoned".into()))?;
         let tape = guard
             .as_ref()
             .ok_or_else(|| candle_core::Error::Msg("fused-grud: backward before forward".into()))?;
-        let grads = backward(&self.steps, &GrudParams::new(&packed, &self.steps.dims), tape, &grad_last, threads());
+        let grads = backward(&self.steps, &GrudParams::new(&packed, &self.steps.dims), tape, &grad_out, self.every_step, threads());
         Ok(Some(Tensor::from_vec(grads, packed.len(), arg.device())?))
     }
 }
@@ -387,6 +408,16 @@ fn packed_slice<'a>(storage: &'a CpuStorage, layout: &Layout, dims: &FusedDims) 
 /// `u_rz` (2H, H), `u_n` (H, H) (any shapes with those lengths, f32, CPU). Returns h at
 /// each sequence's last step, (B, H), differentiable with respect to every parameter.
 pub fn fused_grud(batch: &Batch, hidden: usize, params: &[&Tensor; 8]) -> Result<Tensor> {
+    apply_fused(batch, hidden, params, false)
+}
+
+/// As [`fused_grud`], returning the state after every step, (T, B, H); on a sequence's
+/// padding steps the state is its last real one.
+pub fn fused_grud_states(batch: &Batch, hidden: usize, params: &[&Tensor; 8]) -> Result<Tensor> {
+    apply_fused(batch, hidden, params, true)
+}
+
+fn apply_fused(batch: &Batch, hidden: usize, params: &[&Tensor; 8], every_step: bool) -> Result<Tensor> {
     let dims = FusedDims::of(batch, hidden);
     for (i, (p, len)) in params.iter().zip(dims.param_lens()).enumerate() {
         if p.elem_count() != len || p.dtype() != DType::F32 {
@@ -395,7 +426,5 @@ pub fn fused_grud(batch: &Batch, hidden: usize, params: &[&Tensor; 8]) -> Result
     }
     let steps = FusedSteps::from_batch(batch, dims)?;
     let packed = pack(params)?;
-    packed.apply_op1(FusedGrudOp { steps: Arc::new(steps), tape: Mutex::new(None) })
+    packed.apply_op1(FusedGrudOp { steps: Arc::new(steps), every_step, tape: Mutex::new(None) })
 }
-
-

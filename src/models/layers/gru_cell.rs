@@ -227,6 +227,19 @@ pub fn scan_steps(
     Ok(h)
 }
 
+/// As [`scan_steps`] forward in time, returning the state after every step, (T, B, H)
+/// (on a sequence's padding steps its last real state), for [`super::readout`].
+pub fn scan_steps_states(batch: &Batch, hidden: usize, mut step: impl FnMut(usize, &Tensor) -> Result<Tensor>) -> Result<Tensor> {
+    let mut h = Tensor::zeros((batch.size(), hidden), batch.x[0].dtype(), batch.x[0].device())?;
+    let mut states = Vec::with_capacity(batch.steps());
+    for t in 0..batch.steps() {
+        let h_new = step(t, &h)?;
+        h = advance(batch, t, &h, h_new)?;
+        states.push(h.clone());
+    }
+    Tensor::stack(&states, 0)
+}
+
 /// As [`scan_steps`] for a state of several parts, `(B, widths[i])` each, all
 /// starting at 0: `step(t, parts)` returns the next parts, each kept only where
 /// step `t` is real. Returns the parts after each sequence's last step.

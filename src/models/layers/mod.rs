@@ -1,6 +1,6 @@
 //! The layers the models share (the candle-nn of this crate): the GRU cell, GRU-D's
-//! decays, FilterLinear, the tanh MLP, the classification head, seeded dropout and
-//! initialisation, and the fast tanh / exp the cells and fused kernels use.
+//! decays, FilterLinear, the tanh MLP, the classification head and its readout, seeded
+//! dropout and initialisation, and the fast tanh / exp the cells and fused kernels use.
 
 pub mod activation;
 pub mod decay;
@@ -17,4 +17,5 @@ pub mod init;
 pub mod mlp;
 pub mod mlp_adjoint;
 pub mod mlp_fused;
+pub mod readout;
 pub mod softplus_linear_fused;
