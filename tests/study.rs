@@ -438,9 +438,9 @@ fn the_slurm_array_runs_exactly_the_local_runners_runs() {
     let env = [("OUT", out_s), ("RECORDS", records.to_str().unwrap())];
     let local = script(&["scripts/study.sh", "--list"], &env);
     let lines: Vec<&str> = local.lines().collect();
-    // 13 models (10 neural, the trees, the two stacks) x 2 problems x 5 folds x 3 seeds, the
+    // 14 models (10 neural, GRU-D pooled, the trees, the two stacks) x 2 problems x 5 folds x 3 seeds, the
     // control's 15, the two tuned mortality rows' 30, the ablation's 3 x 2 x 5.
-    assert_eq!(lines.len(), 390 + 15 + 30 + 30, "{local}");
+    assert_eq!(lines.len(), 420 + 15 + 30 + 30, "{local}");
     assert!(lines.iter().all(|l| l.contains(" training.epochs=60 training.patience=10")), "one budget for every run");
     assert!(local.contains("mortality-ode_grud_control-fold4-seed2 configs/mortality/ablations/ode_grud_control.yaml 4 2 "));
     assert!(local.contains("mortality-grud_tuned-fold4-seed2 configs/mortality/grud_tuned.yaml 4 2 ") && !local.contains("multitask-grud_tuned"));
@@ -454,13 +454,13 @@ fn the_slurm_array_runs_exactly_the_local_runners_runs() {
     finished("multitask-grud-fold2-seed1", &git_output(&["rev-parse", "HEAD"]));
     finished("multitask-grud-fold3-seed1", "0000000000000000000000000000000000000000");
     let local = script(&["scripts/study.sh", "--list"], &env);
-    assert_eq!(local.lines().count(), 464);
+    assert_eq!(local.lines().count(), 494);
     assert!(!local.contains("multitask-grud-fold2-seed1 ") && local.contains("multitask-grud-fold3-seed1 "));
     let slurm_dir = dir.path().join("slurm");
     script(&["scripts/study_slurm.sh", slurm_dir.to_str().unwrap(), "--partition=cpu"], &env);
     assert_eq!(std::fs::read_to_string(slurm_dir.join("runs.txt")).unwrap(), local);
     let sbatch = std::fs::read_to_string(slurm_dir.join("study.sbatch")).unwrap();
-    assert!(sbatch.contains("#SBATCH --array=1-464\n") && sbatch.contains("#SBATCH --partition=cpu\n"), "{sbatch}");
+    assert!(sbatch.contains("#SBATCH --array=1-494\n") && sbatch.contains("#SBATCH --partition=cpu\n"), "{sbatch}");
     assert!(sbatch.contains("exec scripts/study.sh --run $line"), "{sbatch}");
     // A task of a finished run does nothing (the same skip-finished logic).
     let line = "multitask-grud-fold2-seed1 configs/multitask/grud.yaml 2 1 training.epochs=60";
@@ -509,7 +509,7 @@ fn committed_current_records_count_as_finished_and_stale_ones_do_not() {
     }
     record("ode_grud_res10min", 3, &head);
     let local = script(&["scripts/study.sh", "--list"], &env);
-    assert_eq!(local.lines().count(), 465 - 2, "{local}");
+    assert_eq!(local.lines().count(), 495 - 2, "{local}");
     for finished in ["mortality-grud-fold0-seed0 ", "mortality-ode_grud_res10min-fold3-seed0 "] {
         assert!(!local.contains(finished), "{finished} has a current record");
     }

@@ -35,11 +35,12 @@ pub const BOOTSTRAP_SEED: u64 = 11;
 
 /// Row order: the baseline, the paper's Table 1 (the GRU baselines, the ODE-RNN and
 /// Latent ODE family, the paper's two models), then the control, the tree model and the
-/// stack; a tuned row after its untuned one; any other entry after these, a resolution
+/// stacks; a tuned or pooled-readout row after its plain one; any other entry after these, a resolution
 /// entry after its model.
-const ORDER: [&str; 16] = [
+const ORDER: [&str; 17] = [
     "grud",
     "grud_tuned",
+    "grud_pooled",
     "gru_mean",
     "gru_forward",
     "gru_simple",
