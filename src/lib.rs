@@ -7,6 +7,7 @@
 //! - [`models`]: the shared layers, the GRU-D family and the neural-ODE family, one typed config per model.
 //! - [`train`]: configs, trainer, metrics, checkpoints.
 //! - [`plots`]: SVG pictures (ROC, PR, calibration, decays, forest plot, training curves).
+//! - [`ensemble`]: several trained runs as one exported model that averages them.
 //! - [`report`]: the self-contained HTML report of a folder of runs.
 //! - [`stats`]: DeLong and the paired bootstrap, for comparing models on the same records.
 //! - [`study`]: committed run records, the study tables rebuilt from them, the staleness check.
@@ -15,6 +16,7 @@
 
 pub mod cli;
 pub mod data;
+pub mod ensemble;
 pub mod models;
 pub mod ode;
 pub mod plots;

@@ -13,6 +13,7 @@ mod config;
 mod data_cache;
 mod data_real_seta;
 mod data_small;
+mod ensemble;
 mod ext_ode_grud_init;
 mod fast_math;
 mod fuzz_long_format;

@@ -28,15 +28,19 @@ class Model:
     def __init__(self, path: PathLike):
         self.path = Path(path)
         info = json.loads(_odegrud.model_card(str(self.path)))
-        #: The model card (config, channels, normalisation, tasks, training data, provenance).
+        #: The model card (config, channels, normalisation, tasks, training data, provenance);
+        #: for an ensemble file (``odegrud export --run A --run B ...``) its first member's.
         self.card: Dict[str, Any] = info["card"]
+        #: Every member's card: one for a single model; an ensemble predicts their mean.
+        self.members: List[Dict[str, Any]] = info["members"]
         #: The dataset card the model was trained on (``None`` for PhysioNet models).
         self.dataset_card: Optional[Dict[str, Any]] = info["dataset"]
         #: Record ids of the rows of the last :meth:`predict_proba`, in order.
         self.last_ids: Optional[np.ndarray] = None
 
     def __repr__(self) -> str:
-        return f"Model({str(self.path)!r}, kind={self.kind!r}, tasks={self.tasks})"
+        members = f", members={len(self.members)}" if len(self.members) > 1 else ""
+        return f"Model({str(self.path)!r}, kind={self.kind!r}, tasks={self.tasks}{members})"
 
     @property
     def kind(self) -> str:

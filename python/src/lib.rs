@@ -74,14 +74,14 @@ fn evaluate(
     bootstrap: usize,
 ) -> PyResult<String> {
     let args = odegrud::cli::evaluate::EvaluateArgs {
-        run,
+        run: vec![run],
         data: odegrud::cli::data_args::DataArgs { data_dir: None, records, outcomes },
         exclude_trained,
         bootstrap,
         json: true,
         predictions: None,
     };
-    let run = args.run.clone();
+    let run = args.run[0].clone();
     detached(py, move || odegrud::train::session::TrainedModel::from_run(&run, &candle_core::Device::Cpu).map(|_| ()))
         .map_err(|e| to_py(Step::Model, e))?;
     detached(py, move || -> anyhow::Result<String> {
@@ -99,13 +99,16 @@ fn export(py: Python<'_>, run: PathBuf, out: PathBuf) -> PyResult<()> {
 
 /// An exported model file's card (channels, tasks, config, provenance) and, for a model
 /// trained on a dataset card, that card (the format `predict` reads), as JSON
-/// `{"card": ..., "dataset": ... or null}`; checks the file's checksum as `predict` does.
+/// `{"card": ..., "members": [...], "dataset": ... or null}` (`members`: every member's
+/// card, one for a single model; `card` is the first); checks the file's checksum as `predict` does.
 #[pyfunction]
 fn model_card(py: Python<'_>, model: PathBuf) -> PyResult<String> {
     detached(py, move || -> anyhow::Result<String> {
-        let m = odegrud::train::export::load_exported(&model, &candle_core::Device::Cpu)?;
-        let dataset = odegrud::train::session::model_dataset_card(&m.card, &model.display().to_string())?;
-        Ok(serde_json::json!({"card": m.card, "dataset": dataset.map(|d| d.card)}).to_string())
+        let m = odegrud::ensemble::ModelFile::load(&model, &candle_core::Device::Cpu)?;
+        let card = &m.lead().card;
+        let dataset = odegrud::train::session::model_dataset_card(card, &model.display().to_string())?;
+        let members: Vec<_> = m.members.iter().map(|t| &t.card).collect();
+        Ok(serde_json::json!({"card": card, "members": members, "dataset": dataset.map(|d| d.card)}).to_string())
     })
     .map_err(|e| to_py(Step::Model, e))
 }
@@ -119,7 +122,7 @@ fn model_card(py: Python<'_>, model: PathBuf) -> PyResult<String> {
 fn predict(py: Python<'_>, model: PathBuf, path: PathBuf, lenient: bool) -> PyResult<(Vec<String>, Vec<u32>, Vec<f64>)> {
     // One thread for both steps (a loaded model does not cross threads); the error says which failed.
     detached(py, move || -> Result<_, (Step, anyhow::Error)> {
-        let loaded = odegrud::train::export::load_exported(&model, &candle_core::Device::Cpu).map_err(|e| (Step::Model, e))?;
+        let loaded = odegrud::ensemble::ModelFile::load(&model, &candle_core::Device::Cpu).map_err(|e| (Step::Model, e))?;
         let (names, rows) = odegrud::cli::predict::predict_with(&loaded, &model, &path, lenient).map_err(|e| (Step::Predict, e))?;
         let ids = rows.iter().map(|(id, _)| *id).collect();
         let probs = rows.into_iter().flat_map(|(_, p)| p).collect();

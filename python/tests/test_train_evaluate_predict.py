@@ -114,3 +114,16 @@ def test_a_default_dataset_folder_is_named_by_the_frames_content(tmp_path, monke
     c = odegrud.Dataset.from_long(obs.assign(value=obs["value"] + 1), outcomes, card={"labels": ["y"]})
     assert c.card_path != a.card_path
     assert a.channels == ["a", "b"] and a.records == 40 and a.tasks == ["y"] and a.positives == [20]
+
+
+def test_an_ensemble_file_predicts_the_mean_of_its_members(tmp_path, cli, synthetic_card):
+    cfg = tiny_grud_config(tmp_path, synthetic_card, epochs=1)
+    runs = [odegrud.train(cfg, seed=s, out=tmp_path / "r", progress=False) for s in (0, 1)]
+    singles = [r.export(tmp_path / f"m{i}.safetensors") for i, r in enumerate(runs)]
+    run_cli(cli, "export", "--run", str(runs[0].dir), "--run", str(runs[1].dir), "--out", str(tmp_path / "e.safetensors"))
+    ensemble = odegrud.load(tmp_path / "e.safetensors")
+    assert len(ensemble.members) == 2 and len(singles[0].members) == 1 and "members=2" in repr(ensemble)
+    obs = pd.read_csv(synthetic_card.parent / "observations.csv.gz")
+    p = [m.predict_proba(obs) for m in singles]
+    assert not np.allclose(p[0], p[1]), "the seeds should disagree, else the check is vacuous"
+    assert np.allclose(ensemble.predict_proba(obs), (p[0] + p[1]) / 2, rtol=0, atol=1e-12)

@@ -1,5 +1,6 @@
 //! `odegrud evaluate`: scores a run's best model on its test fold, or on any
-//! PhysioNet-format set given by path, with the model's stored normalisation.
+//! PhysioNet-format set given by path, with the model's stored normalisation; given
+//! several runs, the mean of their probabilities on the records they share ([`crate::ensemble`]).
 
 use std::path::{Path, PathBuf};
 
@@ -11,6 +12,7 @@ use crate::data::{long_format, meds};
 use crate::data::parquet_text::is_parquet;
 use crate::data::source::{file_sha256, records_checksum};
 use crate::data::{InputChecksums, PrepSettings, PreparedData};
+use crate::ensemble::average_evaluations;
 use crate::train::evaluate::{evaluate, unseen_records, Evaluation};
 use crate::train::metrics::check_bootstrap_count;
 use crate::train::outputs::ensure_replaceable;
@@ -20,9 +22,11 @@ use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
 pub struct EvaluateArgs {
-    /// Run folder written by `odegrud train`.
-    #[arg(long)]
-    pub run: PathBuf,
+    /// Run folder written by `odegrud train`; repeat it (`--run A --run B ...`) to score the
+    /// ensemble of those runs (the mean of their probabilities): the seeds of one fold on its
+    /// test fold, or any runs on another set (--records).
+    #[arg(long, required = true)]
+    pub run: Vec<PathBuf>,
     /// --records and --outcomes score every record of that set instead of the test fold
     /// (unless they are the run's own training data: then its test fold; for a model trained
     /// on a dataset card: an observations and an outcomes table in its format);
@@ -54,7 +58,7 @@ pub fn run(args: EvaluateArgs) -> Result<()> {
         let ours = if is_parquet(path) { meds::predictions::is_predictions_file } else { is_predictions_file };
         ensure_replaceable(path, "a predictions file", &allowed, ours, "--predictions")?;
     }
-    let run_dir = args.run.clone();
+    let run_dir = args.run[0].clone();
     let report = with_big_stack(move || score(&args).map(|r| (r, args.json)))?;
     let (eval, json) = report;
     if let Some(path) = &predictions_path {
@@ -99,10 +103,23 @@ fn write_meds_predictions(run: &Path, path: &Path, preds: &Predictions) -> Resul
     meds::predictions::write(path, &keys, &preds.record_ids, Some(&preds.labels), &preds.probs)
 }
 
-/// What `evaluate` scores and prints (the Python package's `Run.evaluate` calls it too).
+/// What `evaluate` scores and prints (the Python package's `Run.evaluate` calls it too):
+/// one run's evaluation, or that of the mean of several runs' probabilities.
 pub fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
     check_bootstrap_count(args.bootstrap, "--bootstrap")?;
-    let model = TrainedModel::from_run(&args.run, &Device::Cpu)?;
+    if let Some(twice) = args.run.iter().enumerate().find_map(|(i, r)| args.run[..i].contains(r).then_some(r)) {
+        anyhow::bail!("--run {} is given twice: each run is one member of the ensemble", twice.display());
+    }
+    let members = args.run.iter().map(|run| score_run(args, run)).collect::<Result<Vec<_>>>()?;
+    match members.len() {
+        1 => Ok(members.into_iter().next().expect("one evaluation")),
+        _ => average_evaluations(members, &args.run, args.bootstrap),
+    }
+}
+
+/// One run's evaluation, as `args` asks.
+fn score_run(args: &EvaluateArgs, run: &Path) -> Result<Evaluation> {
+    let model = TrainedModel::from_run(run, &Device::Cpu)?;
     let cfg = &model.card.config;
     match (&args.data.records, &args.data.outcomes) {
         (Some(records), Some(outcomes)) => {
@@ -110,10 +127,10 @@ pub fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> 
             if model.card.data.as_ref().is_some_and(|d| d.same_inputs(&given)) {
                 eprintln!("{} and {} are the run's training data: scoring its test fold only", records.display(), outcomes.display());
                 let data = PreparedData::prepare(records, outcomes, &prep_settings(cfg))?;
-                return own_test_fold(args, &model, &data, records.display().to_string());
+                return own_test_fold(args, run, &model, &data, records.display().to_string());
             }
             let settings = PrepSettings { resolution_minutes: cfg.data.resolution_minutes, lenient: cfg.data.lenient, ..PrepSettings::default() };
-            let data = match model_dataset_card(&model.card, &args.run.display().to_string())? {
+            let data = match model_dataset_card(&model.card, &run.display().to_string())? {
                 // A long-format model scores files in its card's format, over the model's channels.
                 Some(card) if card.meds().is_some() => anyhow::bail!(
                     "the model was trained on the MEDS card {}: --records/--outcomes are long-format tables; to score \
@@ -126,36 +143,36 @@ pub fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> 
                 }
                 None => PreparedData::prepare(records, outcomes, &settings)?,
             };
-            let run = args.run.display().to_string();
-            let (idx, scored) = unseen_records(&model, &data, &records.display().to_string(), args.exclude_trained, &run)?;
+            let run_name = run.display().to_string();
+            let (idx, scored) = unseen_records(&model, &data, &records.display().to_string(), args.exclude_trained, &run_name)?;
             evaluate(&model, &data, &idx, scored, args.bootstrap)
         }
         (None, None) => {
-            let card = model_dataset_card(&model.card, &args.run.display().to_string())?;
+            let card = model_dataset_card(&model.card, &run.display().to_string())?;
             // Before load_data: other data is refused before it replaces the run's cache.
             if let Some(trained_on) = &model.card.data {
                 let (given, found) = input_checksums(cfg, &args.data, card.as_ref())?;
-                trained_on.ensure_inputs(&given, &found, &args.run.display().to_string())?;
+                trained_on.ensure_inputs(&given, &found, &run.display().to_string())?;
             }
             let of = match &card {
                 Some(card) => format!("dataset {}", card.name()),
                 None => format!("set {}", cfg.data.set),
             };
             let data = load_data_with(cfg, &args.data, card)?;
-            own_test_fold(args, &model, &data, of)
+            own_test_fold(args, run, &model, &data, of)
         }
         _ => anyhow::bail!("--records and --outcomes go together: give both to score another set, or neither for the test fold"),
     }
 }
 
 /// The run's test fold, after checking that `data` is what the run was trained on.
-fn own_test_fold(args: &EvaluateArgs, model: &TrainedModel, data: &PreparedData, of: String) -> Result<Evaluation> {
+fn own_test_fold(args: &EvaluateArgs, run: &Path, model: &TrainedModel, data: &PreparedData, of: String) -> Result<Evaluation> {
     match &model.card.data {
-        Some(trained_on) => trained_on.ensure_matches(data, &args.run.display().to_string())?,
+        Some(trained_on) => trained_on.ensure_matches(data, &run.display().to_string())?,
         None => eprintln!(
             "warning: {}/model.json does not record its training data (written by an older version): \
              cannot check that this is the data it was trained on",
-            args.run.display()
+            run.display()
         ),
     }
     let fold = model.card.config.training.fold;

@@ -7,18 +7,17 @@ use candle_core::Device;
 
 use crate::data::channels::channel_names;
 use crate::data::{parse_record_bytes, read_records, sequence_from_record, ParsedRecord, RecordFile, Sequence};
-use crate::train::evaluate::card_view;
 use crate::data::long_format;
 use crate::data::meds::{self, MedsSamples};
 use crate::data::parquet_text::is_parquet;
 use crate::train::outputs::ensure_replaceable;
-use crate::train::export::load_exported;
-use crate::train::session::{model_dataset_card, TrainedModel};
+use crate::ensemble::ModelFile;
+use crate::train::session::model_dataset_card;
 use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
 pub struct PredictArgs {
-    /// Model file written by `odegrud export`.
+    /// Model file written by `odegrud export` (an ensemble's: the mean of its members' probabilities).
     #[arg(long)]
     pub model: PathBuf,
     /// A record file (<RecordID>.txt), a folder of them, or a .tar.gz / .tar archive of
@@ -99,13 +98,13 @@ fn physionet_sequences(path: &Path, resolution_minutes: u32, lenient: bool) -> R
 
 /// Per-record probabilities (record id, K probabilities) for the files under `path`.
 pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
-    let model = load_exported(model_path, &Device::Cpu)?;
+    let model = ModelFile::load(model_path, &Device::Cpu)?;
     predict_with(&model, model_path, path, lenient)
 }
 
 /// [`predict_files`] with the model file already loaded (from `model_path`, named in messages).
-pub fn predict_with(model: &TrainedModel, model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
-    let card = &model.card;
+pub fn predict_with(model: &ModelFile, model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
+    let card = &model.lead().card;
     let (seqs, names) = match model_dataset_card(card, &model_path.display().to_string())? {
         // A model trained on a dataset card reads an observations table in the card's format.
         Some(dataset) if dataset.meds().is_some() => anyhow::bail!(
@@ -124,18 +123,17 @@ pub fn predict_with(model: &TrainedModel, model_path: &Path, path: &Path, lenien
         }
         None => (physionet_sequences(path, card.config.data.resolution_minutes, lenient)?, channel_names()),
     };
-    let view = card_view(card, &names)?;
     let refs: Vec<&Sequence> = seqs.iter().collect();
     let k = card.dims.tasks;
-    let probs = model.predict(&refs, &view)?;
+    let probs = model.predict(&refs, &names)?;
     let rows = seqs.iter().enumerate().map(|(i, s)| (s.record_id, probs[i * k..(i + 1) * k].to_vec())).collect();
     Ok((card.task_names.clone(), rows))
 }
 
 /// Scores the label rows of a MEDS dataset with a model trained on a MEDS card: the
 /// samples and one probability per scored sample (its sequence's `record_id` is the sample id).
-pub fn predict_meds(model: &TrainedModel, model_path: &Path, dataset: &Path, labels: &Path) -> Result<(MedsSamples, Vec<f64>)> {
-    let card = &model.card;
+pub fn predict_meds(model: &ModelFile, model_path: &Path, dataset: &Path, labels: &Path) -> Result<(MedsSamples, Vec<f64>)> {
+    let card = &model.lead().card;
     let Some(meds_card) = model_dataset_card(card, &model_path.display().to_string())?.filter(|c| c.meds().is_some()) else {
         bail!("{} was not trained on a MEDS card: --labels is for MEDS models (drop it)", model_path.display());
     };
@@ -143,9 +141,8 @@ pub fn predict_meds(model: &TrainedModel, model_path: &Path, dataset: &Path, lab
         bail!("{}: a MEDS model has one task, this one has {}", model_path.display(), card.dims.tasks);
     }
     let samples = meds::read_samples(&meds_card, dataset, labels, &card.channels, card.config.data.resolution_minutes)?;
-    let view = card_view(card, &card.channels)?;
     let refs: Vec<&Sequence> = samples.sequences.iter().collect();
-    let probs = model.predict(&refs, &view)?;
+    let probs = model.predict(&refs, &card.channels)?;
     Ok((samples, probs))
 }
 
@@ -156,7 +153,7 @@ fn run_meds(args: &PredictArgs, labels: &Path) -> Result<()> {
         }
         ensure_replaceable(out, "a MEDS predictions file", &[], meds::predictions::is_predictions_file, "--out")?;
     }
-    let model = load_exported(&args.model, &Device::Cpu)?;
+    let model = ModelFile::load(&args.model, &Device::Cpu)?;
     let (samples, probs) = predict_meds(&model, &args.model, &args.record, labels)?;
     let ids: Vec<u32> = samples.sequences.iter().map(|s| s.record_id).collect();
     if let Some(out) = &args.out {
@@ -169,7 +166,7 @@ fn run_meds(args: &PredictArgs, labels: &Path) -> Result<()> {
         meds::predictions::write(out, &samples.keys, &ids, truth.as_deref(), &probs)?;
         eprintln!("wrote {} ({} samples)", out.display(), ids.len());
     }
-    let task = &model.card.task_names[0];
+    let task = &model.lead().card.task_names[0];
     if !args.json {
         println!("subject_id\tprediction_time\t{task}");
     }
