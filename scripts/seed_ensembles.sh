@@ -29,13 +29,14 @@ for fold in $FOLDS; do
     "$ODEGRUD" evaluate "${members[@]}" --bootstrap 20 --json >"$tmp/fold$fold-ensemble.json"
     cp "$run/summary.json" "$tmp/fold$fold-summary.json"
 done
-python3 - "$tmp" "$problem" "$entry" "$FOLDS" "$SEEDS" "$("$ODEGRUD" --version)" <<'PY'
+here="$(git rev-parse --short HEAD)$( [ -n "$(git status --porcelain --untracked-files=no)" ] && echo ' (uncommitted changes)' || true)"
+python3 - "$tmp" "$problem" "$entry" "$FOLDS" "$SEEDS" "$here" <<'PY'
 import json, statistics, sys
 tmp, problem, entry, folds, seeds, version = sys.argv[1], sys.argv[2], sys.argv[3], sys.argv[4].split(), sys.argv[5].split(), sys.argv[6]
 load = lambda name: json.load(open(f"{tmp}/{name}.json"))
 commit = {load(f"fold{f}-summary")["git_commit"][:7] for f in folds}
 print(f"# Seed ensembles of {entry}, {problem} (scripts/seed_ensembles.sh)\n")
-print(f"Runs trained at {', '.join(sorted(commit))}, scored by {version}. Test AUROC (the mean over tasks) of each")
+print(f"Runs trained at {', '.join(sorted(commit))}, scored at {version}. Test AUROC (the mean over tasks) of each")
 print("seed's run alone and of the ensemble of the fold's seeds (`odegrud evaluate --run A --run B --run C`:")
 print("the mean of their probabilities), on the fold's test records.\n")
 print("| fold | " + " | ".join(f"seed {s}" for s in seeds) + " | mean of the seeds | ensemble | ensemble − mean |")
