@@ -36,12 +36,13 @@ fn every_shipped_config_loads_and_validates() {
             if path.extension().is_some_and(|e| e == "yaml") {
                 let cfg = ExperimentConfig::load(&path, &[]).unwrap_or_else(|e| panic!("{}: {e:#}", path.display()));
                 assert_eq!(cfg.data.problem.name(), problem, "{}", path.display());
-                // The file stem is the model label, so run folders never collide; a tuned row
-                // (`<label>_tuned`, issue 24) keeps its runs in an output folder of its own.
+                // The file stem is the model label, so run folders never collide; a variant row
+                // (`<label>_tuned`, `<label>_pooled`, issue 24) keeps its runs in an output folder of its own.
                 let stem = path.file_stem().unwrap().to_str().unwrap();
-                if stem.ends_with("_tuned") {
-                    assert_eq!(format!("{}_tuned", cfg.model.label()), stem);
-                    assert_eq!(cfg.output.dir, Path::new("checkpoints/tuned"), "{}: its default run folders would be the untuned row's", path.display());
+                if let Some(variant) = ["tuned", "pooled"].into_iter().find(|v| stem.ends_with(&format!("_{v}"))) {
+                    assert_eq!(format!("{}_{variant}", cfg.model.label()), stem);
+                    let own = Path::new("checkpoints").join(variant);
+                    assert_eq!(cfg.output.dir, own, "{}: its default run folders would be the plain row's", path.display());
                 } else {
                     assert_eq!(cfg.model.label(), stem);
                 }
@@ -177,7 +178,9 @@ fn assert_refused(kind: &str, line: &str, key: &str) {
 fn grud_config_defaults_and_keys() {
     let cfg = load(&with_model("grud", &[]), &[]).unwrap();
     assert_eq!(cfg.model, ModelConfig::Grud(GrudConfig { hidden: 64, dropout: 0.3, fused: true, ..Default::default() }));
-    assert_resolved_shows_every_key::<GrudConfig>(&cfg);
+    // `readout` is written out only when it is not `last`, so configs saved before it read back as written.
+    let pooled = load(&with_model("grud", &["readout: pooled"]), &[]).unwrap();
+    assert_resolved_shows_every_key::<GrudConfig>(&pooled);
     assert_refused("grud", "solver: {method: rk4}", "solver");
     assert_refused("grud", "interval: gap", "interval");
 }

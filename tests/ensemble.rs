@@ -1,6 +1,6 @@
 //! Ensembles as artifacts (issue 24, `src/ensemble/`): `export --run A --run B ...` writes
-//! one file whose `predict` is the mean of its members' probabilities (a GRU-D and the
-//! trees included), `evaluate --run A --run B` scores that mean on a fold's test records,
+//! one file whose `predict` is the mean of its members' probabilities (a GRU-D, one reading
+//! its pooled states and the trees included), `evaluate --run A --run B` scores that mean on a fold's test records,
 //! and what cannot be an ensemble (members reading other data, runs of other test folds, a
 //! run given twice, a damaged file) is refused with the reason. Synthetic dataset, seconds.
 
@@ -90,18 +90,23 @@ fn an_ensemble_file_predicts_the_mean_of_its_members_and_evaluate_scores_the_mea
     let t = tmp.path();
     let (a, b) = (train(t, "grud", 0, 0, &[]), train(t, "grud", 0, 1, &[]));
     let trees = train(t, "gbdt", 0, 0, &[]);
-    for (run, file) in [(&a, "a.safetensors"), (&b, "b.safetensors"), (&trees, "t.safetensors")] {
+    let pooled = train(t, "grud", 0, 0, &["model.readout=pooled"]);
+    assert!(std::fs::read_to_string(pooled.join("config.yaml")).unwrap().contains("readout: pooled"));
+    let files = ["a.safetensors", "b.safetensors", "t.safetensors", "p.safetensors"];
+    for (run, file) in [&a, &b, &trees, &pooled].into_iter().zip(files) {
         ok(&export(t, &[run], file));
     }
-    let said = export(t, &[&a, &b, &trees], "e.safetensors");
-    assert!(String::from_utf8_lossy(&ok_output(&said).stderr).contains("an ensemble of 3 runs"));
-    let (pa, pb, pt, pe) = (predictions(t, "a.safetensors"), predictions(t, "b.safetensors"), predictions(t, "t.safetensors"), predictions(t, "e.safetensors"));
+    let said = export(t, &[&a, &b, &trees, &pooled], "e.safetensors");
+    assert!(String::from_utf8_lossy(&ok_output(&said).stderr).contains("an ensemble of 4 runs"));
+    let singles: Vec<_> = files.iter().map(|f| predictions(t, f)).collect();
+    let pe = predictions(t, "e.safetensors");
     assert_eq!(pe.len(), 400);
     let mut farthest = 0f64;
-    for (((e, a), b), tr) in pe.iter().zip(&pa).zip(&pb).zip(&pt) {
-        assert!(e.0 == a.0 && a.0 == b.0 && b.0 == tr.0);
+    for (i, e) in pe.iter().enumerate() {
+        let (a, b, tr, p) = (&singles[0][i], &singles[1][i], &singles[2][i], &singles[3][i]);
+        assert!(e.0 == a.0 && a.0 == b.0 && b.0 == tr.0 && tr.0 == p.0);
         for k in 0..e.1.len() {
-            let mean = (a.1[k] + b.1[k] + tr.1[k]) / 3.0;
+            let mean = (a.1[k] + b.1[k] + tr.1[k] + p.1[k]) / 4.0;
             assert!((e.1[k] - mean).abs() < 1e-12, "record {}: ensemble {} vs the members' mean {mean}", e.0, e.1[k]);
             farthest = farthest.max((e.1[k] - a.1[k]).abs());
         }

@@ -331,7 +331,7 @@ fn every_model_trains_on_the_synthetic_dataset() {
     let tmp = tempfile::tempdir().unwrap();
     let data = synthetic();
     let (_, names) = crate::common::synthetic_configs();
-    assert_eq!(names.len(), 14, "{names:?}: the 10 neural models, GRU-D with the pooled readout, the trees and the two stacks");
+    assert_eq!(names.len(), 13, "{names:?}: the 10 neural models, the trees and the two stacks");
     let mut losses = BTreeMap::new();
     for name in names {
         let cfg = synthetic_config(&name, tmp.path());

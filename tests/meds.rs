@@ -500,7 +500,7 @@ fn every_model_trains_on_a_meds_card_and_the_report_renders() {
     let card = write_dataset(&tmp.path().join("meds"), &events, &labels, 3, "");
     let data = prepare(&card).unwrap();
     let (configs, names) = common::synthetic_configs();
-    assert_eq!(names.len(), 14, "{names:?}");
+    assert_eq!(names.len(), 13, "{names:?}");
     for name in &names {
         let ov = [
             format!("data.card={}", card.display()),
@@ -517,7 +517,7 @@ fn every_model_trains_on_a_meds_card_and_the_report_renders() {
         assert!(task == "outcome" && metrics.auroc.is_finite(), "{name}: test AUROC of {task}: {}", metrics.auroc);
     }
     let finished = std::fs::read_dir(tmp.path().join("runs")).unwrap().filter(|e| e.as_ref().unwrap().path().join("summary.json").is_file()).count();
-    assert_eq!(finished, 14, "one finished run folder per model");
+    assert_eq!(finished, 13, "one finished run folder per model");
     let page = tmp.path().join("report.html");
     let runs = tmp.path().join("runs").display().to_string();
     ok(&odegrud(&["report", "--runs", &runs, "--out", &page.display().to_string(), "--bootstrap", "20"]));

@@ -28,4 +28,4 @@ training:
   fold: 0
   threads: 1
 output:
-  dir: checkpoints
+  dir: checkpoints/pooled   # apart from grud's run folders, which have the same names
