@@ -22,7 +22,7 @@ from ._odegrud import (
 )
 from ._odegrud import version as _rust_version
 from ._dataset import Dataset
-from ._model import Model, load
+from ._model import Model, export_ensemble, load
 from ._train import Run, TrainingInterrupted, train
 from .classifier import Classifier
 
@@ -41,6 +41,7 @@ __all__ = [
     "Run",
     "TrainingError",
     "TrainingInterrupted",
+    "export_ensemble",
     "load",
     "train",
 ]

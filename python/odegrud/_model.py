@@ -6,7 +6,7 @@ import json
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Dict, List, Optional, Union
+from typing import Any, Dict, List, Optional, Sequence, Union
 
 import numpy as np
 import pandas as pd
@@ -20,6 +20,15 @@ PathLike = Union[str, "os.PathLike[str]"]
 def load(path: PathLike) -> "Model":
     """An exported model file (``odegrud export``); its checksum is checked (ModelError)."""
     return Model(path)
+
+
+def export_ensemble(runs: Sequence[Any], path: PathLike) -> "Model":
+    """``odegrud export --run A --run B ...``: the best models of several finished runs (``Run``
+    objects or run folders reading the same data) as one file whose predictions are the mean
+    of theirs, loaded."""
+    folders = [str(getattr(r, "dir", r)) for r in runs]
+    _odegrud.export_ensemble(folders, str(path))
+    return load(path)
 
 
 class Model:

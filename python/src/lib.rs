@@ -97,6 +97,12 @@ fn export(py: Python<'_>, run: PathBuf, out: PathBuf) -> PyResult<()> {
     detached(py, move || odegrud::train::export::export_run(&run, &out)).map_err(|e| to_py(Step::Model, e))
 }
 
+/// `odegrud export --run A --run B ...`: the runs' best models as one ensemble file.
+#[pyfunction]
+fn export_ensemble(py: Python<'_>, runs: Vec<PathBuf>, out: PathBuf) -> PyResult<()> {
+    detached(py, move || odegrud::ensemble::export_ensemble(&runs, &out)).map_err(|e| to_py(Step::Model, e))
+}
+
 /// An exported model file's card (channels, tasks, config, provenance) and, for a model
 /// trained on a dataset card, that card (the format `predict` reads), as JSON
 /// `{"card": ..., "members": [...], "dataset": ... or null}` (`members`: every member's
@@ -144,6 +150,7 @@ fn _odegrud(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(prepare_physionet, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(export, m)?)?;
+    m.add_function(wrap_pyfunction!(export_ensemble, m)?)?;
     m.add_function(wrap_pyfunction!(model_card, m)?)?;
     m.add_function(wrap_pyfunction!(predict, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;

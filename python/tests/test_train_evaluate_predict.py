@@ -122,8 +122,11 @@ def test_an_ensemble_file_predicts_the_mean_of_its_members(tmp_path, cli, synthe
     singles = [r.export(tmp_path / f"m{i}.safetensors") for i, r in enumerate(runs)]
     run_cli(cli, "export", "--run", str(runs[0].dir), "--run", str(runs[1].dir), "--out", str(tmp_path / "e.safetensors"))
     ensemble = odegrud.load(tmp_path / "e.safetensors")
+    from_python = odegrud.export_ensemble(runs, tmp_path / "py.safetensors")
+    assert len(from_python.members) == 2
     assert len(ensemble.members) == 2 and len(singles[0].members) == 1 and "members=2" in repr(ensemble)
     obs = pd.read_csv(synthetic_card.parent / "observations.csv.gz")
     p = [m.predict_proba(obs) for m in singles]
     assert not np.allclose(p[0], p[1]), "the seeds should disagree, else the check is vacuous"
     assert np.allclose(ensemble.predict_proba(obs), (p[0] + p[1]) / 2, rtol=0, atol=1e-12)
+    assert np.array_equal(from_python.predict_proba(obs), ensemble.predict_proba(obs))
