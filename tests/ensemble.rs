@@ -97,7 +97,8 @@ fn an_ensemble_file_predicts_the_mean_of_its_members_and_evaluate_scores_the_mea
         ok(&export(t, &[run], file));
     }
     let said = export(t, &[&a, &b, &trees, &pooled], "e.safetensors");
-    assert!(String::from_utf8_lossy(&ok_output(&said).stderr).contains("an ensemble of 4 runs"));
+    ok(&said);
+    assert!(String::from_utf8_lossy(&said.stderr).contains("an ensemble of 4 runs"));
     let singles: Vec<_> = files.iter().map(|f| predictions(t, f)).collect();
     let pe = predictions(t, "e.safetensors");
     assert_eq!(pe.len(), 400);
@@ -138,11 +139,6 @@ fn an_ensemble_file_predicts_the_mean_of_its_members_and_evaluate_scores_the_mea
     let expected = auroc(&prob_e.iter().copied().collect::<Vec<_>>(), &labels_e).unwrap();
     assert!((reported - expected).abs() < 1e-12, "{reported} vs {expected}");
     assert!(both["scored"].as_str().unwrap().contains("the mean of 2 runs' probabilities"), "{both}");
-}
-
-fn ok_output(o: &Output) -> &Output {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    o
 }
 
 #[test]

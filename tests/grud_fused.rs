@@ -100,9 +100,13 @@ fn fused_kernel_matches_the_taped_recurrence_in_value_and_every_gradient() {
 
     let g_fused = (&h_fused * &weights).unwrap().sum_all().unwrap().backward().unwrap();
     let g_taped = (&h_taped * &weights).unwrap().sum_all().unwrap().backward().unwrap();
-    let vars = sorted_vars(&varmap);
-    assert_eq!(vars.len(), 10, "GRU-D's eight recurrent parameters and the head's two");
-    for (name, var) in vars.iter().filter(|(n, _)| n.starts_with("front.")) {
+    assert_eq!(sorted_vars(&varmap).len(), 10, "GRU-D's eight recurrent parameters and the head's two");
+    assert_front_gradients_match(&varmap, &g_fused, &g_taped);
+}
+
+/// Every `front.*` parameter's gradient is the same (relative 1e-4) in both, and not zero.
+fn assert_front_gradients_match(varmap: &VarMap, g_fused: &candle_core::backprop::GradStore, g_taped: &candle_core::backprop::GradStore) {
+    for (name, var) in sorted_vars(varmap).iter().filter(|(n, _)| n.starts_with("front.")) {
         let fused = values(g_fused.get(var.as_tensor()).unwrap_or_else(|| panic!("fused: no gradient for {name}")));
         let taped = values(g_taped.get(var.as_tensor()).unwrap_or_else(|| panic!("taped: no gradient for {name}")));
         assert!(taped.iter().any(|v| v.abs() > 1e-6), "{name}: the reference gradient is zero, the check would be vacuous");
@@ -141,13 +145,7 @@ fn fused_states_match_the_taped_scan_in_value_and_every_gradient_through_the_poo
     let weights = Tensor::from_vec(weights, (batch.size(), 3 * HIDDEN), &Device::Cpu).unwrap();
     let g_fused = (&pooled_fused * &weights).unwrap().sum_all().unwrap().backward().unwrap();
     let g_taped = (&pooled_taped * &weights).unwrap().sum_all().unwrap().backward().unwrap();
-    for (name, var) in sorted_vars(&varmap).iter().filter(|(n, _)| n.starts_with("front.")) {
-        let fused = values(g_fused.get(var.as_tensor()).unwrap_or_else(|| panic!("fused: no gradient for {name}")));
-        let taped = values(g_taped.get(var.as_tensor()).unwrap_or_else(|| panic!("taped: no gradient for {name}")));
-        assert!(taped.iter().any(|v| v.abs() > 1e-6), "{name}: the reference gradient is zero, the check would be vacuous");
-        let gap = relative_gap(&fused, &taped, 1e-6);
-        assert!(gap < 1e-4, "{name}: gradients differ by {gap} (relative)\nfused {fused:?}\ntaped {taped:?}");
-    }
+    assert_front_gradients_match(&varmap, &g_fused, &g_taped);
 }
 
 /// A pooled GRU-D's head reads 3H inputs, and `readout: last` is not written into a saved
