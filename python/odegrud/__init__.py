@@ -23,7 +23,7 @@ from ._odegrud import (
 from ._odegrud import version as _rust_version
 from ._dataset import Dataset
 from ._model import Model, export_ensemble, load
-from ._train import Run, TrainingInterrupted, train
+from ._train import Run, TrainingInterrupted, evaluate_ensemble, train
 from .classifier import Classifier
 
 __version__ = _rust_version()
@@ -41,6 +41,7 @@ __all__ = [
     "Run",
     "TrainingError",
     "TrainingInterrupted",
+    "evaluate_ensemble",
     "export_ensemble",
     "load",
     "train",

@@ -183,7 +183,7 @@ class Run:
         """``odegrud evaluate --run DIR --json``: the test fold, or every record of another
         set (``records`` and ``outcomes``); the same dict as the CLI's JSON."""
         text = _odegrud.evaluate(
-            str(self.dir),
+            [str(self.dir)],
             None if records is None else str(records),
             None if outcomes is None else str(outcomes),
             exclude_trained,
@@ -197,3 +197,23 @@ class Run:
 
         _odegrud.export(str(self.dir), str(path))
         return load(path)
+
+
+def evaluate_ensemble(
+    runs: Sequence[Any],
+    records: Optional[PathLike] = None,
+    outcomes: Optional[PathLike] = None,
+    exclude_trained: bool = False,
+    bootstrap: int = 1000,
+) -> Dict[str, Any]:
+    """``odegrud evaluate --run A --run B ... --json``: the mean of several runs' probabilities
+    (``Run`` objects or run folders) scored on the records they share: a fold's seeds on its
+    test fold, or any runs on another set (``records`` and ``outcomes``)."""
+    text = _odegrud.evaluate(
+        [str(getattr(r, "dir", r)) for r in runs],
+        None if records is None else str(records),
+        None if outcomes is None else str(outcomes),
+        exclude_trained,
+        bootstrap,
+    )
+    return json.loads(text)

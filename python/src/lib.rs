@@ -61,28 +61,29 @@ fn data_summary(data: &odegrud::data::PreparedData) -> serde_json::Value {
     })
 }
 
-/// `odegrud evaluate --json` of a run folder: its test fold, or every record of another
-/// set (`records` and `outcomes`); returns the JSON text the CLI prints.
+/// `odegrud evaluate --json` of run folders (`--run` once per entry of `runs`; several: the
+/// mean of their probabilities): the test fold, or every record of another set (`records`
+/// and `outcomes`); returns the JSON text the CLI prints.
 #[pyfunction]
-#[pyo3(signature = (run, records = None, outcomes = None, exclude_trained = false, bootstrap = 1000))]
+#[pyo3(signature = (runs, records = None, outcomes = None, exclude_trained = false, bootstrap = 1000))]
 fn evaluate(
     py: Python<'_>,
-    run: PathBuf,
+    runs: Vec<PathBuf>,
     records: Option<PathBuf>,
     outcomes: Option<PathBuf>,
     exclude_trained: bool,
     bootstrap: usize,
 ) -> PyResult<String> {
     let args = odegrud::cli::evaluate::EvaluateArgs {
-        run: vec![run],
+        run: runs,
         data: odegrud::cli::data_args::DataArgs { data_dir: None, records, outcomes },
         exclude_trained,
         bootstrap,
         json: true,
         predictions: None,
     };
-    let run = args.run[0].clone();
-    detached(py, move || odegrud::train::session::TrainedModel::from_run(&run, &candle_core::Device::Cpu).map(|_| ()))
+    let runs = args.run.clone();
+    detached(py, move || runs.iter().try_for_each(|run| odegrud::train::session::TrainedModel::from_run(run, &candle_core::Device::Cpu).map(|_| ())))
         .map_err(|e| to_py(Step::Model, e))?;
     detached(py, move || -> anyhow::Result<String> {
         let eval = odegrud::cli::evaluate::score(&args)?;

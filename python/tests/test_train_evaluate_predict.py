@@ -130,3 +130,8 @@ def test_an_ensemble_file_predicts_the_mean_of_its_members(tmp_path, cli, synthe
     assert not np.allclose(p[0], p[1]), "the seeds should disagree, else the check is vacuous"
     assert np.allclose(ensemble.predict_proba(obs), (p[0] + p[1]) / 2, rtol=0, atol=1e-12)
     assert np.array_equal(from_python.predict_proba(obs), ensemble.predict_proba(obs))
+    # evaluate: the CLI's JSON for the two seeds of fold 0 together.
+    ours = odegrud.evaluate_ensemble(runs, bootstrap=50)
+    theirs = json.loads(run_cli(cli, "evaluate", "--run", str(runs[0].dir), "--run", str(runs[1].dir), "--json", "--bootstrap", "50"))
+    assert ours == theirs and "the mean of 2 runs" in ours["scored"]
+    assert ours["auroc"] != runs[0].evaluate(bootstrap=50)["auroc"]
