@@ -155,6 +155,8 @@ fn what_cannot_be_an_ensemble_is_refused_with_the_reason() {
     assert!(!t.join("x.safetensors").exists(), "a refused export writes nothing");
     // Runs of two folds have two test folds: no shared records to score.
     let (ra, rf) = (a.display().to_string(), other_fold.display().to_string());
+    let e = failed(&odegrud(t, &["evaluate", "--run", &ra, "--run", &ra, "--bootstrap", "20"]));
+    assert!(e.contains("is given twice"), "{e}");
     let e = failed(&odegrud(t, &["evaluate", "--run", &ra, "--run", &rf, "--bootstrap", "20"]));
     assert!(e.contains("test fold 0") && e.contains("test fold 1") && e.contains("every member is scored on"), "{e}");
     // The folds' models together are an ensemble for new data, and a damaged file is refused.

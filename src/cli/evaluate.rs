@@ -12,7 +12,7 @@ use crate::data::{long_format, meds};
 use crate::data::parquet_text::is_parquet;
 use crate::data::source::{file_sha256, records_checksum};
 use crate::data::{InputChecksums, PrepSettings, PreparedData};
-use crate::ensemble::average_evaluations;
+use crate::ensemble::{average_evaluations, first_repeated};
 use crate::train::evaluate::{evaluate, unseen_records, Evaluation};
 use crate::train::metrics::check_bootstrap_count;
 use crate::train::outputs::ensure_replaceable;
@@ -107,7 +107,7 @@ fn write_meds_predictions(run: &Path, path: &Path, preds: &Predictions) -> Resul
 /// one run's evaluation, or that of the mean of several runs' probabilities.
 pub fn score(args: &EvaluateArgs) -> Result<crate::train::evaluate::Evaluation> {
     check_bootstrap_count(args.bootstrap, "--bootstrap")?;
-    if let Some(twice) = args.run.iter().enumerate().find_map(|(i, r)| args.run[..i].contains(r).then_some(r)) {
+    if let Some(twice) = first_repeated(&args.run) {
         anyhow::bail!("--run {} is given twice: each run is one member of the ensemble", twice.display());
     }
     let members = args.run.iter().map(|run| score_run(args, run)).collect::<Result<Vec<_>>>()?;

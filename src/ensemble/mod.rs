@@ -18,4 +18,4 @@ pub mod average;
 pub mod model_file;
 
 pub use average::{average_evaluations, mean_probabilities};
-pub use model_file::{export_ensemble, ModelFile, ENSEMBLE_FORMAT, MEMBERS_KEY};
+pub use model_file::{export_ensemble, first_repeated, ModelFile, ENSEMBLE_FORMAT, MEMBERS_KEY};

@@ -107,13 +107,18 @@ pub fn check_compatible(cards: &[&ModelCard], names: &[String]) -> Result<()> {
     Ok(())
 }
 
+/// The first run folder of `runs` that an earlier entry already names (a member given twice).
+pub fn first_repeated(runs: &[PathBuf]) -> Option<&PathBuf> {
+    runs.iter().enumerate().find_map(|(i, r)| runs[..i].contains(r).then_some(r))
+}
+
 /// Writes the best models of `runs` (finished run folders, at least two) as one ensemble
 /// file `out` (atomically; `out` may replace only a model file).
 pub fn export_ensemble(runs: &[PathBuf], out: &Path) -> Result<()> {
     if runs.len() < 2 {
         bail!("an ensemble needs at least two runs (give --run once per member); one run exports as a single model");
     }
-    if let Some(twice) = runs.iter().enumerate().find_map(|(i, r)| runs[..i].contains(r).then_some(r)) {
+    if let Some(twice) = first_repeated(runs) {
         bail!("{} is given twice: each run is one member", twice.display());
     }
     ensure_replaceable(out, "a model file", &[], is_model_file, "--out")?;
