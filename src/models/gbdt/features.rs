@@ -13,12 +13,7 @@
 
 use crate::data::batch::ChannelView;
 use crate::data::Sequence;
-
-/// The statistics written per time-series channel, in column order.
-pub const SERIES_STATS: [&str; 8] = ["count", "first", "last", "min", "max", "mean", "std", "last_hours"];
-
-/// The features of the whole stay, after the channels' columns.
-pub const STAY_STATS: [&str; 3] = ["steps", "observations", "span_hours"];
+pub use crate::models::layers::window_summary::{ChannelStats, SERIES_STATS, STAY_STATS};
 
 /// Which columns a model's view gives, and which of its channels are static.
 #[derive(Debug, Clone, PartialEq)]
@@ -112,52 +107,4 @@ fn slots(view: &ChannelView, d_all: usize) -> Vec<Option<usize>> {
         }
     }
     slots
-}
-
-/// Running statistics of one channel's observations (f64 sums: a stay has thousands).
-#[derive(Debug, Clone, Copy)]
-struct ChannelStats {
-    count: usize,
-    first: f32,
-    last: f32,
-    min: f32,
-    max: f32,
-    sum: f64,
-    sum_sq: f64,
-    last_hours: f32,
-}
-
-impl Default for ChannelStats {
-    fn default() -> Self {
-        let nan = f32::NAN;
-        Self { count: 0, first: nan, last: nan, min: nan, max: nan, sum: 0.0, sum_sq: 0.0, last_hours: nan }
-    }
-}
-
-impl ChannelStats {
-    fn push(&mut self, z: f32, hours: f32) {
-        if self.count == 0 {
-            (self.first, self.min, self.max) = (z, z, z);
-        }
-        self.count += 1;
-        self.last = z;
-        self.min = self.min.min(z);
-        self.max = self.max.max(z);
-        self.sum += z as f64;
-        self.sum_sq += (z as f64) * (z as f64);
-        self.last_hours = hours;
-    }
-
-    /// The [`SERIES_STATS`] values.
-    fn series(&self) -> [f32; 8] {
-        let (mean, std) = if self.count == 0 {
-            (f32::NAN, f32::NAN)
-        } else {
-            let n = self.count as f64;
-            let mean = self.sum / n;
-            // Clamped: rounding can make the difference of sums slightly negative.
-            (mean as f32, (self.sum_sq / n - mean * mean).max(0.0).sqrt() as f32)
-        };
-        [self.count as f32, self.first, self.last, self.min, self.max, mean, std, self.last_hours]
-    }
 }

@@ -11,7 +11,7 @@ use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::decay::{impute_with_decay, HiddenDecay, InputDecay};
 use crate::models::layers::gru_cell::{scan_steps, scan_steps_states, GruCell, InputPart};
 use crate::models::layers::head::Head;
-use crate::models::layers::readout::{pool_states, Readout};
+use crate::models::layers::readout::{batch_summary, pool_states, Readout};
 use super::grud_front_fused::{fused_grud_front, FrontDims, FrontStep};
 use super::grud_fused::{fused_grud, fused_grud_states};
 use crate::models::layers::fused_host::{fused_ops_supported, pack};
@@ -31,7 +31,8 @@ pub struct GrudConfig {
     #[serde(default = "default_fused")]
     pub fused: bool,
     /// What the head reads: `last` (default, MODELS.md's GRU-D) the state at the last step,
-    /// `pooled` that state beside the mean and maximum over the steps ([`Readout`]).
+    /// `pooled` that state beside the mean and maximum over the steps, `summary` that state
+    /// beside the window's summary statistics of the input ([`Readout`]).
     /// Not written out when `last`, so configs saved before the key existed read back as written.
     #[serde(default, skip_serializing_if = "Readout::is_last")]
     pub readout: Readout,
@@ -110,7 +111,7 @@ pub fn decayed_step_inputs(
     Ok((h_hat, cell.input_part(&u)?))
 }
 
-/// GRU-D classifier. Parameters: `front.*`, `head.*` (input width `readout.width(H)`).
+/// GRU-D classifier. Parameters: `front.*`, `head.*` (input width `readout.width(H, D)`).
 #[derive(Debug, Clone)]
 pub struct GruD {
     front: GrudFront,
@@ -125,7 +126,7 @@ impl GruD {
     pub fn new(cfg: &GrudConfig, dims: &Dims, vb: VarBuilder) -> Result<Self> {
         Ok(Self {
             front: GrudFront::new(dims, cfg.hidden, &vb.pp("front"))?,
-            head: Head::new(cfg.readout.width(cfg.hidden), dims.tasks, cfg.dropout, vb.pp("head"))?,
+            head: Head::new(cfg.readout.width(cfg.hidden, dims.channels), dims.tasks, cfg.dropout, vb.pp("head"))?,
             hidden: cfg.hidden,
             fused: cfg.fused,
             readout: cfg.readout,
@@ -165,8 +166,9 @@ impl GruD {
         })
     }
 
-    /// The head's input, (B, readout width): [`Self::encode`] for `readout: last`, else the
-    /// pooled states (fused kernel or tape as for `encode`).
+    /// The head's input, (B, readout width): [`Self::encode`] for `readout: last`, the
+    /// pooled states for `pooled` (fused kernel or tape as for `encode`), `encode` beside
+    /// [`batch_summary`] for `summary`.
     pub fn readout(&self, batch: &Batch) -> Result<Tensor> {
         match self.readout {
             Readout::Last => self.encode(batch),
@@ -174,6 +176,7 @@ impl GruD {
                 let states = if self.runs_fused(batch) { self.states_fused(batch)? } else { self.states_taped(batch)? };
                 pool_states(&states, batch)
             }
+            Readout::Summary => Tensor::cat(&[&self.encode(batch)?, &batch_summary(batch)?], 1),
         }
     }
 

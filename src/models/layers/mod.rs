@@ -1,5 +1,5 @@
 //! The layers the models share (the candle-nn of this crate): the GRU cell, GRU-D's
-//! decays, FilterLinear, the tanh MLP, the classification head and its readout, seeded
+//! decays, FilterLinear, the tanh MLP, the classification head and its readout (with the window's summary statistics), seeded
 //! dropout and initialisation, and the fast tanh / exp the cells and fused kernels use.
 
 pub mod activation;
@@ -19,3 +19,4 @@ pub mod mlp_adjoint;
 pub mod mlp_fused;
 pub mod readout;
 pub mod softplus_linear_fused;
+pub mod window_summary;

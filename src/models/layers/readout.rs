@@ -2,12 +2,15 @@
 //! MODELS.md), or that state beside the mean and the maximum of the states over every
 //! real step (`readout: pooled`), so the head sees the whole window at once, as the
 //! trees' summary features do (issue 24: admission values and extremes carry much of
-//! their lead on mortality, docs/gbdt.md).
+//! their lead on mortality, docs/gbdt.md); or that state beside the summary statistics
+//! themselves (`readout: summary`, [`batch_summary`]).
 
 use candle_core::{Result, Tensor};
 use serde::{Deserialize, Serialize};
 
 use crate::data::batch::Batch;
+use super::window_summary::summary_width;
+pub use super::window_summary::batch_summary;
 
 /// `model.readout`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -18,6 +21,8 @@ pub enum Readout {
     Last,
     /// [h_last, mean_t h_t, max_t h_t] over the sequence's real steps, (B, 3H).
     Pooled,
+    /// [h_last, the window's summary statistics of the input], (B, H + 8D + 3).
+    Summary,
 }
 
 impl Readout {
@@ -26,11 +31,12 @@ impl Readout {
         *self == Readout::Last
     }
 
-    /// The head's input width for hidden size `hidden`.
-    pub fn width(&self, hidden: usize) -> usize {
+    /// The head's input width for hidden size `hidden` over `channels` input channels.
+    pub fn width(&self, hidden: usize, channels: usize) -> usize {
         match self {
             Readout::Last => hidden,
             Readout::Pooled => 3 * hidden,
+            Readout::Summary => hidden + summary_width(channels),
         }
     }
 }
