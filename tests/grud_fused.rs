@@ -11,15 +11,21 @@ use common::*;
 use odegrud::data::batch::Batch;
 use odegrud::models::grud::grud::GruD;
 use odegrud::models::layers::init::SeededInit;
-use odegrud::models::layers::readout::{pool_states, Readout};
+use odegrud::models::gbdt::features::SummaryFeatures;
+use odegrud::models::layers::readout::{batch_summary, pool_states, Readout};
 use odegrud::models::{Dims, GrudConfig, ImputedGruConfig, ModelConfig};
 use odegrud::util::rng::Rng;
 
 const CHANNELS: usize = 5;
 const HIDDEN: usize = 8;
 
-/// Six irregular sequences of lengths 1 to 11 over five channels, about half observed.
+/// [`ragged_sequences`] as a batch (identity normalisation).
 fn ragged_batch() -> Batch {
+    batch_of(&ragged_sequences(), 1, DType::F32)
+}
+
+/// Six irregular sequences of lengths 1 to 11 over five channels, about half observed.
+fn ragged_sequences() -> Vec<odegrud::data::Sequence> {
     let mut rng = Rng::new(5);
     let seqs: Vec<_> = [4usize, 11, 1, 7, 11, 2]
         .iter()
@@ -38,7 +44,7 @@ fn ragged_batch() -> Batch {
             sequence(id as u32, &rows)
         })
         .collect();
-    batch_of(&seqs, 1, DType::F32)
+    seqs
 }
 
 /// A seeded GRU-D of `dtype`, with `model.fused` set to `fused`.
@@ -160,6 +166,52 @@ fn a_pooled_grud_has_a_three_times_wider_head_and_saves_its_readout() {
     assert_eq!(head, vec![2, 3 * HIDDEN]);
     assert!(serde_json::to_string(&cfg).unwrap().contains(r#""readout":"pooled""#));
     assert!(!serde_json::to_string(&GrudConfig::default()).unwrap().contains("readout"));
+}
+
+/// `readout: summary`'s statistics, read from a padded batch, are the trees' summary
+/// features of the same sequences (computed from the sequences themselves), scaled for the
+/// head: ln(1 + count), hours in days, a never observed channel's NaN as 0.
+#[test]
+fn the_summary_readout_reads_the_trees_features_from_the_batch() {
+    let seqs = ragged_sequences();
+    let refs: Vec<_> = seqs.iter().collect();
+    let names = (0..CHANNELS).map(|j| format!("c{j}")).collect();
+    let trees = SummaryFeatures::new(names, vec![false; CHANNELS]);
+    let want = trees.matrix(&refs, &identity_view(CHANNELS));
+    let got = values(&batch_summary(&ragged_batch()).unwrap());
+    assert_eq!(got.len(), want.len(), "(B, 8D + 3)");
+    let stat_names = trees.names();
+    for (i, (&g, &w)) in got.iter().zip(&want).enumerate() {
+        let name = &stat_names[i % stat_names.len()];
+        let w = if w.is_nan() {
+            0.0
+        } else if name.ends_with(".count") || name == "steps" || name == "observations" {
+            w.ln_1p()
+        } else if name.ends_with("_hours") {
+            w / 24.0
+        } else {
+            w
+        };
+        assert!((g - w).abs() < 1e-5, "record {}, {name}: batch {g}, trees' {w}", i / stat_names.len());
+    }
+    assert!(want.iter().any(|v| v.is_nan()), "some channel of some stay is never observed");
+}
+
+/// A summary GRU-D's head reads H + 8D + 3 inputs and its config says so.
+#[test]
+fn a_summary_grud_has_a_head_as_wide_as_state_and_statistics() {
+    let varmap = VarMap::new();
+    let vb = SeededInit::var_builder(&varmap, 3, DType::F32, &Device::Cpu);
+    let cfg = GrudConfig { hidden: HIDDEN, dropout: 0.0, readout: Readout::Summary, ..Default::default() };
+    let model = GruD::new(&cfg, &Dims { channels: CHANNELS, tasks: 2 }, vb).unwrap();
+    let head = varmap.data().lock().unwrap()["head.linear.weight"].as_tensor().dims().to_vec();
+    assert_eq!(head, vec![2, HIDDEN + 8 * CHANNELS + 3]);
+    let batch = ragged_batch();
+    let input = values(&model.readout(&batch).unwrap());
+    let width = HIDDEN + 8 * CHANNELS + 3;
+    assert_eq!(&input[..HIDDEN], &values(&model.encode(&batch).unwrap())[..HIDDEN], "the state comes first");
+    assert_eq!(&input[HIDDEN..width], &values(&batch_summary(&batch).unwrap())[..width - HIDDEN]);
+    assert!(serde_json::to_string(&cfg).unwrap().contains(r#""readout":"summary""#));
 }
 
 #[test]
