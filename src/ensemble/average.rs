@@ -1,13 +1,11 @@
 //! The ensemble's prediction, the mean of its members' probabilities (the deep-ensemble
 //! rule; logits would weigh a confident member more), and its scores on shared records.
 
-use std::collections::BTreeMap;
 use std::path::PathBuf;
 
 use anyhow::{bail, Result};
 
-use crate::train::evaluate::{Evaluation, TaskEvaluation};
-use crate::train::metrics::{auprc, auroc, bootstrap_interval, task_metrics};
+use crate::train::evaluate::{score_predictions, Evaluation};
 
 /// The element-wise mean of equally long probability vectors (one per member).
 pub fn mean_probabilities(members: &[Vec<f64>]) -> Result<Vec<f64>> {
@@ -39,22 +37,10 @@ pub fn average_evaluations(members: Vec<Evaluation>, runs: &[PathBuf], bootstrap
             );
         }
     }
-    let probs = mean_probabilities(&members.iter().map(|e| e.predictions.probs.clone()).collect::<Vec<_>>())?;
-    let preds = &first.predictions;
-    let k = preds.tasks.len();
-    let names: Vec<&str> = preds.tasks.iter().map(String::as_str).collect();
+    let mut predictions = first.predictions.clone();
+    predictions.probs = mean_probabilities(&members.iter().map(|e| e.predictions.probs.clone()).collect::<Vec<_>>())?;
     let scored = format!("{}, the mean of {} runs' probabilities", first.scored, members.len());
-    let tm = task_metrics(&probs, &preds.labels, &names).map_err(|e| anyhow::anyhow!("scoring {scored}: {e}"))?;
-    let mut tasks = BTreeMap::new();
-    for (t, (name, metrics)) in tm.tasks.iter().enumerate() {
-        let p: Vec<f64> = probs.iter().skip(t).step_by(k).copied().collect();
-        let y: Vec<f64> = preds.labels.iter().skip(t).step_by(k).copied().collect();
-        let ci = |f| bootstrap_interval(&p, &y, f, bootstrap, 0).map_err(|e| anyhow::anyhow!("bootstrap of {name}: {e}"));
-        tasks.insert(name.clone(), TaskEvaluation { metrics: metrics.clone(), auroc_ci95: ci(auroc)?, auprc_ci95: ci(auprc)? });
-    }
-    let mut predictions = preds.clone();
-    predictions.probs = probs;
-    Ok(Evaluation { auroc: tm.mean_auroc, auprc: tm.mean_auprc, n: first.n, positives: tm.tasks[0].1.positives, tasks, scored, predictions })
+    score_predictions(predictions, scored, bootstrap)
 }
 
 #[cfg(test)]

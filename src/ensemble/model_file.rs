@@ -2,7 +2,8 @@
 //! with the members' cards (each as a single model's exported card: config, channels, its
 //! own normalisation, provenance, test metrics) as a JSON list in the metadata, and one
 //! sha256 over that list and every tensor ([`content_sha256`]), checked on load.
-//! [`ModelFile::load`] reads this and the single-model file ([`load_exported`]) alike.
+//! [`ModelFile::load`] reads this and the single-model file alike (the latter by
+//! [`load_exported_bytes`], from the bytes it has read once).
 
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
@@ -13,7 +14,7 @@ use candle_core::{Device, Tensor};
 use crate::data::Sequence;
 use crate::train::checkpoint::{safetensors_bytes, ModelCard, RunDir};
 use crate::train::evaluate::card_view;
-use crate::train::export::{card_json, content_sha256, is_model_file, load_exported, ExportRecord, CHECKSUM_KEY, FORMAT_KEY};
+use crate::train::export::{card_json, content_sha256, is_model_file, load_exported_bytes, ExportRecord, CHECKSUM_KEY, FORMAT_KEY};
 use crate::train::outputs::ensure_replaceable;
 use crate::train::session::TrainedModel;
 use crate::util::atomic::{remove_stale_temps, write_atomic};
@@ -40,7 +41,7 @@ impl ModelFile {
             .map(|(_, m)| m.metadata().clone().unwrap_or_default())
             .unwrap_or_default();
         if meta.get(FORMAT_KEY).map(String::as_str) != Some(ENSEMBLE_FORMAT) {
-            return Ok(Self { members: vec![load_exported(path, device)?] });
+            return Ok(Self { members: vec![load_exported_bytes(&bytes, path, device)?] });
         }
         let corrupt = |what: &str| anyhow::anyhow!("{} is corrupt: {what}; export it again from its run folders", path.display());
         let members_json = meta.get(MEMBERS_KEY).ok_or_else(|| corrupt("it has no member cards"))?;

@@ -98,7 +98,6 @@ pub fn unseen_records(model: &TrainedModel, data: &PreparedData, source: &str, e
 pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored: String, bootstrap: usize) -> Result<Evaluation> {
     let card = &model.card;
     let view = card_view(card, &data.channels)?;
-    let k = card.dims.tasks;
     let seqs: Vec<&Sequence> = idx.iter().map(|&i| &data.sequences[i]).collect();
     let probs = model.predict(&seqs, &view)?;
     let labels: Vec<f64> = idx
@@ -106,8 +105,25 @@ pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored
         .flat_map(|&i| task_labels(&data.labels[i], card.config.data.problem))
         .map(|v| v as f64)
         .collect();
-    let names: Vec<&str> = card.task_names.iter().map(|s| s.as_str()).collect();
-    let tm = task_metrics(&probs, &labels, &names).map_err(|e| anyhow::anyhow!("scoring {scored}: {e}"))?;
+    let predictions = Predictions {
+        tasks: card.task_names.clone(),
+        record_ids: idx.iter().map(|&i| data.sequences[i].record_id).collect(),
+        folds: vec![None; idx.len()],
+        labels,
+        probs,
+    };
+    score_predictions(predictions, scored, bootstrap)
+}
+
+/// The scores of `predictions` (what was `scored`), each task's with `bootstrap`-resample
+/// 95% intervals: [`evaluate`]'s, and an ensemble's of its members' mean.
+pub fn score_predictions(predictions: Predictions, scored: String, bootstrap: usize) -> Result<Evaluation> {
+    if predictions.record_ids.is_empty() {
+        bail!("nothing to score in {scored}");
+    }
+    let (probs, labels, k) = (&predictions.probs, &predictions.labels, predictions.tasks.len());
+    let names: Vec<&str> = predictions.tasks.iter().map(String::as_str).collect();
+    let tm = task_metrics(probs, labels, &names).map_err(|e| anyhow::anyhow!("scoring {scored}: {e}"))?;
     let mut tasks = BTreeMap::new();
     for (t, (name, metrics)) in tm.tasks.iter().enumerate() {
         let p: Vec<f64> = probs.iter().skip(t).step_by(k).copied().collect();
@@ -115,22 +131,13 @@ pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored
         let ci = |f| bootstrap_interval(&p, &y, f, bootstrap, 0).map_err(|e| anyhow::anyhow!("bootstrap of {name}: {e}"));
         tasks.insert(name.clone(), TaskEvaluation { metrics: metrics.clone(), auroc_ci95: ci(auroc)?, auprc_ci95: ci(auprc)? });
     }
-    if idx.is_empty() {
-        bail!("nothing to score in {scored}");
-    }
     Ok(Evaluation {
         auroc: tm.mean_auroc,
         auprc: tm.mean_auprc,
-        n: idx.len(),
+        n: predictions.record_ids.len(),
         positives: tm.tasks[0].1.positives,
         tasks,
         scored,
-        predictions: Predictions {
-            tasks: card.task_names.clone(),
-            record_ids: idx.iter().map(|&i| data.sequences[i].record_id).collect(),
-            folds: vec![None; idx.len()],
-            labels,
-            probs,
-        },
+        predictions,
     })
 }

@@ -132,8 +132,13 @@ pub fn content_sha256(card_json: &str, weights: &HashMap<String, Tensor>) -> Res
 /// the checksum existed still loads, with a warning that it cannot be checked.
 pub fn load_exported(path: &Path, device: &Device) -> Result<TrainedModel> {
     let bytes = std::fs::read(path).with_context(|| format!("cannot read model file {}", path.display()))?;
-    let meta = read_metadata(&bytes).with_context(|| format!("{} is not an odegrud model file", path.display()))?;
-    let weights = candle_core::safetensors::load_buffer(&bytes, device)
+    load_exported_bytes(&bytes, path, device)
+}
+
+/// [`load_exported`] of the file's `bytes`, already read from `path` (named in errors).
+pub fn load_exported_bytes(bytes: &[u8], path: &Path, device: &Device) -> Result<TrainedModel> {
+    let meta = read_metadata(bytes).with_context(|| format!("{} is not an odegrud model file", path.display()))?;
+    let weights = candle_core::safetensors::load_buffer(bytes, device)
         .with_context(|| format!("{} is corrupt: its tensors do not load", path.display()))?;
     verify(path, &meta, &weights)?;
     let card: ModelCard = serde_json::from_str(&meta.card)

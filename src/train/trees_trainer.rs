@@ -9,7 +9,10 @@
 //!
 //! A stack run trains its members as runs of their own inside its folder (`neural/`,
 //! `trees/`; each resumable as usual), then fits the neural weight per task on the
-//! validation split and scores the stack on the test fold.
+//! validation split and scores the stack on the test fold. A mixing stack (`mode: mix`)
+//! trains both members as they train alone; a residual stack (`mode: residual`) trains the
+//! trees first and its neural member on top of their logits ([`residual_offsets`]: out of
+//! fold on the training split), so the neural member learns only what the trees miss.
 
 use std::collections::{HashMap, HashSet};
 use std::time::Instant;
@@ -72,13 +75,17 @@ pub fn train_stack(cfg: &ExperimentConfig, stack: &StackConfig, data: &PreparedD
     let trees_run = RunDir::new(run.root.join("trees"));
     let neural_cfg = member_config(cfg, *stack.neural.clone(), &neural_run)?;
     let trees_cfg = member_config(cfg, ModelConfig::Gbdt(stack.trees.clone()), &trees_run)?;
+    // The tree member, once loaded (a residual stack needs it before its neural member).
+    let mut trees_loaded = None;
     let finished = match stack.mode {
         StackMode::Mix => train_member(&neural_cfg, data, &neural_run, opts, None)? && train_member(&trees_cfg, data, &trees_run, opts, None)?,
         // The trees first: the neural member is trained on their logits.
         StackMode::Residual => {
             train_member(&trees_cfg, data, &trees_run, opts, None)? && {
-                let Predictor::Trees(trees) = member_predictor(&trees_run)?.predictor else { bail!("the stack's tree member is not a tree model") };
-                let offsets = residual_offsets(cfg, stack, &rd, &trees)?;
+                let trees = member_predictor(&trees_run)?;
+                let Predictor::Trees(model) = &trees.predictor else { bail!("the stack's tree member is not a tree model") };
+                let offsets = residual_offsets(cfg, stack, &rd, model)?;
+                trees_loaded = Some(trees);
                 train_member(&neural_cfg, data, &neural_run, opts, Some(offsets))?
             }
         }
@@ -87,7 +94,10 @@ pub fn train_stack(cfg: &ExperimentConfig, stack: &StackConfig, data: &PreparedD
         return Ok(None);
     }
     let neural = member_predictor(&neural_run)?;
-    let trees = member_predictor(&trees_run)?;
+    let trees = match trees_loaded {
+        Some(trees) => trees,
+        None => member_predictor(&trees_run)?,
+    };
     let val = rd.seqs(&rd.val);
     let p_neural = neural.predict(&val, &rd.view)?;
     let p_trees = trees.predict(&val, &rd.view)?;
@@ -262,14 +272,20 @@ fn residual_offsets(cfg: &ExperimentConfig, stack: &StackConfig, rd: &RunData, t
     let (val_x, val_y) = table_of(rd, &features, &rd.val);
     let val_table = Table { x: &val_x, labels: &val_y, tasks: k };
     let mut offsets = LogitOffsets::new(k);
+    // The training split's features once; each inner part takes its rows.
+    let (train_x, train_y) = table_of(rd, &features, &rd.train);
+    let position: HashMap<usize, usize> = rd.train.iter().enumerate().map(|(p, &i)| (i, p)).collect();
+    let rows = |idx: &[usize], table: &[f32], width: usize| -> Vec<f32> {
+        idx.iter().flat_map(|i| &table[position[i] * width..(position[i] + 1) * width]).copied().collect()
+    };
     let parts = inner_parts(&rd.train, stack.inner_folds, cfg.training.seed);
     for (p, held) in parts.iter().enumerate() {
         let held_set: HashSet<usize> = held.iter().copied().collect();
         let rest: Vec<usize> = rd.train.iter().copied().filter(|i| !held_set.contains(i)).collect();
-        let (x, y) = table_of(rd, &features, &rest);
+        let (x, y) = (rows(&rest, &train_x, features.width()), rows(&rest, &train_y, k));
         let booster = Gbdt::train(&stack.trees, features.clone(), &Table { x: &x, labels: &y, tasks: k }, &val_table, cfg.training.seed, cfg.training.threads)
             .with_context(|| format!("the residual stack's inner booster {p} of {}", parts.len()))?;
-        offsets.insert_probabilities(held, &booster.predict_features(&table_of(rd, &features, held).0)?);
+        offsets.insert_probabilities(held, &booster.predict_features(&rows(held, &train_x, features.width()))?);
     }
     eprintln!("residual stack: out-of-fold tree logits of {} training records from {} inner boosters", rd.train.len(), parts.len());
     for idx in [&rd.val, &rd.test] {
@@ -360,7 +376,8 @@ mod tests {
     #[test]
     fn a_residual_weight_of_zero_is_chosen_when_the_neural_residual_only_harms() {
         // Trees that rank perfectly and a neural residual that reverses them at full weight:
-        // only weights small enough to keep the trees' order are best, and of those 0.
+        // only weights small enough to keep the trees' order are best, and of those the
+        // tie rule takes the one nearest 0.5, still small.
         let y = [0.0, 0.0, 1.0, 1.0];
         let trees = [0.3, 0.4, 0.6, 0.7];
         let neural = [0.99, 0.99, 0.01, 0.01];

@@ -160,10 +160,7 @@ impl GruD {
 
     /// The state after every step, (T, B, H), recorded op by op on candle's tape.
     pub fn states_taped(&self, batch: &Batch) -> Result<Tensor> {
-        scan_steps_states(batch, self.hidden, |t, h| {
-            let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
-            self.front.cell.update(&inp, &h_hat)
-        })
+        scan_steps_states(batch, self.hidden, |t, h| self.step_taped(batch, t, h))
     }
 
     /// The head's input, (B, readout width): [`Self::encode`] for `readout: last`, the
@@ -191,10 +188,13 @@ impl GruD {
     /// The recurrence recorded op by op on candle's tape: the reference the fused
     /// kernel is tested against, and the path for f64 and other devices.
     pub fn encode_taped(&self, batch: &Batch) -> Result<Tensor> {
-        scan_steps(batch, self.hidden, false, |t, h| {
-            let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
-            self.front.cell.update(&inp, &h_hat)
-        })
+        scan_steps(batch, self.hidden, false, |t, h| self.step_taped(batch, t, h))
+    }
+
+    /// One taped step: the state after step `t` from the state `h` before it, (B, H).
+    fn step_taped(&self, batch: &Batch, t: usize, h: &Tensor) -> Result<Tensor> {
+        let (h_hat, inp) = self.front.prepare_step(batch, t, h)?;
+        self.front.cell.update(&inp, &h_hat)
     }
 }
 
