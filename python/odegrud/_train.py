@@ -182,14 +182,7 @@ class Run:
     ) -> Dict[str, Any]:
         """``odegrud evaluate --run DIR --json``: the test fold, or every record of another
         set (``records`` and ``outcomes``); the same dict as the CLI's JSON."""
-        text = _odegrud.evaluate(
-            [str(self.dir)],
-            None if records is None else str(records),
-            None if outcomes is None else str(outcomes),
-            exclude_trained,
-            bootstrap,
-        )
-        return json.loads(text)
+        return _evaluate_json([self.dir], records, outcomes, exclude_trained, bootstrap)
 
     def export(self, path: PathLike) -> "Model":
         """``odegrud export``: the best model as one self-contained file, loaded."""
@@ -209,8 +202,19 @@ def evaluate_ensemble(
     """``odegrud evaluate --run A --run B ... --json``: the mean of several runs' probabilities
     (``Run`` objects or run folders) scored on the records they share: a fold's seeds on its
     test fold, or any runs on another set (``records`` and ``outcomes``)."""
+    return _evaluate_json([getattr(r, "dir", r) for r in runs], records, outcomes, exclude_trained, bootstrap)
+
+
+def _evaluate_json(
+    dirs: Sequence[PathLike],
+    records: Optional[PathLike],
+    outcomes: Optional[PathLike],
+    exclude_trained: bool,
+    bootstrap: int,
+) -> Dict[str, Any]:
+    """``odegrud evaluate --run D... --json`` of the run folders ``dirs``, parsed."""
     text = _odegrud.evaluate(
-        [str(getattr(r, "dir", r)) for r in runs],
+        [str(d) for d in dirs],
         None if records is None else str(records),
         None if outcomes is None else str(outcomes),
         exclude_trained,
