@@ -13,7 +13,7 @@
 
 use crate::data::batch::ChannelView;
 use crate::data::Sequence;
-pub use crate::models::layers::window_summary::{ChannelStats, SERIES_STATS, STAY_STATS};
+use crate::models::layers::window_summary::{ChannelStats, SERIES_STATS, STAY_STATS};
 
 /// Which columns a model's view gives, and which of its channels are static.
 #[derive(Debug, Clone, PartialEq)]

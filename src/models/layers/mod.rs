@@ -1,6 +1,7 @@
 //! The layers the models share (the candle-nn of this crate): the GRU cell, GRU-D's
-//! decays, FilterLinear, the tanh MLP, the classification head and its readout (with the window's summary statistics), seeded
-//! dropout and initialisation, and the fast tanh / exp the cells and fused kernels use.
+//! decays, FilterLinear, the tanh MLP, the classification head and its readout (with the
+//! window's summary statistics), seeded dropout and initialisation, and the fast tanh / exp
+//! the cells and fused kernels use.
 
 pub mod activation;
 pub mod decay;
