@@ -20,7 +20,7 @@ fn main() {
     let view = ChannelView::new((0..41).collect(), &data.normalizers[0]);
     let kind = match std::env::args().nth(1).as_deref() { Some("ode") => ModelKind::OdeGrud, _ => ModelKind::Grud };
     let inst = Instance::new(&ModelConfig::plain(kind, 64), &Dims { channels: 41, tasks: 1 }, 0, &Device::Cpu).unwrap();
-    let mut adam = Adam::new(inst.named_vars(), &OptimizerConfig { lr: 1e-3, weight_decay: 0.0, beta1: 0.9, beta2: 0.999, eps: 1e-8, grad_clip: Some(1.0) }).unwrap();
+    let mut adam = Adam::new(inst.named_vars(), &OptimizerConfig { lr: 1e-3, weight_decay: 0.0, beta1: 0.9, beta2: 0.999, eps: 1e-8, grad_clip: Some(1.0), schedule: Default::default() }).unwrap();
     let idx: Vec<usize> = data.folds[0].train.clone();
     let (mut tb, mut tf, mut tbw, mut ta) = (0.0, 0.0, 0.0, 0.0);
     let n = 30;

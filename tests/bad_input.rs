@@ -567,6 +567,9 @@ fn bad_config_values_are_refused_naming_the_key() {
         ("training.max_batches_per_epoch=0", "training.max_batches_per_epoch"),
         ("optimizer.lr=0", "optimizer.lr"),
         ("training.epochs=0", "training.epochs"),
+        ("training.obs_dropout=1", "training.obs_dropout"),
+        ("training.obs_dropout=-0.1", "training.obs_dropout"),
+        ("optimizer.schedule=linear", "optimizer.schedule"),
     ] {
         let err = format!("{:#}", ExperimentConfig::from_yaml(&text, "c.yaml", &[ov.to_string()]).unwrap_err());
         assert!(err.contains(key) && err.contains("c.yaml"), "{ov}: {err}");

@@ -86,6 +86,32 @@ fn a_resumed_run_ends_exactly_like_an_uninterrupted_one() {
     }
 }
 
+#[test]
+fn observation_dropout_and_the_cosine_schedule_change_the_run_and_resume_exactly() {
+    let tmp = tempfile::tempdir().unwrap();
+    let data = data(tmp.path());
+    let plain = config("grud", &tmp.path().join("plain"), &[]);
+    run_train(&plain, &data, TrainOptions::default()).unwrap().unwrap();
+    let plain_weights = weights_bits(&plain.output.dir.join(plain.run_name()));
+    let saved = std::fs::read_to_string(plain.output.dir.join(plain.run_name()).join("config.yaml")).unwrap();
+    assert!(!saved.contains("obs_dropout") && !saved.contains("schedule"), "defaults are not written out:\n{saved}");
+    for option in ["training.obs_dropout=0.3", "optimizer.schedule=cosine"] {
+        let a = config("grud", &tmp.path().join("a"), &[option]);
+        let b = config("grud", &tmp.path().join("b"), &[option]);
+        let full = run_train(&a, &data, TrainOptions::default()).unwrap().unwrap();
+        assert!(run_train(&b, &data, TrainOptions { resume: false, stop_after: Some(2), observer: None }).unwrap().is_none());
+        let resumed = run_train(&b, &data, TrainOptions { resume: true, stop_after: None, observer: None }).unwrap().unwrap();
+        let (ra, rb) = (a.output.dir.join(a.run_name()), b.output.dir.join(b.run_name()));
+        assert_eq!(full.test.mean_auroc, resumed.test.mean_auroc, "{option}");
+        assert_eq!(weights_bits(&ra), weights_bits(&rb), "{option}: a resumed run draws other thinnings or rates");
+        assert_ne!(weights_bits(&ra), plain_weights, "{option} changed nothing");
+        let key = option.split_once('=').unwrap().0.rsplit('.').next().unwrap();
+        assert!(std::fs::read_to_string(ra.join("config.yaml")).unwrap().contains(key), "{option} is saved with the run");
+        std::fs::remove_dir_all(&a.output.dir).unwrap();
+        std::fs::remove_dir_all(&b.output.dir).unwrap();
+    }
+}
+
 /// Asks the run to stop once it has seen `stop_at` batches, and records what it was shown.
 struct StopAfterBatches {
     stop_at: usize,

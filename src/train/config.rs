@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context, Result};
 use serde::{Deserialize, Serialize};
 
+use super::lr_schedule::LrSchedule;
 use crate::models::ModelConfig;
 
 /// The prediction problem.
@@ -133,6 +134,10 @@ pub struct OptimizerConfig {
     /// Clip the global gradient L2 norm to this value; `null` disables clipping.
     #[serde(default = "default_clip")]
     pub grad_clip: Option<f64>,
+    /// The rate over the epochs: `constant` (default) or `cosine` ([`LrSchedule`]).
+    /// Not written out when constant, so configs saved before the key existed read back as written.
+    #[serde(default, skip_serializing_if = "LrSchedule::is_constant")]
+    pub schedule: LrSchedule,
 }
 
 /// `training:` the loop.
@@ -160,6 +165,15 @@ pub struct TrainingConfig {
     /// Cap on training batches per epoch (for smoke tests); `null` = all.
     #[serde(default)]
     pub max_batches_per_epoch: Option<usize>,
+    /// Probability of hiding each observed value of a training record, drawn anew each
+    /// epoch ([`super::obs_dropout`]); 0 (default) trains on the records as they are.
+    /// Not written out when 0, so configs saved before the key existed read back as written.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub obs_dropout: f64,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 /// `output:` where the run folder goes.
@@ -270,6 +284,12 @@ impl ExperimentConfig {
         }
         if self.training.epochs == 0 {
             return Err("training.epochs must be at least 1".into());
+        }
+        if !(0.0..1.0).contains(&self.training.obs_dropout) {
+            return Err(format!(
+                "training.obs_dropout = {} must be in [0, 1): the probability of hiding an observed value (0 turns it off)",
+                self.training.obs_dropout
+            ));
         }
         if self.training.threads == 0 {
             return Err("training.threads must be at least 1".into());

@@ -19,6 +19,8 @@ pub struct Adam {
     v: Vec<Tensor>,
     /// Number of updates taken.
     pub step: u64,
+    /// The rate of the next updates: `cfg.lr` until [`Self::set_lr`] changes it.
+    lr: f64,
 }
 
 /// What one update saw.
@@ -34,7 +36,12 @@ impl Adam {
         let zeros = |v: &Var| v.as_tensor().zeros_like();
         let m = vars.iter().map(|(_, v)| zeros(v)).collect::<candle_core::Result<Vec<_>>>()?;
         let v = vars.iter().map(|(_, v)| zeros(v)).collect::<candle_core::Result<Vec<_>>>()?;
-        Ok(Self { cfg: cfg.clone(), vars, m, v, step: 0 })
+        Ok(Self { cfg: cfg.clone(), vars, m, v, step: 0, lr: cfg.lr })
+    }
+
+    /// Sets the rate of the following updates (a schedule's, [`super::lr_schedule`]).
+    pub fn set_lr(&mut self, lr: f64) {
+        self.lr = lr;
     }
 
     /// Clips and applies the gradients of a backward pass. A non-finite gradient
@@ -52,7 +59,7 @@ impl Adam {
         self.step += 1;
         let t = self.step as i32;
         let (b1, b2) = (self.cfg.beta1, self.cfg.beta2);
-        let lr_corr = self.cfg.lr * (1.0 - b2.powi(t)).sqrt() / (1.0 - b1.powi(t));
+        let lr_corr = self.lr * (1.0 - b2.powi(t)).sqrt() / (1.0 - b1.powi(t));
         for (i, g) in gs.iter().enumerate() {
             let g = g.affine(scale, 0.0)?;
             self.m[i] = (self.m[i].affine(b1, 0.0)? + g.affine(1.0 - b1, 0.0)?)?;
@@ -60,7 +67,7 @@ impl Adam {
             let var = &self.vars[i].1;
             let eps = self.cfg.eps * (1.0 - b2.powi(t)).sqrt();
             let update = (&self.m[i] / self.v[i].sqrt()?.affine(1.0, eps)?)?.affine(lr_corr, 0.0)?;
-            let decayed = var.as_tensor().affine(1.0 - self.cfg.lr * self.cfg.weight_decay, 0.0)?;
+            let decayed = var.as_tensor().affine(1.0 - self.lr * self.cfg.weight_decay, 0.0)?;
             var.set(&(decayed - update)?)?;
         }
         Ok(StepReport { grad_norm })
@@ -121,7 +128,7 @@ mod tests {
     use candle_core::Device;
 
     fn cfg(clip: Option<f64>) -> OptimizerConfig {
-        OptimizerConfig { lr: 0.1, weight_decay: 0.0, beta1: 0.9, beta2: 0.999, eps: 1e-8, grad_clip: clip }
+        OptimizerConfig { lr: 0.1, weight_decay: 0.0, beta1: 0.9, beta2: 0.999, eps: 1e-8, grad_clip: clip, schedule: Default::default() }
     }
 
     #[test]

@@ -25,11 +25,12 @@ use super::run_start::{check_can_start, check_resumable, nothing_to_resume, Trai
 use super::inference::predict;
 use super::logit_offsets::LogitOffsets;
 use super::loss::bce_with_logits;
+use super::obs_dropout::thin_observations;
 use super::metrics::TaskMetrics;
 use super::optim::Adam;
 use super::predictions::Predictions;
 use crate::plots::training::CurveMarks;
-use crate::data::PreparedData;
+use crate::data::{PreparedData, Sequence};
 use crate::models::{batch_for, ForwardCtx, Instance};
 use crate::ode::SolveStats;
 use crate::util::atomic::write_atomic;
@@ -183,10 +184,20 @@ pub fn train_pass(
     let mut order = rd.train.clone();
     Rng::derive(seed, &format!("shuffle-{epoch}")).shuffle(&mut order);
     let mut dropout_rng = Rng::derive(seed, &format!("dropout-{epoch}"));
+    let mut thinning_rng = Rng::derive(seed, &format!("obs-dropout-{epoch}"));
+    adam.set_lr(cfg.optimizer.schedule.lr_at(cfg.optimizer.lr, epoch, cfg.training.epochs));
     let mut pass = PassStats::default();
     let n_batches = batches_per_epoch(cfg, order.len());
     for (b, idx) in order.chunks(cfg.training.batch_size).take(n_batches).enumerate() {
-        let batch = batch_for(inst.model.as_ref(), &rd.seqs(idx), &rd.labels(idx), &rd.view, &device)?;
+        let p = cfg.training.obs_dropout;
+        let thinned: Vec<Sequence>;
+        let seqs = if p > 0.0 {
+            thinned = rd.seqs(idx).into_iter().map(|s| thin_observations(s, p, &mut thinning_rng)).collect();
+            thinned.iter().collect()
+        } else {
+            rd.seqs(idx)
+        };
+        let batch = batch_for(inst.model.as_ref(), &seqs, &rd.labels(idx), &rd.view, &device)?;
         let mut ctx = ForwardCtx { train: true, rng: &mut dropout_rng, epoch };
         let out = inst.model.forward(&batch, &mut ctx)?;
         pass.solver += out.stats;
