@@ -16,25 +16,27 @@ name=${1:?usage: scripts/stack_variant.sh NAME PROBLEM KEY=VALUE...}
 problem=${2:?usage: scripts/stack_variant.sh NAME PROBLEM KEY=VALUE...}
 shift 2
 [ $# -gt 0 ] || { echo "scripts/stack_variant.sh: give at least one KEY=VALUE override" >&2; exit 2; }
-sets="--set training.epochs=60 --set training.patience=10"
-for kv in "$@"; do sets="$sets --set $kv"; done
 ODEGRUD=${ODEGRUD:-target/release/odegrud}
 OUT=${OUT:-/tmp/$name}
 JOBS=${JOBS:-2}
 SEEDS=${SEEDS:-0 1 2}
 source scripts/common.sh
 : "${PHYSIONET_DIR:?set PHYSIONET_DIR to the folder of set-a.tar.gz and Outcomes-a.txt}"
-export ODEGRUD OUT problem sets
+mkdir -p "$OUT/$problem"
+# The --set flags, NUL-separated in a file: an array cannot be exported to the xargs workers,
+# and a value may hold spaces (data.exclude_channels=[a, b]).
+SETS_FILE="$OUT/$problem/sets"
+{ printf -- '--set\0%s\0' training.epochs=60 training.patience=10; printf -- '--set\0%s\0' "$@"; } > "$SETS_FILE"
+export ODEGRUD OUT problem SETS_FILE
 train_one() { # FOLD SEED
-    local runs="$OUT/$problem/stack"
+    local runs="$OUT/$problem/stack" sets
     [ -f "$runs/$problem-stack_grud-fold$1-seed$2/summary.json" ] && return 0
     echo "training $problem fold $1 seed $2" >&2
-    # shellcheck disable=SC2086 # $sets is a list of --set flags
-    "$ODEGRUD" train --config "configs/$problem/stack_grud.yaml" $sets \
+    mapfile -d '' -t sets < "$SETS_FILE"
+    "$ODEGRUD" train --config "configs/$problem/stack_grud.yaml" "${sets[@]}" \
         --out "$runs" --fold "$1" --seed "$2" >/dev/null 2>"$runs.fold$1-seed$2.log"
 }
 export -f train_one
-mkdir -p "$OUT/$problem"
 # One run first: it writes the data cache the others read.
 train_one 0 0
 for seed in $SEEDS; do for fold in 0 1 2 3 4; do echo "$fold $seed"; done; done | xargs -P "$JOBS" -L1 bash -c 'train_one "$@"' _

@@ -185,7 +185,12 @@ fn an_exported_model_carries_a_checksum_of_its_weights_and_card_verified_on_load
     let tmp = tempfile::tempdir().unwrap();
     let t = tmp.path();
     let ds = copy_dataset(t);
-    train_card_model(t, ds.join("synthetic.card.yaml").to_str().unwrap());
+    let run = train_card_model(t, ds.join("synthetic.card.yaml").to_str().unwrap());
+    // The same run exported again is the same file, byte for byte (its SHA-256 can be cited).
+    for _ in 0..3 {
+        ok(&odegrud(t, &["export", "--run", run.to_str().unwrap(), "--out", "again.safetensors"]));
+        assert!(std::fs::read(t.join("again.safetensors")).unwrap() == std::fs::read(t.join("m.safetensors")).unwrap(), "a second export differs");
+    }
     let obs = ds.join("observations.csv.gz").display().to_string();
     let predict = |model: &str| odegrud(t, &["predict", "--model", model, "--record", &obs]);
     let good = ok(&predict("m.safetensors"));

@@ -171,11 +171,38 @@ fn backup_of(dir: &Path) -> PathBuf {
     dir.with_extension("old")
 }
 
-/// Serialises named tensors to safetensors bytes with optional string metadata.
+/// Serialises named tensors to safetensors bytes with optional string metadata, the same
+/// bytes for the same inputs.
 pub fn safetensors_bytes(tensors: &HashMap<String, Tensor>, metadata: Option<HashMap<String, String>>) -> Result<Vec<u8>> {
     let mut sorted: Vec<(&String, &Tensor)> = tensors.iter().collect();
     sorted.sort_by(|a, b| a.0.cmp(b.0));
-    safetensors::serialize(sorted, metadata).context("cannot serialise tensors")
+    let with_metadata = metadata.is_some();
+    let bytes = safetensors::serialize(sorted, metadata).context("cannot serialise tensors")?;
+    // The crate writes the metadata map in its hash order, which changes from call to call:
+    // two exports of one run differed. Without metadata its header is already deterministic,
+    // and it is left as it is (content checksums and checkpoints hash those bytes).
+    if with_metadata {
+        sorted_header(&bytes)
+    } else {
+        Ok(bytes)
+    }
+}
+
+/// `bytes` (a safetensors file) with its JSON header rewritten with every object's keys in
+/// sorted order, padded with spaces to 8 bytes as the format asks. Readers find tensors by
+/// their offsets, so the order of the header's entries carries no meaning.
+fn sorted_header(bytes: &[u8]) -> Result<Vec<u8>> {
+    const LEN: usize = 8;
+    let n = u64::from_le_bytes(bytes[..LEN].try_into().expect("8 bytes")) as usize;
+    // serde_json's Map is a BTreeMap (no `preserve_order`): parsing sorts every object.
+    let header: serde_json::Value = serde_json::from_slice(&bytes[LEN..LEN + n]).context("the safetensors header is not JSON")?;
+    let mut text = serde_json::to_vec(&header)?;
+    text.resize(text.len().div_ceil(LEN) * LEN, b' ');
+    let mut out = Vec::with_capacity(LEN + text.len() + bytes.len() - LEN - n);
+    out.extend_from_slice(&(text.len() as u64).to_le_bytes());
+    out.extend_from_slice(&text);
+    out.extend_from_slice(&bytes[LEN + n..]);
+    Ok(out)
 }
 
 /// Writes a checkpoint folder atomically (see the module docs).
@@ -284,4 +311,35 @@ fn read_verified(dir: &Path, name: &str, state: &TrainerState) -> Result<Option<
         );
     }
     Ok(Some(bytes))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn safetensors_bytes_with_metadata_are_the_same_bytes_each_time_and_read_back() {
+        let device = Device::Cpu;
+        let tensors: HashMap<String, Tensor> = (0..4)
+            .map(|i| (format!("w{i}"), Tensor::new(&[i as f32, 1.5, -2.0][..], &device).unwrap()))
+            .collect();
+        // Each HashMap has its own hash seed: without sorting, the metadata's order varies.
+        let metadata = || -> HashMap<String, String> { (0..12).map(|i| (format!("key{i}"), format!("value {i}"))).collect() };
+        let first = safetensors_bytes(&tensors, Some(metadata())).unwrap();
+        for _ in 0..8 {
+            assert!(safetensors_bytes(&tensors, Some(metadata())).unwrap() == first, "the bytes changed between calls");
+        }
+        assert_eq!((u64::from_le_bytes(first[..8].try_into().unwrap()) % 8), 0, "the header is padded to 8 bytes");
+        let (_, meta) = safetensors::SafeTensors::read_metadata(&first).unwrap();
+        assert_eq!(meta.metadata().clone().unwrap(), metadata());
+        let back = candle_core::safetensors::load_buffer(&first, &device).unwrap();
+        for (name, t) in &tensors {
+            assert_eq!(back[name].to_vec1::<f32>().unwrap(), t.to_vec1::<f32>().unwrap(), "{name}");
+        }
+        // Without metadata the crate's own bytes are kept (checksums of older files still hold).
+        let plain = safetensors_bytes(&tensors, None).unwrap();
+        let mut by_name: Vec<(&String, &Tensor)> = tensors.iter().collect();
+        by_name.sort_by(|a, b| a.0.cmp(b.0));
+        assert!(plain == safetensors::serialize(by_name, None).unwrap());
+    }
 }

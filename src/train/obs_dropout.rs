@@ -13,11 +13,10 @@ use crate::util::rng::Rng;
 /// `seq` with each observation kept with probability 1 - `p`, drawn from `rng` in the
 /// order (step, channel). `p = 0` returns an identical copy without drawing.
 pub fn thin_observations(seq: &Sequence, p: f64, rng: &mut Rng) -> Sequence {
-    let d = seq.num_channels();
     if p <= 0.0 {
         return seq.clone();
     }
-    let mut out = Sequence::empty(seq.record_id, d);
+    let mut out = Sequence::empty(seq.record_id, seq.num_channels());
     for t in 0..seq.len() {
         let kept: Vec<(usize, f32)> = seq.step(t).filter(|_| rng.uniform() >= p).collect();
         if !kept.is_empty() {
