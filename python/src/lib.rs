@@ -76,7 +76,7 @@ fn evaluate(
 ) -> PyResult<String> {
     let args = odegrud::cli::evaluate::EvaluateArgs {
         run: runs,
-        data: odegrud::cli::data_args::DataArgs { data_dir: None, records, outcomes },
+        data: odegrud::data::DataArgs { data_dir: None, records, outcomes },
         exclude_trained,
         bootstrap,
         json: true,

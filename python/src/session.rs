@@ -18,7 +18,7 @@ use std::sync::mpsc::{channel, Receiver, RecvTimeoutError, Sender};
 use std::sync::Mutex;
 use std::time::Duration;
 
-use odegrud::cli::data_args::DataArgs;
+use odegrud::data::DataArgs;
 use odegrud::data::PreparedData;
 use odegrud::train::checkpoint::RunDir;
 use odegrud::train::config::ExperimentConfig;

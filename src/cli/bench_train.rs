@@ -10,7 +10,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
-use super::data_args::DataArgs;
+use crate::data::DataArgs;
 use crate::train::bench::measure_throughput;
 use crate::train::config::ExperimentConfig;
 use crate::train::session::load_data;

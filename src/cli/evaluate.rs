@@ -7,11 +7,10 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use candle_core::Device;
 
-use super::data_args::DataArgs;
 use crate::data::{long_format, meds};
 use crate::data::parquet_text::is_parquet;
 use crate::data::source::{file_sha256, records_checksum};
-use crate::data::{InputChecksums, PrepSettings, PreparedData};
+use crate::data::{DataArgs, InputChecksums, PrepSettings, PreparedData};
 use crate::ensemble::{average_evaluations, first_repeated};
 use crate::train::evaluate::{evaluate, unseen_records, Evaluation};
 use crate::train::metrics::check_bootstrap_count;

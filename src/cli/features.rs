@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use super::config_args::ConfigArgs;
-use super::data_args::DataArgs;
+use crate::data::DataArgs;
 use crate::train::feature_table::feature_table_csv;
 use crate::train::session::load_data;
 use crate::util::atomic::write_atomic;

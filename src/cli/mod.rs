@@ -3,7 +3,6 @@
 pub mod bench_train;
 pub mod collect;
 pub mod config_args;
-pub mod data_args;
 pub mod evaluate;
 pub mod export;
 pub mod features;

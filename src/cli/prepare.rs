@@ -1,9 +1,8 @@
 //! `odegrud prepare`: read PhysioNet records and outcomes (or a dataset card's long-format
 //! tables), tensorise them, write the HDF5 cache and print the report.
 
-use super::data_args::DataArgs;
 use crate::data::dataset_card::{check_resolution, LoadedCard};
-use crate::data::{long_format, PrepSettings, PreparedData};
+use crate::data::{long_format, DataArgs, PrepSettings, PreparedData};
 use crate::train::config::ExperimentConfig;
 use anyhow::{Context, Result};
 use std::path::PathBuf;

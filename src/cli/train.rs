@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use super::config_args::ConfigArgs;
-use super::data_args::DataArgs;
+use crate::data::DataArgs;
 use crate::train::checkpoint::RunDir;
 use crate::train::run_start::check_can_start;
 use crate::train::session::load_data;

@@ -5,7 +5,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
-use super::data_args::DataArgs;
+use crate::data::DataArgs;
 use crate::train::session::load_data;
 use crate::tune::{Mode, Plan, SearchSpace, SearchSpec};
 use crate::util::stack::with_big_stack;

@@ -15,6 +15,7 @@ mod assemble;
 pub mod batch;
 pub mod cache;
 pub mod channels;
+pub mod data_args;
 pub mod dataset_card;
 pub mod labels;
 pub mod input_coverage;
@@ -31,6 +32,7 @@ pub mod split;
 pub mod tensorize;
 
 pub use cache::InputChecksums;
+pub use data_args::DataArgs;
 pub use normalize::Normalizer;
 pub use outcomes::{read_outcomes, Outcome};
 pub use record::{parse_record_bytes, parse_record_text, LineIssue, LineIssues, Observation, ParsedRecord, RecordFile, SkippedFile};

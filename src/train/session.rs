@@ -8,10 +8,9 @@ use candle_core::Device;
 
 use super::checkpoint::{load_checkpoint, ModelCard, RunDir};
 use super::config::ExperimentConfig;
-use crate::cli::data_args::DataArgs;
 use crate::data::dataset_card::{check_resolution, LoadedCard};
 use crate::data::source::{file_sha256, records_checksum};
-use crate::data::{long_format, InputChecksums, PrepSettings, PreparedData};
+use crate::data::{long_format, DataArgs, InputChecksums, PrepSettings, PreparedData};
 use super::predictor::Predictor;
 
 /// The cache file a config uses: `data.cache`, or one named by its settings (and card)

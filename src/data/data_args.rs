@@ -1,10 +1,13 @@
-//! Data-location flags shared by the subcommands that read PhysioNet files.
+//! Where the user says the data are: `--data-dir` or `--records` and `--outcomes`. The
+//! subcommands that read PhysioNet files flatten these flags into their own; the loaders
+//! above the data (training's session, the Python package) take the same struct, so it
+//! lives with the data rather than with the command line.
 
 use std::path::PathBuf;
 
 use anyhow::Result;
 
-use crate::data::DataPaths;
+use super::source::DataPaths;
 
 /// `--data-dir DIR` or `--records PATH --outcomes PATH`; otherwise the config's
 /// `data.dir`, then `PHYSIONET_DIR`.
