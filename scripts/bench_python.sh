@@ -8,7 +8,7 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 VENV=.venv-bench-python
 [ -x "$VENV/bin/python" ] || python3 -m venv "$VENV"
-"$VENV/bin/pip" install --quiet --disable-pip-version-check "maturin>=1.9,<2" numpy pandas tqdm
+"$VENV/bin/pip" install --quiet --disable-pip-version-check "maturin>=1.9,<2" patchelf numpy pandas tqdm
 export VIRTUAL_ENV="$PWD/$VENV" PATH="$PWD/$VENV/bin:$PATH"
 cargo build --quiet --release --bin odegrud
 maturin develop --quiet --release --manifest-path python/Cargo.toml
