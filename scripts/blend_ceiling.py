@@ -18,7 +18,6 @@ indicators, C chosen on split=val from a grid.
 Usage (scripts/blend_ceiling.sh makes the venv and the feature tables):
   python scripts/blend_ceiling.py [FEATURES] [PROBLEM] > results/blend_ceiling_PROBLEM.md
 """
-import math
 import os
 import statistics
 import sys
@@ -29,27 +28,19 @@ from sklearn.linear_model import LogisticRegression
 from sklearn.metrics import roc_auc_score
 from sklearn.preprocessing import QuantileTransformer, StandardScaler
 
+import committed_predictions as cp
+from committed_predictions import FOLDS, GRID, SEEDS
+
 FEATURES = sys.argv[1] if len(sys.argv) > 1 else ""
 PROBLEM = sys.argv[2] if len(sys.argv) > 2 else "mortality"
-RUNS = os.path.join(os.path.dirname(__file__), "..", "results", "runs", PROBLEM)
-FOLDS, SEEDS = range(5), range(3)
-GRID = [i / 20 for i in range(21)]
-# Two-sided 95% t quantile with 4 degrees of freedom: the interval is over the 5 folds'
-# seed-mean differences (the 3 seeds of a fold share its test set, so they are not 15
-# independent draws).
-T4 = 2.776
 
 
 def logits(model: str, fold: int, seed: int) -> pd.DataFrame:
-    """Test-fold logits per task (columns), indexed by record id."""
-    df = pd.read_csv(f"{RUNS}/{model}/fold{fold}-seed{seed}/predictions.csv").set_index("record_id")
-    p = df[[c for c in df if c.startswith("prob_")]].clip(1e-12, 1 - 1e-12)
-    return np.log(p / (1 - p)).rename(columns=lambda c: c[len("prob_"):])
+    return cp.logits(PROBLEM, model, fold, seed)
 
 
 def labels(fold: int) -> pd.DataFrame:
-    df = pd.read_csv(f"{RUNS}/gbdt/fold{fold}-seed0/predictions.csv").set_index("record_id")
-    return df[[c for c in df if c.startswith("label_")]].rename(columns=lambda c: c[len("label_"):])
+    return cp.labels(PROBLEM, fold)
 
 
 def mean_auroc(y: pd.DataFrame, z: pd.DataFrame) -> float:
@@ -111,9 +102,7 @@ def main() -> None:
                     diffs.setdefault(name, {}).setdefault(w, []).append(mean_auroc(y, blend) - base)
 
     def row(name: str, d: list[float], w: str) -> str:
-        per_fold = [statistics.mean(d[3 * f : 3 * f + 3]) for f in range(len(d) // 3)]
-        m, half = statistics.mean(d), T4 * statistics.stdev(per_fold) / math.sqrt(len(per_fold))
-        return f"| {name} | {w} | {m:+.4f} [{m - half:+.4f}, {m + half:+.4f}] | {sum(x > 0 for x in d)}/{len(d)} |"
+        return f"| {name} | {w} | {cp.interval(d)} |"
 
     print(f"# Blending ceiling over the trees, {PROBLEM} (scripts/blend_ceiling.py)\n")
     print("Paired difference of mean test AUROC from `gbdt` over the 15 (fold, seed) test sets; 95% t interval over")

@@ -28,7 +28,6 @@ Usage (scripts/blend_ceiling.sh makes the venv and the feature tables):
   scripts/blend_ceiling.sh PROBLEM oof_stack_estimate > results/oof_stack_estimate_PROBLEM.md
   python scripts/oof_stack_estimate.py FEATURES [PROBLEM]   (FEATURES: features-PROBLEM-fold<k>.csv)
 """
-import os
 import statistics
 import sys
 
@@ -37,42 +36,27 @@ import numpy as np
 import pandas as pd
 from sklearn.metrics import roc_auc_score
 
+from committed_predictions import FOLDS, GRID, SEEDS, interval, labels, logits
+
 FEATURES = sys.argv[1]
 PROBLEM = sys.argv[2] if len(sys.argv) > 2 else "mortality"
-RUNS = os.path.join(os.path.dirname(__file__), "..", "results", "runs", PROBLEM)
-FOLDS, SEEDS = range(5), range(3)
-GRID = [i / 20 for i in range(21)]
-T4 = 2.776  # two-sided 95% t quantile, 4 degrees of freedom (the 5 folds' seed means)
 PARAMS = dict(objective="binary", learning_rate=0.03, num_leaves=15, max_depth=4, min_data_in_leaf=20,
               min_sum_hessian_in_leaf=3.0, feature_fraction=0.6, bagging_fraction=0.8, bagging_freq=1,
               lambda_l2=0.0, metric="auc", num_threads=1, deterministic=True, verbose=-1)
 
 
-def predictions(model: str, fold: int, seed: int) -> pd.DataFrame:
-    return pd.read_csv(f"{RUNS}/{model}/fold{fold}-seed{seed}/predictions.csv").set_index("record_id")
-
-
-def logit(p):
-    p = np.clip(p, 1e-12, 1 - 1e-12)
-    return np.log(p / (1 - p))
-
-
-def tasks() -> list:
-    return [c[len("prob_"):] for c in predictions("gbdt", 0, 0) if c.startswith("prob_")]
-
-
 def oof_logits(model: str, seed: int, task: str) -> pd.Series:
     """Every record's logit from the fold model that held it out (seed `seed`)."""
-    return pd.concat([logit(predictions(model, k, seed)[f"prob_{task}"]) for k in FOLDS])
+    return pd.concat([logits(PROBLEM, model, k, seed)[task] for k in FOLDS])
 
 
 def oof_ranks(model: str, seed: int, task: str) -> pd.Series:
     """As `oof_logits`, each fold model's logits as their quantile among its own test records."""
-    return pd.concat([logit(predictions(model, k, seed)[f"prob_{task}"]).rank(pct=True) for k in FOLDS])
+    return pd.concat([logits(PROBLEM, model, k, seed)[task].rank(pct=True) for k in FOLDS])
 
 
 def oof_labels(task: str) -> pd.Series:
-    return pd.concat([predictions("gbdt", k, 0)[f"label_{task}"] for k in FOLDS])
+    return pd.concat([labels(PROBLEM, k)[task] for k in FOLDS])
 
 
 def fit_weight(zn, zt, y) -> float:
@@ -100,40 +84,33 @@ def trees(table: pd.DataFrame, task: str, seed: int, extra: pd.Series | None) ->
     return pd.Series(booster.predict(x[te].astype(np.float32), num_iteration=booster.best_iteration), index=x[te].index)
 
 
-def interval(diffs: dict) -> str:
-    """Mean over the 15 test sets, 95% t interval over the 5 folds' seed means."""
-    per_fold = [statistics.mean(diffs[(k, s)] for s in SEEDS) for k in FOLDS]
-    m, h = statistics.mean(per_fold), T4 * statistics.stdev(per_fold) / len(per_fold) ** 0.5
-    above = sum(d > 0 for d in diffs.values())
-    return f"{m:+.4f} [{m - h:+.4f}, {m + h:+.4f}] | {above}/{len(diffs)}"
-
-
 def main():
-    names = tasks()
-    rows = {name: {} for name in ("stack_grud (committed, validation weight)", "oof weight", "trees (python)", "trees + grud logit", "trees + grud rank")}
+    names = list(labels(PROBLEM, 0).columns)
+    rows = {name: [] for name in ("stack_grud (committed, validation weight)", "oof weight", "trees (python)", "trees + grud logit", "trees + grud rank")}
     weights = []
     for k in FOLDS:
         table = pd.read_csv(f"{FEATURES}/features-{PROBLEM}-fold{k}.csv").set_index("record_id")
+        y_fold = labels(PROBLEM, k)
         for s in SEEDS:
-            gbdt, grud, stack = (predictions(m, k, s) for m in ("gbdt", "grud", "stack_grud"))
+            gbdt, grud, stack = (logits(PROBLEM, m, k, s) for m in ("gbdt", "grud", "stack_grud"))
             scores = {name: [] for name in rows}
             base = []
             for t in names:
-                y = gbdt[f"label_{t}"]
-                base.append(roc_auc_score(y, gbdt[f"prob_{t}"]))
-                scores["stack_grud (committed, validation weight)"].append(roc_auc_score(y, stack.loc[y.index, f"prob_{t}"]))
+                y = y_fold[t]
+                zn, zt = grud.loc[y.index, t], gbdt.loc[y.index, t]
+                base.append(roc_auc_score(y, zt))
+                scores["stack_grud (committed, validation weight)"].append(roc_auc_score(y, stack.loc[y.index, t]))
                 zn_all, zt_all, y_all = oof_logits("grud", s, t), oof_logits("gbdt", s, t), oof_labels(t)
                 others = ~zn_all.index.isin(y.index)
                 w = fit_weight(zn_all[others], zt_all[others], y_all[others])
                 weights.append(w)
-                zn, zt = logit(grud.loc[y.index, f"prob_{t}"]), logit(gbdt[f"prob_{t}"])
                 scores["oof weight"].append(roc_auc_score(y, w * zn + (1 - w) * zt))
                 scores["trees (python)"].append(roc_auc_score(y, trees(table, t, s, None).loc[y.index]))
                 scores["trees + grud logit"].append(roc_auc_score(y, trees(table, t, s, zn_all).loc[y.index]))
                 scores["trees + grud rank"].append(roc_auc_score(y, trees(table, t, s, oof_ranks("grud", s, t)).loc[y.index]))
             for name in rows:
-                rows[name][(k, s)] = float(np.mean(scores[name]) - np.mean(base))
-            print(f"fold {k} seed {s}: " + ", ".join(f"{n} {rows[n][(k, s)]:+.4f}" for n in rows), file=sys.stderr)
+                rows[name].append(float(np.mean(scores[name]) - np.mean(base)))
+            print(f"fold {k} seed {s}: " + ", ".join(f"{n} {rows[n][-1]:+.4f}" for n in rows), file=sys.stderr)
     print(f"# Stacking on out-of-fold predictions, {PROBLEM}: an optimistic estimate (scripts/oof_stack_estimate.py)\n")
     print("Paired difference of mean test AUROC from the committed `gbdt` runs over the 15 (fold, seed) test sets;")
     print("95% t interval over the 5 folds' seed means. The script's docstring says what each row is and why")
