@@ -22,6 +22,8 @@ enum Command {
     Export(cli::export::ExportArgs),
     /// The tree model's summary features of one fold as CSV (for other tools).
     Features(cli::features::FeaturesArgs),
+    /// An online problem's label rows (record, hour, label) and their counts.
+    Labels(cli::labels::LabelsArgs),
     /// Probabilities per record from an exported model.
     Predict(cli::predict::PredictArgs),
     /// Training throughput (samples per second) of a config, as one JSON line.
@@ -49,6 +51,7 @@ fn main() {
         Command::Export(args) => cli::export::run(args),
         Command::Predict(args) => cli::predict::run(args),
         Command::Features(args) => cli::features::run(args),
+        Command::Labels(args) => cli::labels::run(args),
         Command::BenchTrain(args) => cli::bench_train::run(args),
         Command::Summarize(args) => cli::summarize::run(args),
         Command::Report(args) => cli::report::run(args),

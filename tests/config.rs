@@ -30,7 +30,7 @@ fn load(text: &str, overrides: &[&str]) -> Result<ExperimentConfig, String> {
 #[test]
 fn every_shipped_config_loads_and_validates() {
     let mut n = 0;
-    for problem in ["mortality", "multitask"] {
+    for problem in ["mortality", "multitask", "mortality_online", "aki_online"] {
         for entry in std::fs::read_dir(Path::new(env!("CARGO_MANIFEST_DIR")).join("configs").join(problem)).unwrap() {
             let path = entry.unwrap().path();
             if path.extension().is_some_and(|e| e == "yaml") {
@@ -50,7 +50,7 @@ fn every_shipped_config_loads_and_validates() {
             }
         }
     }
-    assert!(n >= 20, "only {n} configs found");
+    assert!(n >= 28, "only {n} configs found");
 }
 
 #[test]

@@ -41,7 +41,7 @@ fn write_run(runs: &Path, entry: &str, fold: usize, seed: u64, strength: f64, co
     let probs: Vec<f64> = labels.iter().map(|&y| 1.0 / (1.0 + (-(y * strength + rng.normal())).exp())).collect();
     let probs: Vec<f64> = probs.iter().map(|p| (p * 1e9).round() / 1e9).collect();
     let m = binary_metrics(&probs, &labels).unwrap();
-    let predictions = Predictions { tasks: vec!["in_hospital_death".into()], record_ids: ids, folds: vec![Some(fold); 100], labels, probs };
+    let predictions = Predictions { tasks: vec!["in_hospital_death".into()], record_ids: ids, folds: vec![Some(fold); 100], labels, probs, times: None };
     predictions.write(&dir.join("predictions.csv")).unwrap();
     let summary = RunSummary {
         run: name.clone(),
@@ -65,6 +65,7 @@ fn write_run(runs: &Path, entry: &str, fold: usize, seed: u64, strength: f64, co
         }),
         boosting_rounds: None,
         neural_weight: None,
+        online: None,
     };
     std::fs::write(dir.join("summary.json"), serde_json::to_string_pretty(&summary).unwrap()).unwrap();
     let config = std::fs::read_to_string(repo_root().join("configs/mortality/grud.yaml")).unwrap().replace("epochs: 40", "epochs: 5");

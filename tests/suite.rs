@@ -27,6 +27,7 @@ mod model_cards;
 mod model_files;
 mod models_grud;
 mod models_latent;
+mod online;
 mod ode_accuracy;
 mod ode_adjoint;
 mod ode_adjoint_models;

@@ -6,6 +6,7 @@ pub mod config_args;
 pub mod evaluate;
 pub mod export;
 pub mod features;
+pub mod labels;
 pub mod predict;
 pub mod prepare;
 pub mod report;

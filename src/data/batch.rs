@@ -73,6 +73,55 @@ pub struct Batch {
     pub lengths: Vec<usize>,
     /// Record ids, B values.
     pub record_ids: Vec<u32>,
+    /// Where an online batch's predictions are read (`labels` then has one row per label
+    /// point, R rows); `None`: one prediction per sequence, after its last step.
+    pub label_points: Option<LabelPoints>,
+}
+
+/// The label points of an online batch ([`Batch::at_label_points`]): label row r is read
+/// from sequence `rows[r]` after its first `seen[r]` steps ([`super::online::steps_seen`]),
+/// at `times[r]` hours. Rows are in sequence order, then time order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LabelPoints {
+    pub rows: Vec<usize>,
+    pub seen: Vec<usize>,
+    pub times: Vec<f32>,
+}
+
+impl LabelPoints {
+    /// The points of label times `times[b]` (hours, increasing) of each sequence `seqs[b]`
+    /// at a grid of `resolution_minutes`.
+    pub fn of(seqs: &[&Sequence], times: &[Vec<f32>], resolution_minutes: u32) -> Self {
+        let mut points = Self { rows: Vec::new(), seen: Vec::new(), times: Vec::new() };
+        for (b, (seq, ts)) in seqs.iter().zip(times).enumerate() {
+            for &t in ts {
+                points.rows.push(b);
+                points.seen.push(super::online::steps_seen(seq, t, resolution_minutes));
+                points.times.push(t);
+            }
+        }
+        points
+    }
+
+    /// Number of label rows R.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The state each label point reads, (R, H), from the states after every step
+    /// `states` (T, B, H): after step `seen - 1`, or the initial state 0 where a point has
+    /// seen no step. One gather, so the backward pass is one scatter-add.
+    pub fn gather_states(&self, states: &Tensor) -> candle_core::Result<Tensor> {
+        let (steps, size, hidden) = states.dims3()?;
+        let initial = Tensor::zeros((1, size, hidden), states.dtype(), states.device())?;
+        let all = Tensor::cat(&[&initial, states], 0)?.reshape(((steps + 1) * size, hidden))?;
+        let index: Vec<u32> = self.rows.iter().zip(&self.seen).map(|(&b, &s)| (s.min(steps) * size + b) as u32).collect();
+        all.index_select(&Tensor::new(index, states.device())?, 0)
+    }
 }
 
 impl Batch {
@@ -112,7 +161,29 @@ impl Batch {
             labels: Tensor::from_vec(flat, (b, k), device)?,
             lengths: seqs.iter().map(|s| s.len()).collect(),
             record_ids: seqs.iter().map(|s| s.record_id).collect(),
+            label_points: None,
         })
+    }
+
+    /// This batch read at `points`, with one (K-wide) label row per point.
+    pub fn at_label_points(mut self, points: LabelPoints, labels: &[Vec<f32>]) -> candle_core::Result<Self> {
+        if labels.len() != points.len() {
+            candle_core::bail!("{} label rows for {} label points", labels.len(), points.len());
+        }
+        let k = labels.first().map_or(1, |l| l.len());
+        let flat: Vec<f32> = labels.iter().flatten().copied().collect();
+        self.labels = Tensor::from_vec(flat, (points.len(), k), self.labels.device())?.to_dtype(self.labels.dtype())?;
+        self.label_points = Some(points);
+        Ok(self)
+    }
+
+    /// The label points of an online batch, or an error naming `model` when it reads
+    /// only a sequence's last state.
+    pub fn require_no_label_points(&self, model: &str) -> candle_core::Result<()> {
+        if self.label_points.is_some() {
+            candle_core::bail!("{model} cannot predict at label times inside a stay (an online task)");
+        }
+        Ok(())
     }
 
     /// Number of sequences B.
@@ -149,6 +220,7 @@ impl Batch {
             labels: self.labels.to_dtype(dtype)?,
             lengths: self.lengths.clone(),
             record_ids: self.record_ids.clone(),
+            label_points: self.label_points.clone(),
         })
     }
 }

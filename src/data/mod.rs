@@ -9,6 +9,7 @@
 //! - [`batch`]: padded, normalised per-step tensors for the models.
 //! - [`dataset_card`], [`long_format`]: any dataset as a long table `id, time, variable, value`
 //!   described by a YAML card; it joins the same pipeline (folds, z-scores, cache, report).
+//! - [`online`]: per-time labels (a stay's label times and labels) and set-a's online tasks.
 //! - `assemble.rs`: that shared tail (folds, training-split z-scores, the report) of both readers.
 
 mod assemble;
@@ -24,6 +25,7 @@ mod long_tables;
 pub mod parquet_text;
 pub mod meds;
 pub mod normalize;
+pub mod online;
 pub mod outcomes;
 pub mod record;
 pub mod report;

@@ -71,6 +71,7 @@ fn delta_batch(delta: Tensor, tasks: usize) -> candle_core::Result<Batch> {
         labels: Tensor::zeros((r, tasks), DType::F32, &Device::Cpu)?,
         lengths: vec![1; r],
         record_ids: vec![0; r],
+        label_points: None,
     })
 }
 

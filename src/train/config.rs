@@ -21,6 +21,12 @@ pub enum Problem {
     Multitask,
     /// The labels listed by the dataset card (`data.card`), in its order.
     Card,
+    /// Online: in-hospital death predicted at every hour 1..48 of a stay (K = 1;
+    /// [`crate::data::online::mortality_online`]).
+    MortalityOnline,
+    /// Online: KDIGO stage-1 AKI onset within the next 6 hours, at every hour 1..48
+    /// (K = 1; [`crate::data::online::aki_online`]).
+    AkiOnline,
 }
 
 impl Problem {
@@ -32,7 +38,23 @@ impl Problem {
             Problem::Mortality => vec![crate::data::labels::TASKS[0].into()],
             Problem::Multitask => crate::data::labels::TASKS.map(String::from).to_vec(),
             Problem::Card => card_labels.to_vec(),
+            Problem::MortalityOnline => vec![crate::data::labels::TASKS[0].into()],
+            Problem::AkiOnline => vec!["aki_onset_6h".into()],
         }
+    }
+
+    /// Whether the problem predicts at label times inside a stay (one label row per time).
+    pub fn is_online(&self) -> bool {
+        matches!(self, Problem::MortalityOnline | Problem::AkiOnline)
+    }
+
+    /// The label rows of an online problem on `data` (`None` for a stay-level problem).
+    pub fn online_labels(&self, data: &crate::data::PreparedData) -> Result<Option<crate::data::online::OnlineLabels>> {
+        Ok(match self {
+            Problem::MortalityOnline => Some(crate::data::online::mortality_online(data)?),
+            Problem::AkiOnline => Some(crate::data::online::aki_online(data)?),
+            Problem::Mortality | Problem::Multitask | Problem::Card => None,
+        })
     }
 
     pub fn name(&self) -> &'static str {
@@ -40,6 +62,8 @@ impl Problem {
             Problem::Mortality => "mortality",
             Problem::Multitask => "multitask",
             Problem::Card => "card",
+            Problem::MortalityOnline => "mortality_online",
+            Problem::AkiOnline => "aki_online",
         }
     }
 }
@@ -248,7 +272,7 @@ impl ExperimentConfig {
             ));
         }
         match (&self.data.card, self.data.problem) {
-            (Some(_), Problem::Card) | (None, Problem::Mortality | Problem::Multitask) => {}
+            (Some(_), Problem::Card) | (None, Problem::Mortality | Problem::Multitask | Problem::MortalityOnline | Problem::AkiOnline) => {}
             (Some(_), p) => {
                 return Err(format!(
                     "data.card is set, so data.problem must be `card` (the card's labels form the problem), not `{}`",
@@ -258,6 +282,9 @@ impl ExperimentConfig {
             (None, Problem::Card) => {
                 return Err("data.problem = card needs data.card: the path of a dataset card (docs/own_data.md)".into())
             }
+        }
+        if self.data.problem.is_online() {
+            self.model.predicts_online().map_err(|e| format!("data.problem = {}: {e}", self.data.problem.name()))?;
         }
         if self.data.problem == Problem::Multitask && !self.data.exclude_channels.iter().any(|c| c == "ICUType") {
             return Err("data.problem = multitask needs `exclude_channels: [ICUType]`: two of its labels \

@@ -97,6 +97,13 @@ pub fn unseen_records(model: &TrainedModel, data: &PreparedData, source: &str, e
 /// Scores `model` on the sequences `idx` of `data`.
 pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored: String, bootstrap: usize) -> Result<Evaluation> {
     let card = &model.card;
+    if card.config.data.problem.is_online() {
+        bail!(
+            "the model was trained for the online problem {}: `evaluate` scores one prediction per stay; \
+             its run folder's predictions.csv has the test fold's prediction at every label time",
+            card.config.data.problem.name()
+        );
+    }
     let view = card_view(card, &data.channels)?;
     let seqs: Vec<&Sequence> = idx.iter().map(|&i| &data.sequences[i]).collect();
     let probs = model.predict(&seqs, &view)?;
@@ -111,6 +118,7 @@ pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored
         folds: vec![None; idx.len()],
         labels,
         probs,
+        times: None,
     };
     score_predictions(predictions, scored, bootstrap)
 }

@@ -17,6 +17,9 @@ use crate::data::PreparedData;
 
 /// The fold's (`cfg.training.fold`) feature table as CSV text.
 pub fn feature_table_csv(cfg: &ExperimentConfig, data: &PreparedData) -> Result<String> {
+    if cfg.data.problem.is_online() {
+        anyhow::bail!("`features` writes one row per stay; data.problem = {} has a label at every hour (online tree features are not built yet)", cfg.data.problem.name());
+    }
     let rd = RunData::new(cfg, data)?;
     let features = run_features(&rd);
     let mut out = String::from("record_id,split");

@@ -15,6 +15,7 @@ pub mod lr_schedule;
 pub mod metrics;
 pub mod obs_dropout;
 pub mod observer;
+pub mod online_metrics;
 pub mod optim;
 pub mod outputs;
 pub mod predictions;

@@ -39,6 +39,9 @@ pub struct Predictions {
     pub labels: Vec<f64>,
     /// (N, K) row-major predicted probabilities.
     pub probs: Vec<f64>,
+    /// An online run's label time of each row (hours since admission; a record then has
+    /// one row per label time), written as the `time` column; `None` for one row per record.
+    pub times: Option<Vec<f32>>,
 }
 
 impl Predictions {
@@ -53,6 +56,9 @@ impl Predictions {
     pub fn to_csv(&self) -> String {
         let k = self.tasks.len();
         let mut out = String::from("record_id,fold");
+        if self.times.is_some() {
+            out.push_str(",time");
+        }
         for t in &self.tasks {
             let _ = write!(out, ",label_{t}");
         }
@@ -63,6 +69,9 @@ impl Predictions {
         for (i, id) in self.record_ids.iter().enumerate() {
             let fold = self.folds[i].map(|f| f.to_string()).unwrap_or_default();
             let _ = write!(out, "{id},{fold}");
+            if let Some(times) = &self.times {
+                let _ = write!(out, ",{}", times[i]);
+            }
             for v in &self.labels[i * k..(i + 1) * k] {
                 let _ = write!(out, ",{v:.0}");
             }
@@ -92,11 +101,14 @@ impl Predictions {
         let cols: Vec<&str> = header.split(',').collect();
         let labels: Vec<&str> = cols.iter().filter_map(|c| c.strip_prefix("label_")).collect();
         let probs: Vec<&str> = cols.iter().filter_map(|c| c.strip_prefix("prob_")).collect();
-        if cols.len() < 4 || cols[..2] != ["record_id", "fold"] || labels != probs || cols.len() != 2 + 2 * labels.len() {
-            bail!("line 1: header `{header}` is not record_id,fold,label_<task>...,prob_<task>...");
+        // An online run's file has a `time` column after `fold`.
+        let first = if cols.get(2) == Some(&"time") { 3 } else { 2 };
+        if cols.len() < first + 2 || cols[..2] != ["record_id", "fold"] || labels != probs || cols.len() != first + 2 * labels.len() {
+            bail!("line 1: header `{header}` is not record_id,fold[,time],label_<task>...,prob_<task>...");
         }
         let k = labels.len();
-        let mut p = Predictions { tasks: labels.iter().map(|s| s.to_string()).collect(), record_ids: vec![], folds: vec![], labels: vec![], probs: vec![] };
+        let times = (first == 3).then(Vec::new);
+        let mut p = Predictions { tasks: labels.iter().map(|s| s.to_string()).collect(), record_ids: vec![], folds: vec![], labels: vec![], probs: vec![], times };
         for (i, line) in lines {
             let cells: Vec<&str> = line.split(',').collect();
             let at = |c: usize| format!("line {}, column {} (`{}`)", i + 1, c + 1, cols.get(c).unwrap_or(&"?"));
@@ -106,9 +118,16 @@ impl Predictions {
             p.record_ids.push(cells[0].trim().parse().with_context(|| at(0))?);
             let fold = cells[1].trim();
             p.folds.push(if fold.is_empty() { None } else { Some(fold.parse().with_context(|| at(1))?) });
-            for (c, cell) in cells.iter().enumerate().skip(2) {
+            if let Some(times) = &mut p.times {
+                let t: f32 = cells[2].trim().parse().with_context(|| at(2))?;
+                if !t.is_finite() {
+                    bail!("{}: a label time must be a finite number of hours, got {t}", at(2));
+                }
+                times.push(t);
+            }
+            for (c, cell) in cells.iter().enumerate().skip(first) {
                 let v: f64 = cell.trim().parse().with_context(|| at(c))?;
-                if c < 2 + k {
+                if c < first + k {
                     if v != 0.0 && v != 1.0 {
                         bail!("{}: a label must be 0 or 1, got {v}", at(c));
                     }
@@ -136,7 +155,23 @@ mod tests {
             folds: vec![Some(0), None],
             labels: vec![1.0, 0.0, 0.0, 1.0],
             probs: vec![0.75, 0.125, 0.062_5, 0.5],
+            times: None,
         }
+    }
+
+    #[test]
+    fn online_predictions_carry_a_time_column() {
+        let p = Predictions {
+            tasks: vec!["aki_onset_6h".into()],
+            record_ids: vec![7, 7, 8],
+            folds: vec![Some(1); 3],
+            labels: vec![0.0, 1.0, 0.0],
+            probs: vec![0.25, 0.5, 0.125],
+            times: Some(vec![1.0, 2.0, 1.5]),
+        };
+        let csv = p.to_csv();
+        assert!(csv.starts_with("record_id,fold,time,label_aki_onset_6h,prob_aki_onset_6h\n7,1,1,0,0.250000000\n7,1,2,1,"), "{csv}");
+        assert_eq!(Predictions::parse(&csv).unwrap(), p);
     }
 
     #[test]

@@ -8,9 +8,12 @@ use super::config::{ExperimentConfig, Problem};
 use super::logit_offsets::LogitOffsets;
 use super::provenance::Provenance;
 use super::training_data::TrainingData;
-use crate::data::batch::ChannelView;
+use candle_core::Device;
+
+use crate::data::batch::{Batch, ChannelView, LabelPoints};
+use crate::data::online::OnlineLabels;
 use crate::data::{PreparedData, Sequence};
-use crate::models::Dims;
+use crate::models::{batch_for, Classifier, Dims};
 
 /// The data a run sees: channel view, labels and the fold's index sets.
 pub struct RunData<'a> {
@@ -22,6 +25,9 @@ pub struct RunData<'a> {
     pub test: Vec<usize>,
     /// A residual stack's tree logits, added to the neural member's (none otherwise).
     pub logit_offsets: Option<LogitOffsets>,
+    /// An online problem's label rows per prepared sequence (none for a stay-level
+    /// problem); the index sets then hold only the stays that have rows.
+    pub online: Option<OnlineLabels>,
 }
 
 impl<'a> RunData<'a> {
@@ -46,15 +52,55 @@ impl<'a> RunData<'a> {
             provenance: Some(Provenance::current()),
             dataset_card: super::session::dataset_card_text(cfg)?,
         };
-        Ok(Self { data, view, card, train: split.train.clone(), val: split.val.clone(), test: split.test.clone(), logit_offsets: None })
+        let online = problem.online_labels(data)?;
+        let has_rows = |idx: &[usize]| -> Vec<usize> {
+            match &online {
+                Some(o) => idx.iter().copied().filter(|&i| !o.rows[i].is_empty()).collect(),
+                None => idx.to_vec(),
+            }
+        };
+        let (train, val, test) = (has_rows(&split.train), has_rows(&split.val), has_rows(&split.test));
+        for (name, set) in [("training", &train), ("validation", &val), ("test", &test)] {
+            if set.is_empty() {
+                bail!("fold {fold}'s {name} split has no stay with a label row for data.problem = {}", problem.name());
+            }
+        }
+        Ok(Self { data, view, card, train, val, test, logit_offsets: None, online })
+    }
+
+    /// Whether the run predicts at label times inside each stay.
+    pub fn is_online(&self) -> bool {
+        self.online.is_some()
+    }
+
+    /// An online run's label times of each sequence `idx` (hours, increasing).
+    pub(super) fn label_times(&self, idx: &[usize]) -> Option<Vec<Vec<f32>>> {
+        let o = self.online.as_ref()?;
+        Some(idx.iter().map(|&i| o.rows[i].iter().map(|r| r.time).collect()).collect())
+    }
+
+    /// The batch of sequences `seqs` (the records `idx`, possibly thinned) that `model`
+    /// reads: one label row per record, or in an online run one per label time.
+    pub(super) fn batch(&self, model: &dyn Classifier, seqs: &[&Sequence], idx: &[usize], device: &Device) -> Result<Batch> {
+        let Some(times) = self.label_times(idx) else {
+            return Ok(batch_for(model, seqs, &self.labels(idx), &self.view, device)?);
+        };
+        let stay_rows = vec![vec![0f32; self.card.dims.tasks]; seqs.len()];
+        let points = LabelPoints::of(seqs, &times, self.card.config.data.resolution_minutes);
+        Ok(batch_for(model, seqs, &stay_rows, &self.view, device)?.at_label_points(points, &self.labels(idx))?)
     }
 
     pub(super) fn seqs(&self, idx: &[usize]) -> Vec<&'a Sequence> {
         idx.iter().map(|&i| &self.data.sequences[i]).collect()
     }
 
+    /// The label rows of the records `idx`: one per record, or in an online run one per
+    /// label time (record order, then time order).
     pub(super) fn labels(&self, idx: &[usize]) -> Vec<Vec<f32>> {
-        idx.iter().map(|&i| task_labels(&self.data.labels[i], self.card.config.data.problem)).collect()
+        match &self.online {
+            Some(o) => idx.iter().flat_map(|&i| o.rows[i].iter().map(|r| r.labels.clone())).collect(),
+            None => idx.iter().map(|&i| task_labels(&self.data.labels[i], self.card.config.data.problem)).collect(),
+        }
     }
 }
 
@@ -63,6 +109,10 @@ pub fn task_labels(all: &[f32], problem: Problem) -> Vec<f32> {
     match problem {
         Problem::Mortality => vec![all[0]],
         Problem::Multitask | Problem::Card => all.to_vec(),
+        // A stay's label of an online problem is its last row's; callers that score
+        // stays refuse online runs first (`evaluate`, the trees).
+        Problem::MortalityOnline => vec![all[0]],
+        Problem::AkiOnline => vec![f32::NAN],
     }
 }
 

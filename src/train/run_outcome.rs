@@ -5,7 +5,9 @@ use anyhow::{Context, Result};
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{RunDir, TrainerState};
-use super::config::ExperimentConfig;
+use super::config::{ExperimentConfig, Problem};
+use super::online_metrics::{online_summary, OnlineSummary};
+use crate::data::online::SETA_HOURS;
 use super::epoch_record::EpochRecord;
 use super::metrics::{task_metrics, TaskMetrics};
 use super::predictions::{run_predictions_path, Predictions};
@@ -41,21 +43,27 @@ pub struct RunSummary {
     /// A stack: the neural member's weight per task (fitted on the validation split or fixed).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub neural_weight: Option<Vec<f64>>,
+    /// An online run: AUROC by hour and, for an onset task, the alarms' figure (test fold).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub online: Option<OnlineSummary>,
 }
 
-/// Metrics, mean BCE and the predictions of (N, K) probabilities `probs` of the records `idx`.
+/// Metrics, mean BCE and the predictions of (N, K) probabilities `probs` of the records `idx`
+/// (an online run: (R, K), one row per label time, scored over all rows).
 pub fn scored(cfg: &ExperimentConfig, rd: &RunData, idx: &[usize], probs: Vec<f64>) -> Result<(TaskMetrics, f64, Predictions)> {
     let labels: Vec<f64> = rd.labels(idx).into_iter().flatten().map(|v| v as f64).collect();
     let names: Vec<&str> = rd.card.task_names.iter().map(|s| s.as_str()).collect();
     let metrics = task_metrics(&probs, &labels, &names).map_err(|e| anyhow::anyhow!("scoring: {e}"))?;
     let loss = mean_bce(&probs, &labels);
-    let predictions = Predictions {
-        tasks: rd.card.task_names.clone(),
-        record_ids: idx.iter().map(|&i| rd.data.sequences[i].record_id).collect(),
-        folds: vec![Some(cfg.training.fold); idx.len()],
-        labels,
-        probs,
+    let (record_ids, times) = match rd.label_times(idx) {
+        Some(times) => {
+            let ids = idx.iter().zip(&times).flat_map(|(&i, t)| std::iter::repeat_n(rd.data.sequences[i].record_id, t.len())).collect();
+            (ids, Some(times.into_iter().flatten().collect()))
+        }
+        None => (idx.iter().map(|&i| rd.data.sequences[i].record_id).collect(), None),
     };
+    let rows = labels.len() / rd.card.dims.tasks.max(1);
+    let predictions = Predictions { tasks: rd.card.task_names.clone(), record_ids, folds: vec![Some(cfg.training.fold); rows], labels, probs, times };
     Ok((metrics, loss, predictions))
 }
 
@@ -114,6 +122,7 @@ pub fn write_outcome(
         provenance: Some(Provenance::current()),
         boosting_rounds: extras.boosting_rounds,
         neural_weight: extras.neural_weight,
+        online: online_summary(predictions, cfg.data.problem == Problem::AkiOnline, *SETA_HOURS.end() as f32),
     };
     write_atomic(&run.summary(), serde_json::to_string_pretty(&summary)?.as_bytes())?;
     Ok(summary)

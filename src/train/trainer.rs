@@ -22,7 +22,7 @@ use super::run_data::RunData;
 use super::run_outcome::{scored, write_curves, write_outcome, RunSummary, SummaryExtras};
 use super::observer::Interrupted;
 use super::run_start::{check_can_start, check_resumable, nothing_to_resume, TrainOptions};
-use super::inference::predict;
+use super::inference::{predict, predict_at_label_times};
 use super::logit_offsets::LogitOffsets;
 use super::loss::bce_with_logits;
 use super::obs_dropout::thin_observations;
@@ -31,7 +31,7 @@ use super::optim::Adam;
 use super::predictions::Predictions;
 use crate::plots::training::CurveMarks;
 use crate::data::{PreparedData, Sequence};
-use crate::models::{batch_for, ForwardCtx, Instance};
+use crate::models::{ForwardCtx, Instance};
 use crate::ode::SolveStats;
 use crate::util::atomic::write_atomic;
 use crate::util::mem::peak_rss_bytes;
@@ -197,7 +197,7 @@ pub fn train_pass(
         } else {
             rd.seqs(idx)
         };
-        let batch = batch_for(inst.model.as_ref(), &seqs, &rd.labels(idx), &rd.view, &device)?;
+        let batch = rd.batch(inst.model.as_ref(), &seqs, idx, &device)?;
         let mut ctx = ForwardCtx { train: true, rng: &mut dropout_rng, epoch };
         let out = inst.model.forward(&batch, &mut ctx)?;
         pass.solver += out.stats;
@@ -296,6 +296,11 @@ fn score_with_predictions(
     device: &Device,
 ) -> Result<(TaskMetrics, f64, Predictions)> {
     let k = rd.card.dims.tasks;
+    if let Some(times) = rd.label_times(idx) {
+        let res = cfg.data.resolution_minutes;
+        let probs = predict_at_label_times(inst.model.as_ref(), &rd.seqs(idx), &times, k, &rd.view, res, cfg.training.eval_batch_size, device)?;
+        return scored(cfg, rd, idx, probs);
+    }
     let mut probs = predict(inst.model.as_ref(), &rd.seqs(idx), k, &rd.view, cfg.training.eval_batch_size, device)?;
     if let Some(offsets) = &rd.logit_offsets {
         probs = offsets.shift_probabilities(idx, &probs)?;

@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::data::batch::Batch;
 use crate::models::config::{check_hidden_and_dropout, default_dropout, default_fused, default_hidden};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
-use crate::models::layers::gru_cell::{CellVelocity, GruCell};
+use crate::models::layers::gru_cell::{scan_steps_states, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
 
 /// `model:` of kinds `gru_mean`, `gru_forward` and `gru_simple` (one body, so one config).
@@ -77,7 +77,15 @@ impl<I: Imputation> ImputedGru<I> {
 impl<I: Imputation> Classifier for ImputedGru<I> {
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
         let gru = CellVelocity::new(&self.cell, self.fused, &batch.x[0])?;
-        let h = gru.scan(batch, false, |t| Ok(vec![self.imputation.input(batch, t)?]))?;
+        let h = match &batch.label_points {
+            // Online: the state after every step, each label point reading its own. The
+            // fused scan returns the last state only, so this runs the cell step by step.
+            Some(points) => {
+                let states = scan_steps_states(batch, self.cell.hidden_size(), |t, h| gru.step(&self.imputation.input(batch, t)?, h))?;
+                points.gather_states(&states)?
+            }
+            None => gru.scan(batch, false, |t| Ok(vec![self.imputation.input(batch, t)?]))?,
+        };
         Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
     }
 

@@ -5,7 +5,7 @@ use candle_core::{Result, Tensor};
 use candle_nn::VarBuilder;
 use serde::{Deserialize, Serialize};
 
-use crate::data::batch::Batch;
+use crate::data::batch::{Batch, LabelPoints};
 use crate::models::config::{check_hidden_and_dropout, default_dropout, default_fused, default_hidden};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::decay::{impute_with_decay, HiddenDecay, InputDecay};
@@ -198,9 +198,25 @@ impl GruD {
     }
 }
 
+impl GruD {
+    /// The state each label point of an online batch reads, (R, H): the state after the
+    /// last step before the label time, as the stay-level model reads it after a stay's
+    /// last step (so the prediction at t is the one on the window that ends at t).
+    fn label_point_states(&self, batch: &Batch, points: &LabelPoints) -> Result<Tensor> {
+        if self.readout != Readout::Last {
+            candle_core::bail!("GRU-D with a pooled or summary readout cannot predict online: they read the whole stay; use `readout: last`");
+        }
+        let states = if self.runs_fused(batch) { self.states_fused(batch)? } else { self.states_taped(batch)? };
+        points.gather_states(&states)
+    }
+}
+
 impl Classifier for GruD {
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
-        let h = self.readout(batch)?;
+        let h = match &batch.label_points {
+            Some(points) => self.label_point_states(batch, points)?,
+            None => self.readout(batch)?,
+        };
         Ok(ModelOutput::logits_only(self.head.forward(&h, ctx)?))
     }
 }

@@ -1,0 +1,30 @@
+# GRU-D (Che et al. 2018; MODELS.md 2.1)
+# on PhysioNet 2012 set-a, online: KDIGO stage-1 AKI onset within 6 hours, predicted at every hour 1..48 (docs/online.md).
+# One pass per stay gives every hour's prediction; the loss is BCE over the label rows.
+# Run: odegrud train --config configs/aki_online/grud.yaml [--fold K] [--seed S]
+data:
+  # dir: /path/to/physionet2012   # else --data-dir, else $PHYSIONET_DIR
+  set: a
+  problem: aki_online
+  resolution_minutes: 60
+  split_seed: 0
+  exclude_channels: []
+model:
+  kind: grud
+  hidden: 64
+  dropout: 0.3
+  # fused: true     # one op with a hand-written backward (f32 CPU); false: the taped reference
+optimizer:
+  lr: 0.001
+  weight_decay: 0.0
+  grad_clip: 1.0
+training:
+  epochs: 40
+  batch_size: 64
+  eval_batch_size: 256
+  patience: 10
+  seed: 0
+  fold: 0
+  threads: 1
+output:
+  dir: checkpoints
