@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The Python path against the CLI, side by side, on release builds (README, "Python").
+"""The Python path against the CLI, side by side, on release builds (docs/speed.md, "Python against the CLI").
 
 Each figure is the median over REPS alternating pairs (CLI, Python, CLI, Python, ...), so a
 drift of the machine's speed hits both. The CLI is timed as a whole process; the Python

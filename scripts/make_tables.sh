@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Writes the committed results tables from finished runs in checkpoints/:
 #   results/mortality.md, results/multitask.md, results/mortality_ablations.md (+ .json).
-# The runs themselves come from scripts/reproduce.sh (see README, "Results"); run folders
+# The runs themselves come from scripts/reproduce.sh (see docs/results.md); run folders
 # are <problem>-<entry>-fold<k>-seed0 (older ones without -seed0 are read too).
 # --replace: each table is rebuilt from exactly these entries.
 set -euo pipefail

@@ -706,19 +706,19 @@ fn the_runner_and_the_staleness_check_agree_on_the_adjoint_only_files() {
     assert!(by_rust.contains(&"src/ode/adjoint.rs") && by_rust.contains(&"src/models/ode/x_adjoint.rs") && !by_rust.contains(&"src/train/x_adjoint.rs"));
 }
 
-/// The README's study tables are the committed `results/study/<problem>_summary.md`, verbatim,
-/// so that the front page cannot drift from the records.
+/// The study tables of docs/results.md (the results page the README links) are the committed
+/// `results/study/<problem>_summary.md`, verbatim, so that the page cannot drift from the records.
 #[test]
-fn the_readme_quotes_the_committed_study_summaries() {
+fn the_results_page_quotes_the_committed_study_summaries() {
     let root = repo_root();
-    let readme = std::fs::read_to_string(root.join("README.md")).unwrap();
+    let readme = std::fs::read_to_string(root.join("docs/results.md")).unwrap();
     let Ok(dir) = std::fs::read_dir(root.join("results/study")) else { return };
     let mut quoted = 0;
     for e in dir {
         let path = e.unwrap().path();
         if path.to_string_lossy().ends_with("_summary.md") {
             let table = std::fs::read_to_string(&path).unwrap();
-            assert!(readme.contains(&table), "README.md does not hold {} verbatim: paste the regenerated table", path.display());
+            assert!(readme.contains(&table), "docs/results.md does not hold {} verbatim: paste the regenerated table", path.display());
             quoted += 1;
         }
     }

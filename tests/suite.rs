@@ -7,12 +7,14 @@
 mod common;
 
 mod activation;
+mod architecture;
 mod bad_input;
 mod cli_train;
 mod config;
 mod data_cache;
 mod data_real_seta;
 mod data_small;
+mod docs;
 mod ensemble;
 mod ext_ode_grud_init;
 mod fast_math;

@@ -43,6 +43,9 @@ fn data(dir: &Path) -> PreparedData {
 }
 
 fn run_train(cfg: &ExperimentConfig, data: &PreparedData, opts: TrainOptions<'static>) -> anyhow::Result<Option<RunSummary>> {
+    // The trainers hand their epochs up to the drawer of curves.svg that the program installs
+    // (the CLI and the Python module install the plots' one; so does this test).
+    odegrud::plots::run_curves::install();
     let (cfg, data) = (cfg.clone(), data.clone());
     with_big_stack(move || train(&cfg, &data, &RunDir::new(cfg.output.dir.join(cfg.run_name())), opts))
 }

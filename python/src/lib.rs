@@ -146,6 +146,8 @@ fn version() -> &'static str {
 
 #[pymodule]
 fn _odegrud(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    // Runs trained from Python draw their curves.svg as the CLI's do.
+    odegrud::plots::run_curves::install();
     errors::register(m)?;
     m.add_function(wrap_pyfunction!(prepare_card, m)?)?;
     m.add_function(wrap_pyfunction!(prepare_physionet, m)?)?;

@@ -6,6 +6,7 @@ pub mod config_args;
 pub mod evaluate;
 pub mod export;
 pub mod features;
+pub mod parser;
 pub mod predict;
 pub mod prepare;
 pub mod report;
@@ -14,3 +15,5 @@ pub mod study_witness;
 pub mod summarize;
 pub mod train;
 pub mod tune;
+
+pub use parser::{run, Cli, Command};

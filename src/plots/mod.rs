@@ -4,6 +4,7 @@
 //! - [`curves`]: the numbers behind the pictures (ROC and PR points, calibration bins);
 //! - [`classification`]: ROC, precision-recall and calibration diagrams;
 //! - [`training`]: loss and validation curves with the best epoch and the test score;
+//! - [`run_curves`]: a run folder's `curves.svg`, the drawer the trainers hand their epochs to;
 //! - [`forest`]: AUROC per model over folds beside the published numbers;
 //! - [`paired`]: each model's paired AUROC difference from GRU-D with its interval;
 //! - [`decay`] and [`decay_source`]: GRU-D's learned decays against hours since the last
@@ -18,6 +19,7 @@ pub mod decay;
 pub mod decay_source;
 pub mod forest;
 pub mod paired;
+pub mod run_curves;
 pub mod training;
 
 use plotters::prelude::*;

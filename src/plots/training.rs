@@ -9,14 +9,9 @@ use plotters::prelude::*;
 use super::{colour, plot_error, svg_string, FONT, GREY};
 use crate::train::epoch_record::EpochRecord;
 
-/// What the curves picture marks besides the per-epoch values.
-#[derive(Debug, Clone, Default)]
-pub struct CurveMarks {
-    /// `best_epoch` of the run (0-based, as in `summary.json`).
-    pub best_epoch: Option<usize>,
-    /// Test AUROC of the best checkpoint (known once the run finished).
-    pub test_auroc: Option<f64>,
-}
+/// What the curves picture marks besides the per-epoch values (defined beside the trainers,
+/// which hand it up with the epochs).
+pub use crate::train::curves_drawer::CurveMarks;
 
 const PANEL_WIDTH: u32 = 460;
 const HEIGHT: u32 = 340;

@@ -440,9 +440,9 @@ fn auroc_svg(t: &StudyTables) -> Result<String> {
     forest_svg(&format!("{} · test AUROC of every (fold, seed) run · odegrud study", t.problem), &rows)
 }
 
-/// The short table the README quotes (`<problem>_summary.md`): per main entry its AUROC,
+/// The short table docs/results.md quotes (`<problem>_summary.md`): per main entry its AUROC,
 /// pooled AUROC, published AUROC and paired difference from the baseline with its
-/// Holm reading. `tests/study.rs` checks that the README holds it verbatim.
+/// Holm reading. `tests/study.rs` checks that docs/results.md holds it verbatim.
 pub fn summary_markdown(t: &StudyTables) -> String {
     let trees = !t.against_trees.is_empty();
     let mut out = String::from("| model | runs | AUROC | pooled OOF AUROC [95%] | published AUROC | paired difference from grud [95%] | reading (Holm p) |");

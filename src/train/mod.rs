@@ -3,6 +3,7 @@
 pub mod bench;
 pub mod checkpoint;
 pub mod config;
+pub mod curves_drawer;
 pub mod epoch_record;
 pub mod evaluate;
 pub mod export;

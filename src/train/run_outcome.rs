@@ -1,7 +1,7 @@
 //! What a finished run leaves: its test predictions and metrics, its curves and
 //! `summary.json` ([`RunSummary`]), written the same way by every trainer.
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use serde::{Deserialize, Serialize};
 
 use super::checkpoint::{RunDir, TrainerState};
@@ -11,8 +11,7 @@ use super::metrics::{task_metrics, TaskMetrics};
 use super::predictions::{run_predictions_path, Predictions};
 use super::provenance::Provenance;
 use super::run_data::RunData;
-use crate::plots::training::{curves_svg, CurveMarks};
-use crate::plots::{run_title, write_svg_file};
+use super::curves_drawer::{draw_curves, CurveMarks};
 use crate::util::atomic::write_atomic;
 
 /// `summary.json`: the outcome of a run.
@@ -69,11 +68,10 @@ fn mean_bce(probs: &[f64], labels: &[f64]) -> f64 {
     total / probs.len().max(1) as f64
 }
 
-/// Writes `curves.svg`: every epoch so far, the best epoch and (once known) the test AUROC.
+/// Hands every epoch so far, the best epoch and (once known) the test AUROC up to the
+/// installed drawer of `curves.svg` ([`super::curves_drawer`]).
 pub fn write_curves(cfg: &ExperimentConfig, run: &RunDir, history: &[EpochRecord], marks: CurveMarks) -> Result<()> {
-    let title = run_title(&cfg.model.label(), cfg.data.problem.name(), cfg.training.fold, cfg.training.seed);
-    let svg = curves_svg(&title, history, &marks)?;
-    write_svg_file(&run.curves(), &svg).with_context(|| format!("cannot write {}", run.curves().display()))
+    draw_curves(cfg, run, history, &marks)
 }
 
 /// What a summary adds for the tree model and the stack.

@@ -29,7 +29,7 @@ use super::obs_dropout::thin_observations;
 use super::metrics::TaskMetrics;
 use super::optim::Adam;
 use super::predictions::Predictions;
-use crate::plots::training::CurveMarks;
+use super::curves_drawer::CurveMarks;
 use crate::data::{PreparedData, Sequence};
 use crate::models::{batch_for, ForwardCtx, Instance};
 use crate::ode::SolveStats;

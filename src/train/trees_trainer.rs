@@ -38,7 +38,7 @@ use crate::models::gbdt::{Gbdt, GbdtConfig, SummaryFeatures, Table};
 use crate::models::config::StackConfig;
 use crate::models::stack::{weight_grid, StackMode};
 use crate::models::ModelConfig;
-use crate::plots::training::CurveMarks;
+use super::curves_drawer::CurveMarks;
 use crate::util::atomic::write_atomic;
 use crate::util::mem::peak_rss_bytes;
 

@@ -1,5 +1,5 @@
 # Control: ODE-GRU-D with unit-length solves by one Euler step (interval: unit, euler, max_step 1),
-# which is GRU-D's update by construction (README, "ODE-GRU-D's sign"). Trained like GRU-D it must land
+# which is GRU-D's update by construction (docs/deviations.md, "ODE-GRU-D's sign"). Trained like GRU-D it must land
 # within noise of GRU-D; if not, the pipeline differs between models (issue 11, scripts/study.sh).
 # on PhysioNet 2012 set-a, in-hospital mortality.
 # Run: odegrud train --config configs/mortality/ablations/ode_grud_control.yaml [--fold K] [--seed S]
