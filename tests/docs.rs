@@ -142,7 +142,7 @@ fn broken_links(root: &Path, path: &Path, text: &str) -> Vec<String> {
             let resolved = if file.is_empty() { path.to_path_buf() } else { dir.join(file) };
             let on_disk = root.join(&resolved);
             let place = format!("{}:{n}", path.display());
-            if !on_disk.exists() {
+            if !file.is_empty() && !on_disk.exists() {
                 errors.push(format!("{place}: the link `{target}` points at {}, which does not exist", resolved.display()));
                 continue;
             }
@@ -208,7 +208,7 @@ fn unknown_commands_and_flags(cli: &CliFlags, path: &Path, text: &str) -> Vec<St
             let at = words.iter().position(|w| *w == "odegrud" || w.ends_with("/odegrud"));
             let (sub, flags_from) = if let Some(at) = at {
                 match words.get(at + 1) {
-                    Some(sub) if sub.starts_with(|c: char| c.is_ascii_lowercase()) => (Some(*sub), at + 2),
+                    Some(sub) if sub.starts_with(|c: char| c.is_ascii_lowercase()) => (Some(sub.trim_end_matches([':', ',', '.', ')'])), at + 2),
                     _ => (None, at + 1),
                 }
             } else if cli.by_command.contains_key(first) && words.len() > 1 && words[1].starts_with("--") {
@@ -245,13 +245,14 @@ fn missing_scripts(root: &Path, path: &Path, text: &str) -> Vec<String> {
             let mut rest = line;
             while let Some(i) = rest.find(prefix) {
                 let before = &rest[..i];
-                let tail: String = rest[i..].chars().take_while(|c| c.is_ascii_alphanumeric() || "_./-".contains(*c)).collect();
+                // Globs and brace lists (`results/x_*.md`, `{a,b}.md`) are taken whole, then skipped.
+                let tail: String = rest[i..].chars().take_while(|c| c.is_ascii_alphanumeric() || "_./-*{},".contains(*c)).collect();
                 rest = &rest[i + tail.len()..];
                 // `../scripts/` is a relative link (checked as a link); `my/scripts/` is not ours.
                 if before.ends_with(|c: char| c.is_ascii_alphanumeric() || c == '/' || c == '.' || c == '_') {
                     continue;
                 }
-                let named = tail.trim_end_matches(['.', '/']);
+                let named = tail.trim_end_matches(['.', '/', ',']);
                 if named.len() <= prefix.len() || named.contains(['*', '{']) || is_placeholder(named) {
                     continue;
                 }
