@@ -636,6 +636,6 @@ fn bench_train_of_zero_epochs_is_refused() {
     let tmp = tempfile::tempdir().unwrap();
     let data = data(tmp.path());
     let cfg = config(&tmp.path().join("runs"), &[]);
-    let e = format!("{:#}", with_big_stack(move || odegrud::train::bench::measure_throughput(&cfg, &data, 0)).unwrap_err());
+    let e = format!("{:#}", with_big_stack(move || odegrud::train::bench::measure_throughput(&cfg, &data, 0, false)).unwrap_err());
     assert!(e.contains("--epochs 0") && e.contains("at least 1"), "{e}");
 }

@@ -40,15 +40,6 @@ fn random_sequences(n: usize, seed: u64) -> Vec<Sequence> {
         .collect()
 }
 
-/// The first `n` steps of `seq`: the window of a stay-level prediction at a label time.
-fn first_steps(seq: &Sequence, n: usize) -> Sequence {
-    let mut s = Sequence::empty(seq.record_id, seq.num_channels());
-    for t in 0..n {
-        s.push_step(seq.times[t], seq.step(t).collect::<Vec<_>>());
-    }
-    s
-}
-
 /// Logits (R, first task) of `inst` at label `times` of each sequence, from one online batch.
 fn online_logits(inst: &Instance, seqs: &[Sequence], times: &[Vec<f32>]) -> Vec<f32> {
     let refs: Vec<&Sequence> = seqs.iter().collect();
@@ -100,7 +91,7 @@ fn the_prediction_at_t_is_the_one_on_the_window_that_ends_at_t() {
         let mut r = 0;
         for (seq, ts) in seqs.iter().zip(&times) {
             // Every window of this stay in one stay-level batch (each its own sequence).
-            let windows: Vec<Sequence> = ts.iter().map(|&t| first_steps(seq, steps_seen(seq, t, RES).max(1))).collect();
+            let windows: Vec<Sequence> = ts.iter().map(|&t| seq.first_steps(steps_seen(seq, t, RES).max(1))).collect();
             let refs: Vec<&Sequence> = windows.iter().collect();
             let stay = stay_logits(&inst, &refs);
             for (j, &t) in ts.iter().enumerate() {
@@ -157,6 +148,19 @@ fn nothing_after_a_label_time_reaches_its_prediction() {
                 }
             }
             assert!(moved_later, "{name}: the changes after {cut} h should move some later prediction (else this tests nothing)");
+        }
+    }
+}
+
+#[test]
+fn first_steps_is_the_sequence_built_step_by_step() {
+    for seq in random_sequences(3, 6) {
+        for n in [1, 2, seq.len() / 2, seq.len(), seq.len() + 3] {
+            let mut want = Sequence::empty(seq.record_id, seq.num_channels());
+            for t in 0..n.min(seq.len()) {
+                want.push_step(seq.times[t], seq.step(t).collect::<Vec<_>>());
+            }
+            assert_eq!(seq.first_steps(n), want, "record {}, n = {n}", seq.record_id);
         }
     }
 }

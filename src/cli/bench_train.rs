@@ -30,6 +30,10 @@ pub struct BenchTrainArgs {
     /// Epochs to time.
     #[arg(long, default_value_t = 2)]
     pub epochs: usize,
+    /// An online problem: give each label row its own window (the window that ends at its
+    /// time) instead of one pass per stay, to measure what one pass saves.
+    #[arg(long)]
+    pub as_windows: bool,
     #[command(flatten)]
     pub data: DataArgs,
 }
@@ -37,10 +41,10 @@ pub struct BenchTrainArgs {
 pub fn run(args: BenchTrainArgs) -> Result<()> {
     let cfg = ExperimentConfig::load(&args.config, &args.overrides)?;
     let data = load_data(&cfg, &args.data)?;
-    let epochs = args.epochs;
+    let (epochs, as_windows) = (args.epochs, args.as_windows);
     let peak_reset = reset_peak_rss();
     let at_start = current_rss_bytes().unwrap_or(0) as f64 / MIB;
-    let report = with_big_stack(move || measure_throughput(&cfg, &data, epochs))?;
+    let report = with_big_stack(move || measure_throughput(&cfg, &data, epochs, as_windows))?;
     let mut line = serde_json::to_value(&report)?;
     line["peak_rss_reset_after_loading"] = peak_reset.into();
     line["rss_at_start_mib"] = at_start.into();

@@ -7,6 +7,7 @@ pub mod evaluate;
 pub mod export;
 pub mod features;
 pub mod labels;
+pub mod parser;
 pub mod predict;
 pub mod prepare;
 pub mod report;
@@ -15,3 +16,5 @@ pub mod study_witness;
 pub mod summarize;
 pub mod train;
 pub mod tune;
+
+pub use parser::{run, Cli, Command};

@@ -92,6 +92,20 @@ impl Sequence {
     pub fn num_channels(&self) -> usize {
         self.width as usize
     }
+    /// The sequence of this one's first `n` steps (all of them when `n` exceeds its length):
+    /// the window a stay-level prediction at a time inside the stay reads.
+    pub fn first_steps(&self, n: usize) -> Self {
+        let n = n.min(self.len());
+        let end = self.starts[n] as usize;
+        Self {
+            record_id: self.record_id,
+            times: self.times[..n].to_vec(),
+            starts: self.starts[..=n].to_vec(),
+            channels: self.channels[..end].to_vec(),
+            values: self.values[..end].to_vec(),
+            width: self.width,
+        }
+    }
     /// Number of observed entries over all steps.
     pub fn observation_count(&self) -> usize {
         self.values.len()

@@ -11,7 +11,7 @@ use super::training_data::TrainingData;
 use candle_core::Device;
 
 use crate::data::batch::{Batch, ChannelView, LabelPoints};
-use crate::data::online::OnlineLabels;
+use crate::data::online::{steps_seen, OnlineLabels};
 use crate::data::{PreparedData, Sequence};
 use crate::models::{batch_for, Classifier, Dims};
 
@@ -28,6 +28,10 @@ pub struct RunData<'a> {
     /// An online problem's label rows per prepared sequence (none for a stay-level
     /// problem); the index sets then hold only the stays that have rows.
     pub online: Option<OnlineLabels>,
+    /// Benchmarks only (`bench-train --as-windows`): an online problem's label rows each as
+    /// its own sample, the window that ends at its time (the way a stay-level model is
+    /// given per-time labels, one MEDS label row per window), instead of one pass per stay.
+    pub as_windows: bool,
 }
 
 impl<'a> RunData<'a> {
@@ -65,7 +69,7 @@ impl<'a> RunData<'a> {
                 bail!("fold {fold}'s {name} split has no stay with a label row for data.problem = {}", problem.name());
             }
         }
-        Ok(Self { data, view, card, train, val, test, logit_offsets: None, online })
+        Ok(Self { data, view, card, train, val, test, logit_offsets: None, online, as_windows: false })
     }
 
     /// Whether the run predicts at label times inside each stay.
@@ -85,8 +89,16 @@ impl<'a> RunData<'a> {
         let Some(times) = self.label_times(idx) else {
             return Ok(batch_for(model, seqs, &self.labels(idx), &self.view, device)?);
         };
+        let res = self.card.config.data.resolution_minutes;
+        if self.as_windows {
+            // Each label row's window as its own sequence (at least the first step).
+            let windows: Vec<Sequence> =
+                seqs.iter().zip(&times).flat_map(|(s, ts)| ts.iter().map(|&t| s.first_steps(steps_seen(s, t, res).max(1)))).collect();
+            let refs: Vec<&Sequence> = windows.iter().collect();
+            return Ok(batch_for(model, &refs, &self.labels(idx), &self.view, device)?);
+        }
         let stay_rows = vec![vec![0f32; self.card.dims.tasks]; seqs.len()];
-        let points = LabelPoints::of(seqs, &times, self.card.config.data.resolution_minutes);
+        let points = LabelPoints::of(seqs, &times, res);
         Ok(batch_for(model, seqs, &stay_rows, &self.view, device)?.at_label_points(points, &self.labels(idx))?)
     }
 
