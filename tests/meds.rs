@@ -15,21 +15,21 @@ use std::path::{Path, PathBuf};
 use std::process::Command;
 use std::sync::Arc;
 
-const HOUR: i64 = 3_600_000_000;
+pub(crate) const HOUR: i64 = 3_600_000_000;
 /// 2020-01-01 00:00 UTC in microseconds.
-const T0: i64 = 1_577_836_800_000_000;
+pub(crate) const T0: i64 = 1_577_836_800_000_000;
 
 /// One event: subject, time (None = static), code, numeric value.
-type Event = (i64, Option<i64>, String, Option<f32>);
+pub(crate) type Event = (i64, Option<i64>, String, Option<f32>);
 
-fn write_batch(path: &Path, batch: &RecordBatch) {
+pub(crate) fn write_batch(path: &Path, batch: &RecordBatch) {
     std::fs::create_dir_all(path.parent().unwrap()).unwrap();
     let mut w = ArrowWriter::try_new(std::fs::File::create(path).unwrap(), batch.schema(), None).unwrap();
     w.write(batch).unwrap();
     w.close().unwrap();
 }
 
-fn events_batch(events: &[Event]) -> RecordBatch {
+pub(crate) fn events_batch(events: &[Event]) -> RecordBatch {
     let schema = Schema::new(vec![
         Field::new("subject_id", DataType::Int64, false),
         Field::new("time", DataType::Timestamp(TimeUnit::Microsecond, None), true),
@@ -45,7 +45,7 @@ fn events_batch(events: &[Event]) -> RecordBatch {
     RecordBatch::try_new(Arc::new(schema), cols).unwrap()
 }
 
-fn labels_batch(labels: &[(i64, i64, Option<bool>)]) -> RecordBatch {
+pub(crate) fn labels_batch(labels: &[(i64, i64, Option<bool>)]) -> RecordBatch {
     let schema = Schema::new(vec![
         Field::new("subject_id", DataType::Int64, false),
         Field::new("prediction_time", DataType::Timestamp(TimeUnit::Microsecond, None), false),
@@ -61,7 +61,7 @@ fn labels_batch(labels: &[(i64, i64, Option<bool>)]) -> RecordBatch {
 
 /// A MEDS root at `dir` with the events cut into `shards` shards by subject (each sorted),
 /// a label folder `dir/task`, and a card `dir/meds.card.yaml` (extra YAML appended).
-fn write_dataset(dir: &Path, events: &[Event], labels: &[(i64, i64, Option<bool>)], shards: usize, card_extra: &str) -> PathBuf {
+pub(crate) fn write_dataset(dir: &Path, events: &[Event], labels: &[(i64, i64, Option<bool>)], shards: usize, card_extra: &str) -> PathBuf {
     let mut subjects: Vec<i64> = events.iter().map(|e| e.0).collect();
     subjects.dedup();
     let per = subjects.len().div_ceil(shards);
@@ -83,7 +83,7 @@ fn write_dataset(dir: &Path, events: &[Event], labels: &[(i64, i64, Option<bool>
 /// admission); HR hourly, LAB measured more often for positives, PROC without values,
 /// a static sex code, a static height value and a birth date. Events run to 72 h (past
 /// every prediction time), so a reader that leaks would see them.
-fn cohort(n: i64) -> (Vec<Event>, Vec<(i64, i64, Option<bool>)>) {
+pub(crate) fn cohort(n: i64) -> (Vec<Event>, Vec<(i64, i64, Option<bool>)>) {
     let mut rng = odegrud::util::rng::Rng::derive(7, "meds-cohort");
     let (mut events, mut labels) = (Vec::new(), Vec::new());
     for s in 0..n {
@@ -110,11 +110,11 @@ fn cohort(n: i64) -> (Vec<Event>, Vec<(i64, i64, Option<bool>)>) {
     (events, labels)
 }
 
-fn prepare(card: &Path) -> anyhow::Result<PreparedData> {
+pub(crate) fn prepare(card: &Path) -> anyhow::Result<PreparedData> {
     prepare_card(&LoadedCard::load(card)?, &PrepSettings::default())
 }
 
-fn err(card: &Path) -> String {
+pub(crate) fn err(card: &Path) -> String {
     format!("{:#}", prepare(card).unwrap_err())
 }
 
@@ -438,7 +438,7 @@ fn set_a_written_as_meds_prepares_to_the_native_tensors() {
     assert_eq!(meds.normalizers, native.normalizers);
 }
 
-fn write_splits(dir: &Path, rows: &[(i64, &str)]) {
+pub(crate) fn write_splits(dir: &Path, rows: &[(i64, &str)]) {
     let schema = Schema::new(vec![Field::new("subject_id", DataType::Int64, false), Field::new("split", DataType::Utf8, false)]);
     let cols: Vec<ArrayRef> = vec![
         Arc::new(Int64Array::from_iter_values(rows.iter().map(|r| r.0))),

@@ -23,6 +23,7 @@ mod long_format;
 mod long_format_parquet;
 mod long_format_physionet;
 mod meds;
+mod meds_bad_files;
 mod model_cards;
 mod model_files;
 mod models_grud;

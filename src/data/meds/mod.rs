@@ -2,6 +2,7 @@
 //! MEDS root and one task's label folder, and each label row becomes a sample whose input
 //! is the subject's events in the `window_hours` before its prediction time (docs/meds.md).
 //!
+//! - `file_walk.rs`: the parquet files of a folder, each once, links up the tree refused.
 //! - `parquet_table.rs`: typed columns of a parquet file, errors naming file, row group, column.
 //! - `labels.rs`: the label rows, sorted by subject and prediction time (sample id = index).
 //! - `events.rs`: the data shards streamed into the samples' windows.
@@ -15,6 +16,7 @@
 //! A listed variable with `static: true` and a plain name reads the code's static values.
 
 mod events;
+mod file_walk;
 mod labels;
 pub mod parquet_table;
 pub mod predictions;

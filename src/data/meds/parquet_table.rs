@@ -11,40 +11,10 @@ use parquet::arrow::ProjectionMask;
 use std::fs::File;
 use std::path::{Path, PathBuf};
 
+pub use super::file_walk::parquet_files;
+
 /// Rows per batch: big enough that per-batch costs vanish, small enough for a few MiB.
 const BATCH_ROWS: usize = 65_536;
-
-/// Every `*.parquet` file under `dir` (or `dir` itself if it is a file), sorted by path.
-/// Links are followed; hidden files are skipped.
-pub fn parquet_files(dir: &Path, what: &str) -> Result<Vec<PathBuf>> {
-    if dir.is_file() {
-        return Ok(vec![dir.to_path_buf()]);
-    }
-    if !dir.is_dir() {
-        bail!("{what} {} does not exist (or is not a folder)", dir.display());
-    }
-    let mut out = Vec::new();
-    let mut stack = vec![dir.to_path_buf()];
-    while let Some(d) = stack.pop() {
-        for e in std::fs::read_dir(&d).with_context(|| format!("cannot list {}", d.display()))? {
-            let p = e?.path();
-            let name = p.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
-            if name.starts_with('.') {
-                continue;
-            }
-            if p.is_dir() {
-                stack.push(p);
-            } else if name.ends_with(".parquet") {
-                out.push(p);
-            }
-        }
-    }
-    out.sort();
-    if out.is_empty() {
-        bail!("{what} {} holds no .parquet file", dir.display());
-    }
-    Ok(out)
-}
 
 /// One parquet file opened for reading row group by row group.
 pub struct ParquetTable {
@@ -63,8 +33,15 @@ pub struct RowGroupColumns<'a> {
 impl ParquetTable {
     pub fn open(path: &Path) -> Result<Self> {
         let file = File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
+        let bytes = file.metadata().with_context(|| format!("cannot read {}", path.display()))?.len();
+        if bytes == 0 {
+            bail!("{} is empty (0 bytes): write the file again, or remove it", path.display());
+        }
         let meta = ArrowReaderMetadata::load(&file, ArrowReaderOptions::new())
             .with_context(|| format!("{} is not a readable parquet file", path.display()))?;
+        if meta.schema().fields().is_empty() {
+            bail!("{} is empty (a parquet file without columns or rows): write the file again, or remove it", path.display());
+        }
         Ok(Self { path: path.to_path_buf(), file, meta })
     }
 

@@ -16,11 +16,14 @@ pub fn path(dataset: &Path) -> std::path::PathBuf {
     dataset.join("metadata").join("subject_splits.parquet")
 }
 
-/// Subject -> index into [`SPLITS`]. Refuses another split name, or a subject listed twice.
+/// Subject -> index into [`SPLITS`]. Refuses another split name, or a subject listed twice
+/// (in one split or two; the error names both rows).
 pub fn read(file: &Path) -> Result<HashMap<i64, usize>> {
     let t = ParquetTable::open(file)?;
     t.require(&["subject_id", "split"])?;
     let mut out = HashMap::new();
+    // Where each subject was first listed (row group, row), for the message on a repeat.
+    let mut listed_at: HashMap<i64, (usize, usize)> = HashMap::new();
     for rg in 0..t.row_groups() {
         let cols = t.read(rg, &["subject_id", "split"])?;
         let (subjects, names) = (cols.int64("subject_id")?, cols.strings("split")?);
@@ -33,9 +36,17 @@ pub fn read(file: &Path) -> Result<HashMap<i64, usize>> {
                     file.display()
                 );
             };
-            if out.insert(subjects.value(i), k).is_some_and(|old| old != k) {
-                bail!("{} row group {rg} row {i}: subject {} is in two splits", file.display(), subjects.value(i));
+            let subject = subjects.value(i);
+            if let Some(&(first_rg, first_row)) = listed_at.get(&subject) {
+                let how = if out[&subject] == k { "twice" } else { "in two splits" };
+                bail!(
+                    "{}: subject {subject} is listed {how}, at row group {first_rg} row {first_row} and row group {rg} row {i}: \
+                     list each subject once",
+                    file.display()
+                );
             }
+            listed_at.insert(subject, (rg, i));
+            out.insert(subject, k);
         }
     }
     Ok(out)
