@@ -18,6 +18,7 @@ mod ext_ode_grud_init;
 mod fast_math;
 mod fuzz_long_format;
 mod gbdt;
+mod gbdt_bad_input;
 mod grud_fused;
 mod long_format;
 mod long_format_parquet;

@@ -15,6 +15,7 @@ use serde_json::json;
 
 use super::features::SummaryFeatures;
 use super::lightgbm_train::{boost, Rows};
+use super::model_text::{check_model_text, MAX_LEAVES};
 
 /// `model:` of kind `gbdt`. The keys are LightGBM's own parameter names (passed to it
 /// unchanged, so `scripts/gbdt_reference.py` gives Python's `lightgbm` the same ones);
@@ -23,37 +24,40 @@ use super::lightgbm_train::{boost, Rows};
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct GbdtConfig {
-    /// Most boosting rounds (trees per task).
+    /// Most boosting rounds (trees per task); 1 to [`MAX_ROUNDS`].
     #[serde(default = "default_num_iterations")]
     pub num_iterations: usize,
     /// Stop after this many rounds without a better validation AUROC; keep the best round.
+    /// 1 to [`MAX_ROUNDS`].
     #[serde(default = "default_early_stopping_rounds")]
     pub early_stopping_rounds: usize,
-    /// Shrinkage per tree.
+    /// Shrinkage per tree; in (0, 1].
     #[serde(default = "default_learning_rate")]
     pub learning_rate: f64,
-    /// Leaves per tree (15 = a full tree of depth 4).
+    /// Leaves per tree (15 = a full tree of depth 4); 2 to 131072 (LightGBM's limit).
     #[serde(default = "default_num_leaves")]
     pub num_leaves: usize,
-    /// Depth limit per tree.
+    /// Depth limit per tree; 1 to 2^31 - 1.
     #[serde(default = "default_max_depth")]
     pub max_depth: usize,
-    /// Fewest training records in a leaf.
+    /// Fewest training records in a leaf; 0 to 2^31 - 1.
     #[serde(default = "default_min_data_in_leaf")]
     pub min_data_in_leaf: usize,
-    /// Smallest hessian sum in a leaf (XGBoost's min_child_weight).
+    /// Smallest hessian sum in a leaf (XGBoost's min_child_weight); finite, at least 0.
     #[serde(default = "default_min_sum_hessian_in_leaf")]
     pub min_sum_hessian_in_leaf: f64,
-    /// Fraction of the features each tree may use (XGBoost's colsample_bytree).
+    /// Fraction of the features each tree may use (XGBoost's colsample_bytree); in (0, 1].
     #[serde(default = "default_feature_fraction")]
     pub feature_fraction: f64,
-    /// Fraction of the training records each tree sees (XGBoost's subsample).
+    /// Fraction of the training records each tree sees (XGBoost's subsample); in (0, 1].
     #[serde(default = "default_bagging_fraction")]
     pub bagging_fraction: f64,
-    /// Redraw the bagged records every this many rounds (0: no bagging).
+    /// Redraw the bagged records every this many rounds (0: no bagging); 0 to 2^31 - 1.
     #[serde(default = "default_bagging_freq")]
     pub bagging_freq: usize,
-    /// L2 penalty on leaf values.
+    /// L2 penalty on leaf values; finite, at least 0. Far above the training records'
+    /// hessian sum (about N / 4) it shrinks every leaf to nothing: training then fails
+    /// with a constant-model error rather than report AUROC 0.5.
     #[serde(default)]
     pub lambda_l2: f64,
 }
@@ -96,26 +100,44 @@ impl Default for GbdtConfig {
 }
 
 impl GbdtConfig {
-    /// Checks the values; the error names the key and a valid range.
+    /// Checks every value against its range (LightGBM reads integers as 32-bit, so a
+    /// larger value would wrap silently); the error names the key, the range and the value.
     pub fn validate(&self) -> std::result::Result<(), String> {
-        let positive = [("num_iterations", self.num_iterations), ("early_stopping_rounds", self.early_stopping_rounds), ("num_leaves", self.num_leaves), ("max_depth", self.max_depth)];
-        if let Some((key, _)) = positive.iter().find(|(_, v)| *v == 0) {
-            return Err(format!("model.{key} must be at least 1"));
+        for (key, value, lo, hi) in self.integer_ranges() {
+            if !(lo..=hi).contains(&value) {
+                return Err(format!("model.{key} = {value} is outside its range: it must be {lo} to {hi}"));
+            }
         }
-        if self.num_leaves < 2 {
-            return Err("model.num_leaves must be at least 2 (try 15)".into());
-        }
-        let fraction = [("learning_rate", self.learning_rate), ("feature_fraction", self.feature_fraction), ("bagging_fraction", self.bagging_fraction)];
-        if let Some((key, v)) = fraction.iter().find(|(_, v)| !(*v > 0.0 && *v <= 1.0)) {
-            return Err(format!("model.{key} = {v} must be in (0, 1]"));
-        }
-        if !(self.min_sum_hessian_in_leaf >= 0.0 && self.min_sum_hessian_in_leaf.is_finite()) {
-            return Err(format!("model.min_sum_hessian_in_leaf = {} must be finite and at least 0", self.min_sum_hessian_in_leaf));
-        }
-        if !(self.lambda_l2 >= 0.0 && self.lambda_l2.is_finite()) {
-            return Err(format!("model.lambda_l2 = {} must be finite and at least 0", self.lambda_l2));
+        for (key, value, range) in self.float_ranges() {
+            if !range.contains(value) {
+                return Err(format!("model.{key} = {value} must be in {}", range.describe()));
+            }
         }
         Ok(())
+    }
+
+    /// (key, value, least, most) of the integer parameters, inclusive.
+    fn integer_ranges(&self) -> [(&'static str, usize, usize, usize); 6] {
+        const I32_MAX: usize = i32::MAX as usize;
+        [
+            ("num_iterations", self.num_iterations, 1, MAX_ROUNDS),
+            ("early_stopping_rounds", self.early_stopping_rounds, 1, MAX_ROUNDS),
+            ("num_leaves", self.num_leaves, 2, MAX_LEAVES),
+            ("max_depth", self.max_depth, 1, I32_MAX),
+            ("min_data_in_leaf", self.min_data_in_leaf, 0, I32_MAX),
+            ("bagging_freq", self.bagging_freq, 0, I32_MAX),
+        ]
+    }
+
+    /// (key, value, range) of the float parameters.
+    fn float_ranges(&self) -> [(&'static str, f64, FloatRange); 5] {
+        [
+            ("learning_rate", self.learning_rate, FloatRange::Fraction),
+            ("feature_fraction", self.feature_fraction, FloatRange::Fraction),
+            ("bagging_fraction", self.bagging_fraction, FloatRange::Fraction),
+            ("min_sum_hessian_in_leaf", self.min_sum_hessian_in_leaf, FloatRange::NonNegative),
+            ("lambda_l2", self.lambda_l2, FloatRange::NonNegative),
+        ]
     }
 
     /// LightGBM's parameters as its `key=value ...` string: these keys (but the round
@@ -145,6 +167,33 @@ impl GbdtConfig {
             })
             .collect::<Vec<_>>()
             .join(" ")
+    }
+}
+
+/// The most boosting rounds (`num_iterations`, `early_stopping_rounds`): far past any use.
+pub const MAX_ROUNDS: usize = 1_000_000;
+
+/// The range a float parameter must lie in.
+#[derive(Debug, Clone, Copy)]
+enum FloatRange {
+    /// (0, 1].
+    Fraction,
+    /// [0, finite).
+    NonNegative,
+}
+
+impl FloatRange {
+    fn contains(self, v: f64) -> bool {
+        match self {
+            FloatRange::Fraction => v > 0.0 && v <= 1.0,
+            FloatRange::NonNegative => v >= 0.0 && v.is_finite(),
+        }
+    }
+    fn describe(self) -> &'static str {
+        match self {
+            FloatRange::Fraction => "(0, 1], more than 0 and at most 1",
+            FloatRange::NonNegative => "[0, infinity), finite and at least 0",
+        }
     }
 }
 
@@ -200,13 +249,39 @@ impl Gbdt {
         }
         let mut model = Self::from_texts(features, texts)?;
         model.val_auroc = val_auroc;
+        model.refuse_constant(cfg, train)?;
         Ok(model)
+    }
+
+    /// Fails when a task's booster gives every training record the same probability: its
+    /// leaves carry no value (a huge `lambda_l2`, say), so it ranks nothing (AUROC 0.5)
+    /// and would otherwise be reported as if it had learned.
+    fn refuse_constant(&self, cfg: &GbdtConfig, train: &Table) -> Result<()> {
+        let p = self.predict_features(train.x)?;
+        let k = self.boosters.len();
+        for t in 0..k {
+            let first = p[t];
+            if p.iter().skip(t).step_by(k).all(|&v| v == first) {
+                bail!(
+                    "task {t}: the trained trees give every one of the {} training records the same probability ({first:.6}): \
+                     a constant model, whose AUROC is 0.5. Its leaves carry no value: lower model.lambda_l2 (now {:?}), \
+                     model.min_sum_hessian_in_leaf (now {:?}) or model.min_data_in_leaf (now {})",
+                    train.rows(),
+                    cfg.lambda_l2,
+                    cfg.min_sum_hessian_in_leaf,
+                    cfg.min_data_in_leaf
+                );
+            }
+        }
+        Ok(())
     }
 
     /// The model of per-task LightGBM model texts.
     fn from_texts(features: SummaryFeatures, texts: Vec<String>) -> Result<Self> {
         let mut boosters = Vec::with_capacity(texts.len());
         for (t, text) in texts.iter().enumerate() {
+            // LightGBM's parser trusts its input: damage is caught here, not by a crash there.
+            check_model_text(text, features.width()).map_err(|e| anyhow::anyhow!("`{}` is not a usable LightGBM model: {e}; the file is damaged", booster_key(t)))?;
             let booster = lightgbm3::Booster::from_string(text).map_err(lgbm("loading a booster"))?;
             if booster.num_features() as usize != features.width() {
                 bail!("booster {t} reads {} features, the channels give {}: the file is corrupt", booster.num_features(), features.width());

@@ -6,6 +6,7 @@
 pub mod features;
 pub mod gbdt;
 mod lightgbm_train;
+pub mod model_text;
 
 pub use features::SummaryFeatures;
 pub use gbdt::{Gbdt, GbdtConfig, Table};
