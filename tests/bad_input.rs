@@ -639,3 +639,28 @@ fn bench_train_of_zero_epochs_is_refused() {
     let e = format!("{:#}", with_big_stack(move || odegrud::train::bench::measure_throughput(&cfg, &data, 0)).unwrap_err());
     assert!(e.contains("--epochs 0") && e.contains("at least 1"), "{e}");
 }
+
+// YAML in the user's terms (issue 38, defect 9): not the parser's option names.
+
+#[test]
+fn a_key_given_twice_names_the_key_the_file_and_both_lines() {
+    let tmp = tempfile::tempdir().unwrap();
+    let text = config_text(tmp.path(), 2);
+    let lines: Vec<&str> = text.lines().collect();
+    let lr = lines.iter().position(|l| l.trim_start().starts_with("lr:")).expect("the config sets optimizer.lr");
+    let mut twice = lines.clone();
+    twice.insert(lr + 1, lines[lr]);
+    let e = format!("{:#}", ExperimentConfig::from_yaml(&twice.join("\n"), "c.yaml", &[]).unwrap_err());
+    assert!(e.contains(&format!("key `lr` appears twice in config c.yaml (lines {} and {})", lr + 1, lr + 2)), "{e}");
+    assert!(!e.contains("Policy") && !e.contains("policy"), "{e}");
+    // A dataset card and a search space say the same.
+    let card = tmp.path().join("twice.card.yaml");
+    std::fs::write(&card, "name: x\nfiles:\n  observations: a.csv\n  outcomes: b.csv\ntime_unit: hours\nwindow_hours: 48\n\nwindow_hours: 24\nlabels: [y]\n").unwrap();
+    let e = format!("{:#}", odegrud::data::dataset_card::LoadedCard::load(&card).unwrap_err());
+    assert!(e.contains("key `window_hours` appears twice in dataset card") && e.contains("(lines 6 and 8)"), "{e}");
+    let e = format!("{:#}", odegrud::tune::space::SearchSpace::from_yaml("optimizer.lr: {log_uniform: [1.0e-4, 1.0e-2]}\n# again\noptimizer.lr: {uniform: [0.1, 0.2]}\n", "s.yaml").unwrap_err());
+    assert!(e.contains("key `optimizer.lr` appears twice in search space s.yaml (lines 1 and 3)"), "{e}");
+    // A non-finite number where the type is open (was: "rejected by the configured policy").
+    let e = format!("{:#}", odegrud::tune::space::SearchSpace::from_yaml("optimizer.lr:\n  uniform: [.nan, 1.0]\n", "s.yaml").unwrap_err());
+    assert!(e.contains("search space s.yaml line 2, key `uniform`: `.nan` is not a finite number"), "{e}");
+}

@@ -219,8 +219,7 @@ impl LoadedCard {
     /// `path` (its relative paths start from `path`'s folder; messages name `path`).
     pub fn from_bytes(path: &Path, bytes: Vec<u8>) -> Result<Self> {
         let text = std::str::from_utf8(&bytes).with_context(|| format!("dataset card {}: not UTF-8 text", path.display()))?;
-        let card: DatasetCard =
-            serde_saphyr::from_str(text).map_err(|e| anyhow::anyhow!("dataset card {}: {e}", path.display()))?;
+        let card: DatasetCard = crate::util::yaml::from_str(text, "dataset card", &path.display().to_string())?;
         card.validate().map_err(|e| anyhow::anyhow!("dataset card {}: {e}", path.display()))?;
         Ok(Self { card, path: path.to_path_buf(), bytes })
     }

@@ -216,8 +216,7 @@ impl ExperimentConfig {
     /// As [`Self::load`] from text; `origin` names the source in errors.
     pub fn from_yaml(text: &str, origin: &str, overrides: &[String]) -> Result<Self> {
         // Parse the file as written first, so that its errors carry line numbers.
-        let parsed: Self = serde_saphyr::from_str(text)
-            .map_err(|e| anyhow::anyhow!("config {origin}: {e}"))?;
+        let parsed: Self = crate::util::yaml::from_str(text, "config", origin)?;
         let cfg = if overrides.is_empty() {
             parsed
         } else {

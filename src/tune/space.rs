@@ -60,7 +60,7 @@ impl SearchSpace {
 
     /// Parses a space from YAML text; `origin` names it in errors.
     pub fn from_yaml(text: &str, origin: &str) -> Result<Self> {
-        let root: Value = serde_saphyr::from_str(text).map_err(|e| anyhow::anyhow!("search space {origin}: {e}"))?;
+        let root: Value = crate::util::yaml::from_str(text, "search space", origin)?;
         let Value::Object(map) = root else {
             bail!("search space {origin}: expected a map of config keys to distributions, e.g. `optimizer.lr: {{log_uniform: [1.0e-4, 1.0e-2]}}`");
         };
