@@ -291,3 +291,23 @@ fn a_trial_whose_training_fails_is_recorded_ranked_last_and_not_rerun() {
     assert!(again.status.success(), "{}", stderr(&again));
     assert_eq!(stderr(&again).matches("finished before").count(), 3, "{}", stderr(&again));
 }
+
+#[test]
+fn a_trial_rung_or_fold_outside_the_search_is_said_inclusively_before_anything_is_written() {
+    // Issue 38, defect 8: the messages said `0..2` (Rust's end-exclusive range).
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("search");
+    let plan = Plan::new(trees_spec(&out, 2, vec![0], None)).unwrap();
+    let data = load(&plan);
+    let e = format!("{:#}", run(&plan, &data, Mode::Trial { trial: 2, rung: 0 }).unwrap_err());
+    assert!(e.contains("--trial 2: the search has 2 trial(s) (--trials 2): the trial must be 0 or 1"), "{e}");
+    let e = format!("{:#}", run(&plan, &data, Mode::Trial { trial: 0, rung: 1 }).unwrap_err());
+    assert!(e.contains("--rung 1: the search has 1 rung(s): the rung must be 0"), "{e}");
+    // (The prepared data's cache is the data loader's, written before the search starts.)
+    let written: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n != "cache").collect();
+    assert!(written.is_empty(), "a refused call wrote {written:?} in {}", out.display());
+    let folds = data.folds.len();
+    let plan = Plan::new(trees_spec(&out, 2, vec![folds], None)).unwrap();
+    let e = format!("{:#}", run(&plan, &data, Mode::All).unwrap_err());
+    assert!(e.contains(&format!("a fold must be 0 to {} (inclusive)", folds - 1)) && !e.contains(".."), "{e}");
+}

@@ -34,7 +34,16 @@ pub enum Mode {
 pub fn run(plan: &Plan, data: &PreparedData, mode: Mode) -> Result<()> {
     let out = &plan.spec.out;
     if let Some(f) = plan.spec.folds.iter().find(|&&f| f >= data.folds.len()) {
-        bail!("--folds names fold {f}, but the prepared data has {} folds (0..{})", data.folds.len(), data.folds.len());
+        bail!("--folds names fold {f}, but the prepared data has {} fold(s): a fold must be {}", data.folds.len(), one_of(data.folds.len()));
+    }
+    // Before anything is written: a wrong --trial or --rung leaves no search folder behind.
+    if let Mode::Trial { trial, rung } = mode {
+        if trial >= plan.spec.trials {
+            bail!("--trial {trial}: the search has {} trial(s) (--trials {}): the trial must be {}", plan.spec.trials, plan.spec.trials, one_of(plan.spec.trials));
+        }
+        if rung >= plan.schedule.rungs() {
+            bail!("--rung {rung}: the search has {} rung(s): the rung must be {}", plan.schedule.rungs(), one_of(plan.schedule.rungs()));
+        }
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     plan.record()?.write_or_check(out)?;
@@ -49,12 +58,6 @@ pub fn run(plan: &Plan, data: &PreparedData, mode: Mode) -> Result<()> {
             }
         }
         Mode::Trial { trial, rung } => {
-            if trial >= plan.spec.trials {
-                bail!("--trial {trial}: the search has trials 0..{} (--trials {})", plan.spec.trials, plan.spec.trials);
-            }
-            if rung >= plan.schedule.rungs() {
-                bail!("--rung {rung}: the search has rungs 0..{}", plan.schedule.rungs());
-            }
             if members_or_missing(plan, rung)?.contains(&trial) {
                 run_trial_rung(plan, data, trial, rung)?;
             } else {
@@ -64,6 +67,17 @@ pub fn run(plan: &Plan, data: &PreparedData, mode: Mode) -> Result<()> {
         Mode::Summarize => {}
     }
     super::summary::write_all(plan)
+}
+
+/// The numbers 0 to n - 1 in words a user reads as meant ("0", "0 or 1", "0 to 4"),
+/// not Rust's end-exclusive `0..n`.
+fn one_of(n: usize) -> String {
+    match n {
+        0 => "one of none (there are none)".into(),
+        1 => "0".into(),
+        2 => "0 or 1".into(),
+        n => format!("0 to {} (inclusive)", n - 1),
+    }
 }
 
 /// The trials of `rung`, or an error naming the runs of earlier rungs still missing.
