@@ -97,6 +97,13 @@ fn tune_end_to_end_writes_trials_resumes_and_its_best_config_trains() {
     assert!(stderr(&third).contains("tune: trial 1/3 fold 0"), "{}", stderr(&third));
     assert_eq!(stderr(&third).matches("finished before").count(), 2, "{}", stderr(&third));
     assert_eq!(read_trials(&out)[1].score, trials[1].score);
+    // Its time is the total (issue 38): the epochs before the "kill" count, and are said apart.
+    let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results/trial-0001-fold-0.json")).unwrap()).unwrap();
+    let metrics = std::fs::read_to_string(trials[1].runs[0].join("metrics.jsonl")).unwrap();
+    let epoch_seconds: f64 = metrics.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["seconds"].as_f64().unwrap()).sum();
+    assert!(epoch_seconds > 0.0, "{metrics}");
+    assert_eq!(result["resumed_after_seconds"].as_f64(), Some(epoch_seconds), "{result}");
+    assert!(result["wall_seconds"].as_f64().unwrap() > epoch_seconds, "{result}");
 
     // Another search in the same folder is refused, naming what differs.
     let mut more = args.to_vec();

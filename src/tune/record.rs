@@ -103,7 +103,12 @@ pub struct UnitResult {
     pub val_auroc: Option<f64>,
     pub best_epoch: Option<usize>,
     pub epochs_run: Option<usize>,
+    /// Seconds the run took, all of it: a run resumed from a killed one's checkpoint
+    /// counts its epochs before the kill too (`resumed_after_seconds`).
     pub wall_seconds: f64,
+    /// A resumed run: the seconds of the epochs its `metrics.jsonl` held when it resumed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub resumed_after_seconds: Option<f64>,
     /// The run folder.
     pub run: PathBuf,
     #[serde(default, skip_serializing_if = "Option::is_none")]

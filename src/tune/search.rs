@@ -122,7 +122,9 @@ fn run_unit(plan: &Plan, data: &PreparedData, t: usize, fold: usize) -> Result<U
     let run = RunDir::new(cfg.output.dir.join(cfg.run_name()));
     // Another process on this run (a duplicated array task) is the search's error.
     ensure_not_locked(&run.root, "train it as part of this search")?;
-    let opts = TrainOptions { resume: run.has_checkpoint(), ..TrainOptions::default() };
+    let resume = run.has_checkpoint();
+    let before = if resume { recorded_epoch_seconds(&run.metrics()) } else { 0.0 };
+    let opts = TrainOptions { resume, ..TrainOptions::default() };
     let start = Instant::now();
     let outcome = train(&cfg, data, &run, opts);
     let mut result = UnitResult {
@@ -134,7 +136,8 @@ fn run_unit(plan: &Plan, data: &PreparedData, t: usize, fold: usize) -> Result<U
         val_auroc: None,
         best_epoch: None,
         epochs_run: None,
-        wall_seconds: start.elapsed().as_secs_f64(),
+        wall_seconds: before + start.elapsed().as_secs_f64(),
+        resumed_after_seconds: resume.then_some(before),
         run: run.root.clone(),
         error: None,
     };
@@ -152,6 +155,16 @@ fn run_unit(plan: &Plan, data: &PreparedData, t: usize, fold: usize) -> Result<U
         }
     }
     Ok(result)
+}
+
+/// The sum of the `seconds` of the epochs a run's `metrics.jsonl` holds (0 without one):
+/// the time a killed run had spent, which its resumed run's clock does not see.
+fn recorded_epoch_seconds(metrics: &std::path::Path) -> f64 {
+    let Ok(text) = std::fs::read_to_string(metrics) else { return 0.0 };
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v.get("seconds").and_then(|s| s.as_f64()))
+        .sum()
 }
 
 fn describe(r: &UnitResult) -> String {
