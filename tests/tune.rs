@@ -97,6 +97,13 @@ fn tune_end_to_end_writes_trials_resumes_and_its_best_config_trains() {
     assert!(stderr(&third).contains("tune: trial 1/3 fold 0"), "{}", stderr(&third));
     assert_eq!(stderr(&third).matches("finished before").count(), 2, "{}", stderr(&third));
     assert_eq!(read_trials(&out)[1].score, trials[1].score);
+    // Its time is the total (issue 38): the epochs before the "kill" count, and are said apart.
+    let result: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(out.join("results/trial-0001-fold-0.json")).unwrap()).unwrap();
+    let metrics = std::fs::read_to_string(trials[1].runs[0].join("metrics.jsonl")).unwrap();
+    let epoch_seconds: f64 = metrics.lines().map(|l| serde_json::from_str::<serde_json::Value>(l).unwrap()["seconds"].as_f64().unwrap()).sum();
+    assert!(epoch_seconds > 0.0, "{metrics}");
+    assert_eq!(result["resumed_after_seconds"].as_f64(), Some(epoch_seconds), "{result}");
+    assert!(result["wall_seconds"].as_f64().unwrap() > epoch_seconds, "{result}");
 
     // Another search in the same folder is refused, naming what differs.
     let mut more = args.to_vec();
@@ -290,4 +297,24 @@ fn a_trial_whose_training_fails_is_recorded_ranked_last_and_not_rerun() {
     let again = odegrud(&args);
     assert!(again.status.success(), "{}", stderr(&again));
     assert_eq!(stderr(&again).matches("finished before").count(), 3, "{}", stderr(&again));
+}
+
+#[test]
+fn a_trial_rung_or_fold_outside_the_search_is_said_inclusively_before_anything_is_written() {
+    // Issue 38, defect 8: the messages said `0..2` (Rust's end-exclusive range).
+    let tmp = tempfile::tempdir().unwrap();
+    let out = tmp.path().join("search");
+    let plan = Plan::new(trees_spec(&out, 2, vec![0], None)).unwrap();
+    let data = load(&plan);
+    let e = format!("{:#}", run(&plan, &data, Mode::Trial { trial: 2, rung: 0 }).unwrap_err());
+    assert!(e.contains("--trial 2: the search has 2 trial(s) (--trials 2): the trial must be 0 or 1"), "{e}");
+    let e = format!("{:#}", run(&plan, &data, Mode::Trial { trial: 0, rung: 1 }).unwrap_err());
+    assert!(e.contains("--rung 1: the search has 1 rung(s): the rung must be 0"), "{e}");
+    // (The prepared data's cache is the data loader's, written before the search starts.)
+    let written: Vec<_> = std::fs::read_dir(&out).unwrap().map(|e| e.unwrap().file_name()).filter(|n| n != "cache").collect();
+    assert!(written.is_empty(), "a refused call wrote {written:?} in {}", out.display());
+    let folds = data.folds.len();
+    let plan = Plan::new(trees_spec(&out, 2, vec![folds], None)).unwrap();
+    let e = format!("{:#}", run(&plan, &data, Mode::All).unwrap_err());
+    assert!(e.contains(&format!("a fold must be 0 to {} (inclusive)", folds - 1)) && !e.contains(".."), "{e}");
 }

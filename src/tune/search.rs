@@ -34,7 +34,16 @@ pub enum Mode {
 pub fn run(plan: &Plan, data: &PreparedData, mode: Mode) -> Result<()> {
     let out = &plan.spec.out;
     if let Some(f) = plan.spec.folds.iter().find(|&&f| f >= data.folds.len()) {
-        bail!("--folds names fold {f}, but the prepared data has {} folds (0..{})", data.folds.len(), data.folds.len());
+        bail!("--folds names fold {f}, but the prepared data has {} fold(s): a fold must be {}", data.folds.len(), one_of(data.folds.len()));
+    }
+    // Before anything is written: a wrong --trial or --rung leaves no search folder behind.
+    if let Mode::Trial { trial, rung } = mode {
+        if trial >= plan.spec.trials {
+            bail!("--trial {trial}: the search has {} trial(s) (--trials {}): the trial must be {}", plan.spec.trials, plan.spec.trials, one_of(plan.spec.trials));
+        }
+        if rung >= plan.schedule.rungs() {
+            bail!("--rung {rung}: the search has {} rung(s): the rung must be {}", plan.schedule.rungs(), one_of(plan.schedule.rungs()));
+        }
     }
     std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
     plan.record()?.write_or_check(out)?;
@@ -49,12 +58,6 @@ pub fn run(plan: &Plan, data: &PreparedData, mode: Mode) -> Result<()> {
             }
         }
         Mode::Trial { trial, rung } => {
-            if trial >= plan.spec.trials {
-                bail!("--trial {trial}: the search has trials 0..{} (--trials {})", plan.spec.trials, plan.spec.trials);
-            }
-            if rung >= plan.schedule.rungs() {
-                bail!("--rung {rung}: the search has rungs 0..{}", plan.schedule.rungs());
-            }
             if members_or_missing(plan, rung)?.contains(&trial) {
                 run_trial_rung(plan, data, trial, rung)?;
             } else {
@@ -64,6 +67,17 @@ pub fn run(plan: &Plan, data: &PreparedData, mode: Mode) -> Result<()> {
         Mode::Summarize => {}
     }
     super::summary::write_all(plan)
+}
+
+/// The numbers 0 to n - 1 in words a user reads as meant ("0", "0 or 1", "0 to 4"),
+/// not Rust's end-exclusive `0..n`.
+fn one_of(n: usize) -> String {
+    match n {
+        0 => "one of none (there are none)".into(),
+        1 => "0".into(),
+        2 => "0 or 1".into(),
+        n => format!("0 to {} (inclusive)", n - 1),
+    }
 }
 
 /// The trials of `rung`, or an error naming the runs of earlier rungs still missing.
@@ -108,7 +122,9 @@ fn run_unit(plan: &Plan, data: &PreparedData, t: usize, fold: usize) -> Result<U
     let run = RunDir::new(cfg.output.dir.join(cfg.run_name()));
     // Another process on this run (a duplicated array task) is the search's error.
     ensure_not_locked(&run.root, "train it as part of this search")?;
-    let opts = TrainOptions { resume: run.has_checkpoint(), ..TrainOptions::default() };
+    let resume = run.has_checkpoint();
+    let before = if resume { recorded_epoch_seconds(&run.metrics()) } else { 0.0 };
+    let opts = TrainOptions { resume, ..TrainOptions::default() };
     let start = Instant::now();
     let outcome = train(&cfg, data, &run, opts);
     let mut result = UnitResult {
@@ -120,7 +136,8 @@ fn run_unit(plan: &Plan, data: &PreparedData, t: usize, fold: usize) -> Result<U
         val_auroc: None,
         best_epoch: None,
         epochs_run: None,
-        wall_seconds: start.elapsed().as_secs_f64(),
+        wall_seconds: before + start.elapsed().as_secs_f64(),
+        resumed_after_seconds: resume.then_some(before),
         run: run.root.clone(),
         error: None,
     };
@@ -138,6 +155,16 @@ fn run_unit(plan: &Plan, data: &PreparedData, t: usize, fold: usize) -> Result<U
         }
     }
     Ok(result)
+}
+
+/// The sum of the `seconds` of the epochs a run's `metrics.jsonl` holds (0 without one):
+/// the time a killed run had spent, which its resumed run's clock does not see.
+fn recorded_epoch_seconds(metrics: &std::path::Path) -> f64 {
+    let Ok(text) = std::fs::read_to_string(metrics) else { return 0.0 };
+    text.lines()
+        .filter_map(|l| serde_json::from_str::<serde_json::Value>(l).ok())
+        .filter_map(|v| v.get("seconds").and_then(|s| s.as_f64()))
+        .sum()
 }
 
 fn describe(r: &UnitResult) -> String {
