@@ -118,3 +118,21 @@ fn a_subject_listed_twice_in_the_split_file_names_both_rows() {
     let e = err(&card);
     assert!(e.contains("subject 1006 is listed in two splits"), "{e}");
 }
+
+#[test]
+fn listed_channels_that_never_occur_are_named_and_the_report_says_so() {
+    let (events, labels) = cohort(12);
+    let tmp = tempfile::tempdir().unwrap();
+    let vars = "variables:\n  - {name: HR}\n  - {name: LAB}\n  - {name: HEART_RATE}\n  - {name: NOPE (count)}\n";
+    let card = write_dataset(tmp.path(), &events, &labels, 2, vars);
+    let d = prepare(&card).unwrap_or_else(|e| panic!("{e:#}"));
+    assert_eq!(d.report.channels_never_observed, ["HEART_RATE", "NOPE (count)"]);
+    let listed = d.report.channels_listed_in.clone().expect("the card listed the channels");
+    assert!(listed.contains("meds.card.yaml") && listed.contains("`variables`"), "{listed}");
+    let text = d.report.to_text();
+    assert!(text.contains("channels never observed in a labelled record (listed in dataset card") && text.contains(": HEART_RATE, NOPE (count)"), "{text}");
+    // None of the listed channels occurs: an error, not a model of nothing.
+    std::fs::write(&card, std::fs::read_to_string(&card).unwrap().replace("{name: HR}", "{name: HR2}").replace("{name: LAB}", "{name: LAB2}")).unwrap();
+    let e = err(&card);
+    assert!(e.contains("none of the 4 channels listed in dataset card") && e.contains("HR2, LAB2, HEART_RATE, NOPE (count)"), "{e}");
+}

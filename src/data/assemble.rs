@@ -45,6 +45,9 @@ pub struct Parts {
     /// Files skipped whole under `--lenient`, as "file: reason".
     pub skipped_files: Vec<String>,
     pub outcome_lines_skipped: usize,
+    /// Where the channels were listed (a card's `variables`), when a user listed them: a
+    /// listed channel no labelled record holds is then a warning, all of them an error.
+    pub channels_listed_in: Option<String>,
 }
 
 /// How a reader's records are split into folds.
@@ -106,6 +109,7 @@ pub fn assemble(mut p: Parts, settings: &PrepSettings, input_checksums: InputChe
     let normalizers: Vec<Normalizer> =
         folds.iter().map(|f| Normalizer::fit_sequences(f.train.iter().map(|&i| &p.sequences[i]), d)).collect();
     let report = build_report(&p, &strata, &settings);
+    check_listed_channels_occur(&p, &report)?;
     Ok(PreparedData {
         channels: p.channels,
         sequences: p.sequences,
@@ -120,6 +124,34 @@ pub fn assemble(mut p: Parts, settings: &PrepSettings, input_checksums: InputChe
         input_checksums,
         report,
     })
+}
+
+/// Listed channels that no labelled record holds: a warning naming each and where it was
+/// listed (a misspelt or absent code trains as if never measured); none occurring is an error.
+fn check_listed_channels_occur(p: &Parts, report: &PrepareReport) -> Result<()> {
+    let Some(listed_in) = &p.channels_listed_in else { return Ok(()) };
+    let never = &report.channels_never_observed;
+    if never.is_empty() {
+        return Ok(());
+    }
+    if never.len() == p.channels.len() {
+        bail!(
+            "none of the {} channels listed in {listed_in} ({}) occurs in a labelled record of {}: \
+             list the names the data uses",
+            never.len(),
+            never.join(", "),
+            p.records_path
+        );
+    }
+    eprintln!(
+        "warning: {} of the {} channels listed in {listed_in} never occur in a labelled record of {} ({}): \
+         they train as if never measured; check their names",
+        never.len(),
+        p.channels.len(),
+        p.records_path,
+        never.join(", ")
+    );
+    Ok(())
 }
 
 fn build_report(p: &Parts, strata: &[bool], settings: &PrepSettings) -> PrepareReport {
@@ -191,6 +223,8 @@ fn build_report(p: &Parts, strata: &[bool], settings: &PrepSettings) -> PrepareR
                 recorded_as_missing: p.missing[c],
             })
             .collect(),
+        channels_never_observed: (0..d).filter(|&c| obs_records[c] == 0).map(|c| p.channels[c].clone()).collect(),
+        channels_listed_in: p.channels_listed_in.clone(),
         tasks,
     }
 }

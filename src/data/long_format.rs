@@ -207,6 +207,7 @@ pub fn prepare_files(
         issues: read.issues,
         skipped_files: Vec::new(),
         outcome_lines_skipped: outs.issues.count(),
+        channels_listed_in: card.card.variables.as_ref().map(|_| format!("dataset card {}'s `variables`", card.path.display())),
     };
     assemble(parts, settings, InputChecksums { records_sha256, outcomes_sha256: outcomes_sha })
 }

@@ -138,6 +138,7 @@ impl PreparedData {
         let without_record: Vec<u32> = outs.keys().copied().filter(|id| !ids.contains(id)).collect();
         let length_of_stay_unknown = outcomes.iter().filter(|o| labels::los_unknown(o)).count();
         let parts = assemble::Parts {
+            channels_listed_in: None,
             channels: channels::channel_names(),
             is_static: (0..d).map(|c| c >= channels::NUM_SERIES).collect(),
             sequences,

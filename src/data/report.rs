@@ -63,6 +63,12 @@ pub struct PrepareReport {
     pub files_skipped_first: Vec<String>,
     pub outcome_lines_skipped: usize,
     pub channels: Vec<ChannelReport>,
+    /// Channels no labelled record observes (absent in reports of older versions).
+    #[serde(default)]
+    pub channels_never_observed: Vec<String>,
+    /// Where the channels were listed, when a user listed them (a card's `variables`).
+    #[serde(default)]
+    pub channels_listed_in: Option<String>,
     pub tasks: Vec<TaskReport>,
 }
 
@@ -113,6 +119,10 @@ impl PrepareReport {
                 c.implausible_dropped,
                 c.recorded_as_missing
             );
+        }
+        if !self.channels_never_observed.is_empty() {
+            let listed = self.channels_listed_in.as_ref().map(|l| format!(" (listed in {l})")).unwrap_or_default();
+            let _ = writeln!(s, "channels never observed in a labelled record{listed}: {}", self.channels_never_observed.join(", "));
         }
         let _ = writeln!(s, "label prevalence:");
         for t in &self.tasks {

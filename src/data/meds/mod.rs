@@ -238,6 +238,7 @@ pub fn prepare(card: &LoadedCard, settings: &PrepSettings) -> Result<PreparedDat
         issues: Vec::new(),
         skipped_files: Vec::new(),
         outcome_lines_skipped: 0,
+        channels_listed_in: card.card.variables.as_ref().map(|_| format!("dataset card {}'s `variables`", card.path.display())),
     };
     assemble(parts, settings, checksums(card)?)
 }
