@@ -60,6 +60,28 @@ fn metric_label(fig: &ScoredFigure, name: &str, metric: Metric) -> Result<String
     Ok(label)
 }
 
+/// The smallest move, as a share of an axis (both run 0 to 1), between two points drawn:
+/// below a pixel of the 520-pixel picture.
+const MIN_STEP: f64 = 1e-3;
+
+/// `points` less those within [`MIN_STEP`] of the last point kept on both axes; the first
+/// and the last are kept. A curve of every threshold of 100,000 label rows (an online run)
+/// would otherwise write every one of them into the SVG: megabytes a picture.
+fn thinned(points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    let Some(&last) = points.last() else { return points };
+    let mut out: Vec<(f64, f64)> = Vec::with_capacity(points.len().min(4096));
+    for p in points {
+        match out.last() {
+            Some(q) if (p.0 - q.0).abs() < MIN_STEP && (p.1 - q.1).abs() < MIN_STEP => {}
+            _ => out.push(p),
+        }
+    }
+    if out.last() != Some(&last) {
+        out.push(last);
+    }
+    out
+}
+
 /// Draws thin per-fold curves and the thick main curve with its legend entry.
 fn draw_curves<'a, DB: DrawingBackend + 'a>(
     chart: &mut Chart<'a, DB>,
@@ -72,10 +94,10 @@ where
 {
     for f in fig.folds {
         if let Ok(points) = curve(&f.probs, &f.labels) {
-            chart.draw_series(LineSeries::new(points, colour(5).mix(0.6).stroke_width(1))).map_err(plot_error)?;
+            chart.draw_series(LineSeries::new(thinned(points), colour(5).mix(0.6).stroke_width(1))).map_err(plot_error)?;
         }
     }
-    let points = curve(&fig.main.probs, &fig.main.labels).map_err(|e| anyhow::anyhow!("{}: {e}", fig.title))?;
+    let points = thinned(curve(&fig.main.probs, &fig.main.labels).map_err(|e| anyhow::anyhow!("{}: {e}", fig.title))?);
     let main = colour(0);
     chart
         .draw_series(LineSeries::new(points, main.stroke_width(3)))
@@ -229,6 +251,28 @@ mod tests {
         let b = brier(&pooled.probs, &pooled.labels).unwrap();
         assert!(cal.contains(&format!("Brier {b:.4}")) && cal.contains("predicted risk"), "{cal}");
         assert!(cal.matches("<rect").count() > 10, "histogram bars");
+    }
+
+    #[test]
+    fn curves_of_many_rows_are_thinned_below_a_pixel_and_keep_their_ends() {
+        let big = scored("online", 100_000, 7);
+        let points = roc_curve(&big.probs, &big.labels).unwrap();
+        let kept = thinned(points.clone());
+        assert_eq!((kept.first(), kept.last()), (points.first(), points.last()));
+        assert!(kept.len() < 3000 && points.len() > 50_000, "{} of {}", kept.len(), points.len());
+        // The kept points are a subsequence; every dropped point lies within a step, on both
+        // axes, of the last point kept before it.
+        let mut j = 0;
+        for p in &points[1..] {
+            if j + 1 < kept.len() && *p == kept[j + 1] {
+                j += 1;
+            } else {
+                assert!((p.0 - kept[j].0).abs() < MIN_STEP && (p.1 - kept[j].1).abs() < MIN_STEP, "{p:?} dropped, {:?} kept", kept[j]);
+            }
+        }
+        assert_eq!(j, kept.len() - 1, "every kept point is met in order");
+        let svg = roc_svg(&ScoredFigure { title: "t", main: &big, folds: &[], bootstrap: 2 }).unwrap();
+        assert!(svg.len() < 200_000, "{} bytes", svg.len());
     }
 
     #[test]

@@ -6,6 +6,7 @@
 //! - [`training`]: loss and validation curves with the best epoch and the test score;
 //! - [`run_curves`]: a run folder's `curves.svg`, the drawer the trainers hand their epochs to;
 //! - [`forest`]: AUROC per model over folds beside the published numbers;
+//! - [`online`]: online runs' AUROC by hour and risk trajectories of a few test stays;
 //! - [`paired`]: each model's paired AUROC difference from GRU-D with its interval;
 //! - [`decay`] and [`decay_source`]: GRU-D's learned decays against hours since the last
 //!   observation, per variable.
@@ -18,6 +19,7 @@ pub mod curves;
 pub mod decay;
 pub mod decay_source;
 pub mod forest;
+pub mod online;
 pub mod paired;
 pub mod run_curves;
 pub mod training;

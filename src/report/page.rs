@@ -15,10 +15,12 @@ use crate::plots::classification::{calibration_svg, pr_svg, roc_svg, Scored, Sco
 use crate::plots::decay::decay_svg;
 use crate::plots::decay_source::{decay_curves, has_decays, hour_grid, DecayCurves};
 use crate::plots::forest::{forest_svg, mean_interval, ForestRow};
+use crate::plots::online::{auroc_by_hour_svg, trajectories_svg, HourLine, Trajectory};
 use crate::plots::training::{curves_svg, CurveMarks};
 use crate::models::ModelKind;
 use crate::train::checkpoint::{load_checkpoint, RunDir};
 use crate::train::metrics::brier;
+use crate::train::predictions::Predictions;
 use crate::train::provenance::Provenance;
 use crate::train::report::{mean_std, published};
 
@@ -206,6 +208,88 @@ fn no_predictions(entry: &Entry) -> String {
     format!("no predictions.csv in these runs (trained before it was written): run `odegrud evaluate --run {run} --predictions {run}/predictions.csv`")
 }
 
+/// How many test stays the trajectories picture draws, of each kind (with and without an
+/// onset, or died and survived).
+const TRAJECTORIES_EACH: usize = 2;
+
+/// An online problem's pictures: each entry's AUROC by hour (the mean over its runs) and the
+/// risk trajectories of a few test stays of the first entry's first run. Empty for a
+/// stay-level problem.
+fn online(problem: &str, entries: &[Entry]) -> String {
+    let online_runs = |e: &Entry| e.runs.iter().filter(|r| r.summary.as_ref().is_some_and(|s| s.online.is_some())).count();
+    if entries.iter().all(|e| online_runs(e) == 0) {
+        return String::new();
+    }
+    let mut out = format!("<h3 id=\"{}\">{problem}: a prediction at every hour</h3>\n", anchor(&format!("{problem}-online")));
+    let lines: Vec<HourLine> = entries.iter().filter(|e| online_runs(e) > 0).map(|e| HourLine { name: format!("{} ({} runs)", e.name, online_runs(e)), points: mean_auroc_by_hour(e) }).collect();
+    match auroc_by_hour_svg(&format!("{problem}: test AUROC by hour since admission"), &lines) {
+        Ok(svg) => out.push_str(&figure(&format!("{problem}-auroc-by-hour"), &svg, "AUROC of the test label rows at each hour, the mean over each model's runs (docs/online.md)")),
+        Err(e) => out.push_str(&missing(&format!("AUROC by hour: {e:#}"))),
+    }
+    let first = entries.iter().flat_map(|e| e.runs.iter()).find(|r| r.predictions.as_ref().is_some_and(|p| p.times.is_some()));
+    match first.map(|r| (r, trajectories(r.predictions.as_ref().expect("found with predictions"), problem == "aki_online"))) {
+        Some((r, stays)) if !stays.is_empty() => match trajectories_svg(&format!("predicted risk of {} test stays · {}", stays.len(), r.title()), &stays) {
+            Ok(svg) => out.push_str(&figure(&format!("{problem}-trajectories"), &svg, "Each stay's predicted probability at every label hour; a dashed line marks an onset (the hour the label rows stop)")),
+            Err(e) => out.push_str(&missing(&format!("trajectories: {e:#}"))),
+        },
+        _ => out.push_str(&missing("no run with online test predictions to draw trajectories from")),
+    }
+    out
+}
+
+/// The mean over `entry`'s runs of each hour's test AUROC (hours where some run has one).
+fn mean_auroc_by_hour(entry: &Entry) -> Vec<(f64, f64)> {
+    let mut by_hour: std::collections::BTreeMap<i64, (f64, usize)> = Default::default();
+    for s in entry.runs.iter().filter_map(|r| r.summary.as_ref()).filter_map(|s| s.online.as_ref()) {
+        for h in &s.auroc_by_hour {
+            if let Some(a) = h.auroc {
+                let slot = by_hour.entry((h.time as f64 * 60.0).round() as i64).or_default();
+                slot.0 += a;
+                slot.1 += 1;
+            }
+        }
+    }
+    by_hour.into_iter().map(|(minutes, (sum, n))| (minutes as f64 / 60.0, sum / n as f64)).collect()
+}
+
+/// A few stays of online `predictions` (rows in record order, then time order), the lowest
+/// record ids of each kind: for an onset task those whose rows stop on a positive row (the
+/// onset is the next hour) and those without; otherwise positives and negatives.
+fn trajectories(predictions: &Predictions, onset_task: bool) -> Vec<Trajectory> {
+    // The one stay-outcome online task reads best in its own words.
+    let positive_words = if predictions.tasks.first().is_some_and(|t| t == "in_hospital_death") { ("died", "survived") } else { ("label 1", "label 0") };
+    let Some(times) = &predictions.times else { return Vec::new() };
+    let (labels, probs) = predictions.task(0);
+    let mut spans: Vec<(u32, std::ops::Range<usize>)> = Vec::new();
+    for (i, &id) in predictions.record_ids.iter().enumerate() {
+        match spans.last_mut() {
+            Some((last, span)) if *last == id => span.end = i + 1,
+            _ => spans.push((id, i..i + 1)),
+        }
+    }
+    spans.sort_by_key(|(id, _)| *id);
+    let last_hour = times.iter().copied().fold(f32::NEG_INFINITY, f32::max);
+    let positive = |span: &std::ops::Range<usize>| {
+        let last = span.end - 1;
+        if onset_task { labels[last] == 1.0 && times[last] < last_hour } else { labels[last] == 1.0 }
+    };
+    let mut out = Vec::new();
+    for want in [true, false] {
+        for (id, span) in spans.iter().filter(|(_, span)| positive(span) == want).take(TRAJECTORIES_EACH) {
+            let onset = (want && onset_task).then(|| times[span.end - 1] as f64 + 1.0);
+            let kind = match (onset_task, want) {
+                (true, true) => format!("onset at {} h", onset.unwrap_or_default()),
+                (true, false) => "no onset in the hours shown".into(),
+                (false, true) => positive_words.0.into(),
+                (false, false) => positive_words.1.into(),
+            };
+            let points = span.clone().map(|i| (times[i] as f64, probs[i])).collect();
+            out.push(Trajectory { name: format!("record {id} ({kind})"), points, onset });
+        }
+    }
+    out
+}
+
 /// Pooled pictures of one entry per task, with its folds drawn thin.
 fn pooled(problem: &str, entry: &Entry, tasks: &[String], bootstrap: usize) -> String {
     let mut out = format!("<h3 id=\"{}\">{} — pooled over runs</h3>\n", anchor(&format!("{problem}-{}", entry.name)), escape(&entry.name));
@@ -303,6 +387,7 @@ pub fn build_report(runs: &[RunRecord], opts: &ReportOptions) -> Result<String> 
         let _ = writeln!(body, "<h2 id=\"{problem}\">{problem}</h2>\n<p>tasks: {}</p>", escape(&tasks.join(", ")));
         body.push_str(&comparison(problem, &entries, tasks.first().map_or("", |t| t.as_str())));
         body.push_str(&decays(problem, &entries));
+        body.push_str(&online(problem, &entries));
         for e in &entries {
             body.push_str(&pooled(problem, e, &tasks, opts.bootstrap));
         }
