@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Dict, List, Mapping, Optional, Union
 
+import numpy as np
 import pandas as pd
 
 from . import _frames, _odegrud
@@ -95,9 +96,13 @@ class Dataset:
         obs = _frames.as_pandas(observations, "observations")
         outc = _frames.as_pandas(outcomes, "outcomes")
         stat = None if statics is None else _frames.as_pandas(statics, "statics")
+        if card is not None and not isinstance(card, Mapping):
+            raise DataError(f"card must be a dict of dataset-card keys (docs/own_data.md: labels, window_hours, columns, ...), not {type(card).__name__}")
         spec: Dict[str, Any] = dict(card or {})
         if "files" in spec:
             raise DataError("card: leave out 'files': from_long writes the tables itself (give path= to choose where)")
+        if not isinstance(spec.get("columns") or {}, Mapping):
+            raise DataError(f"card['columns'] must be a dict such as {{'id': 'stay_id', 'time': 'minute'}}, not {type(spec['columns']).__name__}")
         columns = {**_frames.DEFAULT_COLUMNS, **dict(spec.get("columns") or {})}
         spec["columns"] = columns
         spec.setdefault("name", "dataframe")
@@ -109,11 +114,17 @@ class Dataset:
             spec["window_hours"] = _default_window(obs, columns["time"], spec["time_unit"])
         if pd.api.types.is_timedelta64_dtype(obs[columns["time"]]) if columns["time"] in obs.columns else False:
             spec["time_unit"] = "hours"
+        _frames.card_yaml(spec)  # a value no card can hold is refused before a folder is made
         folder = Path(path) if path is not None else _frames.default_folder(str(spec["name"]), _frames.frames_digest(obs, outc, stat, card=spec))
-        folder.mkdir(parents=True, exist_ok=True)
-        spec["files"] = {"observations": "observations.csv", "outcomes": "outcomes.csv"}
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as e:
+            raise DataError(f"path {folder} cannot hold the dataset's files: {e.strerror or e} (give path= a folder, or a name to create)") from None
+        files = {"observations": "observations.csv", "outcomes": "outcomes.csv"}
         if stat is not None:
-            spec["files"]["statics"] = "statics.csv"
+            files["statics"] = "statics.csv"
+        spec["files"] = files
+        if stat is not None:
             _frames.write_wide(stat, id_name, folder / "statics.csv", "statics")
         _frames.write_wide(outc, id_name, folder / "outcomes.csv", "outcomes")
         kept = _frames.write_observations(obs, columns, folder / "observations.csv")
@@ -122,7 +133,11 @@ class Dataset:
         try:
             return cls.from_card(card_file, lenient)
         except DataError as e:
-            raise DataError(_frames.line_to_row(str(e), "observations.csv", kept, obs.index, "observations")) from None
+            message = _frames.line_to_row(str(e), "observations.csv", kept, obs.index, "observations")
+            message = _frames.line_to_row(message, "outcomes.csv", np.arange(len(outc)), outc.index, "outcomes")
+            if stat is not None:
+                message = _frames.line_to_row(message, "statics.csv", np.arange(len(stat)), stat.index, "statics")
+            raise DataError(message) from None
 
     def overrides(self) -> List[str]:
         """The ``--set`` overrides that make a config read this dataset."""
@@ -141,9 +156,13 @@ def _default_window(obs: pd.DataFrame, time_column: str, unit: str) -> float:
     if pd.api.types.is_timedelta64_dtype(t):
         hours = t.max().total_seconds() / 3600.0
     else:
-        last = pd.to_numeric(t, errors="coerce").max()
+        # Finite times only: an infinite one is the reader's error, naming its row.
+        numbers = pd.to_numeric(t, errors="coerce")
+        last = numbers[np.isfinite(numbers.to_numpy(dtype=np.float64, na_value=np.nan))].max() if pd.api.types.is_numeric_dtype(numbers) else np.nan
         scale = {"hours": 1.0, "minutes": 1 / 60.0, "seconds": 1 / 3600.0}.get(unit)
         if scale is None or pd.isna(last):
             return 48.0
         hours = float(last) * scale
+    if not math.isfinite(hours):
+        return 48.0
     return float(max(1, math.ceil(hours)))

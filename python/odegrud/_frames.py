@@ -11,7 +11,7 @@ import hashlib
 import os
 import tempfile
 from pathlib import Path
-from typing import Any, Mapping, Optional, Sequence
+from typing import Any, Dict, Mapping, Optional, Sequence
 
 import numpy as np
 import pandas as pd
@@ -24,12 +24,21 @@ DEFAULT_COLUMNS = {"id": "id", "time": "time", "variable": "variable", "value": 
 
 
 def as_pandas(frame: Any, what: str) -> pd.DataFrame:
-    """A pandas DataFrame from a pandas DataFrame or a pyarrow Table."""
+    """A pandas DataFrame from a pandas DataFrame or a pyarrow Table, with one flat name per
+    column (a column by a repeated name would be a frame, not a column, to every check)."""
     if isinstance(frame, pd.DataFrame):
-        return frame
-    if hasattr(frame, "to_pandas"):  # pyarrow.Table, polars.DataFrame
-        return frame.to_pandas()
-    raise DataError(f"{what}: expected a pandas DataFrame or a pyarrow Table, got {type(frame).__name__}")
+        df = frame
+    elif hasattr(frame, "to_pandas"):  # pyarrow.Table, polars.DataFrame
+        df = frame.to_pandas()
+    else:
+        raise DataError(f"{what}: expected a pandas DataFrame or a pyarrow Table, got {type(frame).__name__}")
+    if isinstance(df.columns, pd.MultiIndex):
+        shown = ", ".join(map(str, df.columns[:4])) + (", ..." if len(df.columns) > 4 else "")
+        raise DataError(f"{what} has MultiIndex columns ({shown}): give one name per column (flatten them)")
+    if df.columns.has_duplicates:
+        twice = sorted({str(c) for c in df.columns[df.columns.duplicated()]})
+        raise DataError(f"{what} has the column {', '.join(repr(c) for c in twice)} twice: rename or drop one copy")
+    return df
 
 
 def _need_columns(df: pd.DataFrame, names: Sequence[str], what: str) -> None:
@@ -41,12 +50,16 @@ def _need_columns(df: pd.DataFrame, names: Sequence[str], what: str) -> None:
         )
 
 
+def _plain(x: Any) -> Any:
+    """A numpy scalar as the Python number it holds (its repr is the number, not np.int64(5))."""
+    return x.item() if isinstance(x, np.generic) else x
+
+
 def _first_bad(df: pd.DataFrame, mask: np.ndarray, column: str, what: str, why: str) -> None:
     if mask.any():
         row = int(np.flatnonzero(mask)[0])
-        cell = df[column].iloc[row]
-        cell = cell.item() if isinstance(cell, np.generic) else cell
-        raise DataError(f"{what} row {row} (index {df.index[row]!r}), column {column!r}: {cell!r} {why}")
+        cell = _plain(df[column].iloc[row])
+        raise DataError(f"{what} row {row} (index {_plain(df.index[row])!r}), column {column!r}: {cell!r} {why}")
 
 
 def numeric_column(df: pd.DataFrame, column: str, what: str) -> np.ndarray:
@@ -55,6 +68,8 @@ def numeric_column(df: pd.DataFrame, column: str, what: str) -> np.ndarray:
     if pd.api.types.is_timedelta64_dtype(s):
         return s.dt.total_seconds().to_numpy(dtype=np.float64) / 3600.0
     textual = s.dtype == object or pd.api.types.is_string_dtype(s)
+    if pd.api.types.is_complex_dtype(s):
+        raise DataError(f"{what} column {column!r} has dtype {s.dtype}: it must hold real numbers")
     if pd.api.types.is_bool_dtype(s) or not (pd.api.types.is_numeric_dtype(s) or textual):
         raise DataError(f"{what} column {column!r} has dtype {s.dtype}: it must hold numbers")
     values = pd.to_numeric(s, errors="coerce").to_numpy(dtype=np.float64)
@@ -67,6 +82,8 @@ def id_column(df: pd.DataFrame, column: str, what: str) -> np.ndarray:
     values = numeric_column(df, column, what)
     _first_bad(df, np.isnan(values), column, what, "is missing: every row needs an id")
     _first_bad(df, values != np.floor(values), column, what, "is not a whole number")
+    # Beyond int64 the cast would wrap (and the reader name an id the frame does not hold).
+    _first_bad(df, np.abs(values) >= 2.0**63, column, what, "is not a whole number from 0 to 4294967295")
     return values.astype(np.int64)
 
 
@@ -136,6 +153,11 @@ def card_yaml(card: Mapping[str, Any]) -> str:
     """The card as YAML (JSON is YAML: the Rust reader names a bad key by line)."""
     import json
 
+    for key, value in card.items():
+        try:
+            json.dumps(value)
+        except (TypeError, ValueError) as e:
+            raise DataError(f"card[{key!r}]: {e}: a card holds strings, numbers, lists and dicts (docs/own_data.md)") from None
     return json.dumps(dict(card), indent=2) + "\n"
 
 
@@ -149,7 +171,7 @@ def line_to_row(message: str, file_name: str, kept: np.ndarray, index: pd.Index,
     line = int(m.group(1))
     if 2 <= line < len(kept) + 2:
         row = int(kept[line - 2])
-        return f"{message}\n(line {line} of {file_name} is row {row}, index {index[row]!r}, of the {what} frame)"
+        return f"{message}\n(line {line} of {file_name} is row {row}, index {_plain(index[row])!r}, of the {what} frame)"
     return message
 
 
@@ -159,13 +181,11 @@ def long_from_arrays(
     """PyPOTS-style arrays as a long table: ``X`` (n, T, D) with NaN for a missing value,
     ``times`` (n, T) or (T,) in hours (default: step t at hour t), channel ``names`` (default
     x0, x1, ...), record ``ids`` (default 0..n-1)."""
-    X = np.asarray(X, dtype=np.float64)
-    if X.ndim != 3:
-        raise DataError(f"X must have 3 dimensions (samples, time steps, channels), not shape {X.shape}")
+    X = sample_array(X)
     n, t, d = X.shape
     if times is None:
         times = np.broadcast_to(np.arange(t, dtype=np.float64), (n, t))
-    times = np.asarray(times, dtype=np.float64)
+    times = float_array(times, "times")
     if times.shape == (t,):
         times = np.broadcast_to(times, (n, t))
     if times.shape != (n, t):
@@ -173,6 +193,11 @@ def long_from_arrays(
     names = list(names) if names is not None else [f"x{j}" for j in range(d)]
     if len(names) != d:
         raise DataError(f"{len(names)} channel names for {d} channels")
+    seen: Dict[str, int] = {}
+    for j, name in enumerate(map(str, names)):
+        if name in seen:
+            raise DataError(f"channel_names: {name!r} is given twice (channels {seen[name]} and {j}): each channel needs its own name")
+        seen[name] = j
     ids = np.arange(n, dtype=np.int64) if ids is None else np.asarray(ids, dtype=np.int64)
     if ids.shape != (n,):
         raise DataError(f"ids must have shape ({n},), not {ids.shape}")
@@ -186,3 +211,37 @@ def long_from_arrays(
             "value": X[i, s, j],
         }
     )
+
+
+def float_array(a: Any, what: str) -> np.ndarray:
+    """``a`` as a float64 array; a DataError unless it is a rectangular array of real numbers
+    (NaN for a missing value)."""
+    if a is None:
+        raise DataError(f"{what} is None: give an array of numbers")
+    try:
+        arr = np.asarray(a)
+    except ValueError as e:  # a ragged nested list
+        raise DataError(f"{what} is not a rectangular array: {e}") from None
+    if arr.dtype.kind == "c":
+        raise DataError(f"{what} holds complex numbers (dtype {arr.dtype}): it must hold real numbers")
+    if arr.dtype.kind in "mM":
+        raise DataError(f"{what} holds dates or durations (dtype {arr.dtype}): give numbers (hours)")
+    try:
+        return arr.astype(np.float64)
+    except (TypeError, ValueError) as e:
+        raise DataError(f"{what} must hold numbers (NaN for a missing value): {e}") from None
+
+
+def sample_array(X: Any) -> np.ndarray:
+    """``X`` as a float64 array of shape (samples, time steps, channels)."""
+    X = float_array(X, "X")
+    if X.ndim != 3:
+        raise DataError(f"X must have 3 dimensions (samples, time steps, channels), not shape {X.shape}")
+    return X
+
+
+def check_observed(X: np.ndarray) -> None:
+    """Refuses samples of ``X`` with no observed value: odegrud cannot see such a record."""
+    empty = np.flatnonzero(np.isnan(X).all(axis=(1, 2)))
+    if len(empty):
+        raise DataError(f"sample(s) {empty[:10].tolist()} of X have no observed value at all: odegrud cannot see such a record")

@@ -26,6 +26,10 @@ class Classifier:
     :attr:`heldout_metrics_`). Everything is the CLI's: :attr:`run_` is an ordinary run
     folder, :attr:`model_` an exported model file.
 
+    Bad arrays raise :class:`odegrud.DataError` naming the array: a shape other than
+    (n, T, D), values that are not real numbers, labels other than 0, 1 or NaN, a sample
+    with nothing observed, repeated channel names.
+
     ``kind``: any ``model.kind`` (grud, gru_mean, gru_forward, gru_simple, ode_grud,
     ext_ode_grud, ode_rnn, latent_ode_rnn, latent_ode_ode, latent_ode_poisson, gbdt);
     ``model_options``: further ``model.*`` keys (e.g. ``solver={"method": "rk4"}``).
@@ -91,14 +95,17 @@ class Classifier:
         """Trains on ``X`` (n, T, D) with NaN for missing values, binary labels ``y`` (n,) or
         (n, K) for K tasks, and optional ``times`` (n, T) or (T,) in hours (default: step t
         at hour t)."""
-        X = np.asarray(X, dtype=np.float64)
-        labels = np.asarray(y, dtype=np.float64)
+        X = _frames.sample_array(X)
+        labels = _frames.float_array(y, "y")
+        given = labels.shape
         if labels.ndim == 1:
             labels = labels[:, None]
         if labels.ndim != 2 or labels.shape[0] != X.shape[0]:
-            raise DataError(f"y must have shape ({X.shape[0]},) or ({X.shape[0]}, K) to match X {X.shape}, not {np.shape(y)}")
+            raise DataError(f"y must have shape ({X.shape[0]},) or ({X.shape[0]}, K) to match X {X.shape}, not {given}")
+        _check_labels(labels)
         names = list(channel_names) if channel_names is not None else [f"x{j}" for j in range(X.shape[2])]
         obs = _frames.long_from_arrays(X, times, names)
+        _frames.check_observed(X)
         tasks = ["y"] if labels.shape[1] == 1 else [f"y{k}" for k in range(labels.shape[1])]
         outcomes = pd.DataFrame({"id": np.arange(X.shape[0]), **{t: labels[:, k] for k, t in enumerate(tasks)}})
         last = float(obs["time"].max()) if len(obs) else 1.0
@@ -126,11 +133,9 @@ class Classifier:
         probabilities of each task. Rows follow ``X``'s samples."""
         if not hasattr(self, "model_"):
             raise DataError("this Classifier is not fitted yet: call fit(X, y) first")
-        X = np.asarray(X, dtype=np.float64)
-        empty = np.flatnonzero(np.isnan(X).all(axis=(1, 2)))
-        if len(empty):
-            raise DataError(f"sample(s) {empty[:10].tolist()} of X have no observed value at all: odegrud cannot see such a record")
+        X = _frames.sample_array(X)
         obs = _frames.long_from_arrays(X, times, self.channel_names_)
+        _frames.check_observed(X)
         p = self.model_.predict_proba(obs)
         order = np.argsort(self.model_.last_ids)
         p = p[order]
@@ -140,3 +145,14 @@ class Classifier:
         """0/1 predictions at probability 0.5: (n,) for one task, (n, K) for K."""
         p = self.predict_proba(X, times)
         return (p[:, 1] >= 0.5).astype(int) if len(self.tasks_) == 1 else (p >= 0.5).astype(int)
+
+
+def _check_labels(labels: np.ndarray) -> None:
+    """Binary labels only: 0 or 1, NaN for a missing one (the first bad sample named)."""
+    bad = ~(np.isnan(labels) | (labels == 0) | (labels == 1))
+    if bad.any():
+        sample, task = (int(i) for i in np.argwhere(bad)[0])
+        found = np.unique(labels[~np.isnan(labels)])
+        shown = ", ".join(f"{v:g}" for v in found[:10]) + (", ..." if len(found) > 10 else "")
+        where = f"sample {sample}" if labels.shape[1] == 1 else f"sample {sample}, task {task}"
+        raise DataError(f"y must be 0 or 1 (NaN for a missing label): {where} is {labels[sample, task]:g}; y holds {shown}")
