@@ -124,20 +124,25 @@ class Dataset:
         if stat is not None:
             files["statics"] = "statics.csv"
         spec["files"] = files
-        if stat is not None:
-            _frames.write_wide(stat, id_name, folder / "statics.csv", "statics")
-        _frames.write_wide(outc, id_name, folder / "outcomes.csv", "outcomes")
-        kept = _frames.write_observations(obs, columns, folder / "observations.csv")
-        card_file = folder / "card.yaml"
-        card_file.write_text(_frames.card_yaml(spec))
-        try:
-            return cls.from_card(card_file, lenient)
-        except DataError as e:
-            message = _frames.line_to_row(str(e), "observations.csv", kept, obs.index, "observations")
-            message = _frames.line_to_row(message, "outcomes.csv", np.arange(len(outc)), outc.index, "outcomes")
+        card_text = _frames.card_yaml(spec)
+        # Each file is written beside its place and renamed over it, and one thread at a
+        # time writes and reads the folder: two fits on the same frames share the folder.
+        with _frames.folder_lock(folder):
             if stat is not None:
-                message = _frames.line_to_row(message, "statics.csv", np.arange(len(stat)), stat.index, "statics")
-            raise DataError(message) from None
+                _frames.write_wide(stat, id_name, folder / "statics.csv", "statics")
+            _frames.write_wide(outc, id_name, folder / "outcomes.csv", "outcomes")
+            kept = _frames.write_observations(obs, columns, folder / "observations.csv")
+            card_file = folder / "card.yaml"
+            with _frames.replaced(card_file) as tmp:
+                tmp.write_text(card_text)
+            try:
+                return cls.from_card(card_file, lenient)
+            except DataError as e:
+                message = _frames.line_to_row(str(e), "observations.csv", kept, obs.index, "observations")
+                message = _frames.line_to_row(message, "outcomes.csv", np.arange(len(outc)), outc.index, "outcomes")
+                if stat is not None:
+                    message = _frames.line_to_row(message, "statics.csv", np.arange(len(stat)), stat.index, "statics")
+                raise DataError(message) from None
 
     def overrides(self) -> List[str]:
         """The ``--set`` overrides that make a config read this dataset."""

@@ -10,8 +10,10 @@ from __future__ import annotations
 import hashlib
 import os
 import tempfile
+import threading
+from contextlib import contextmanager
 from pathlib import Path
-from typing import Any, Dict, Mapping, Optional, Sequence
+from typing import Any, Dict, Iterator, Mapping, Optional, Sequence
 
 import numpy as np
 import pandas as pd
@@ -104,15 +106,16 @@ def write_observations(df: pd.DataFrame, columns: Mapping[str, str], path: Path,
     categories = pd.Categorical(variable.astype(str) if not isinstance(variable.dtype, pd.CategoricalDtype) else variable)
     names = [str(c) for c in categories.categories]
     header = [columns["id"], columns["time"], columns["variable"], columns["value"]]
-    _odegrud.write_observations(
-        str(path),
-        header,
-        np.ascontiguousarray(ids, dtype="<i8").tobytes(),
-        np.ascontiguousarray(times, dtype="<f8").tobytes(),
-        np.ascontiguousarray(categories.codes, dtype="<i4").tobytes(),
-        names,
-        np.ascontiguousarray(values, dtype="<f8").tobytes(),
-    )
+    with replaced(path) as tmp:
+        _odegrud.write_observations(
+            str(tmp),
+            header,
+            np.ascontiguousarray(ids, dtype="<i8").tobytes(),
+            np.ascontiguousarray(times, dtype="<f8").tobytes(),
+            np.ascontiguousarray(categories.codes, dtype="<i4").tobytes(),
+            names,
+            np.ascontiguousarray(values, dtype="<f8").tobytes(),
+        )
     return kept
 
 
@@ -126,7 +129,38 @@ def write_wide(df: pd.DataFrame, id_name: str, path: Path, what: str) -> None:
         if c != id_name:
             out[c] = numeric_column(out, c, what)
     # Floats in their shortest round-trip form (pandas' default), as a CSV would hold them.
-    out.to_csv(path, index=False, na_rep="")
+    with replaced(path) as tmp:
+        out.to_csv(tmp, index=False, na_rep="")
+
+
+@contextmanager
+def replaced(path: Path) -> Iterator[Path]:
+    """A temporary file beside ``path`` to write, renamed over ``path`` when the block ends
+    without an error (removed otherwise): a reader of ``path`` (another thread's
+    ``from_long`` of the same frames, a run reading the dataset) sees the old file or the
+    new one, never a half-written one."""
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}-{threading.get_ident()}")
+    try:
+        yield tmp
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+
+
+_FOLDER_LOCKS: Dict[str, threading.Lock] = {}
+_FOLDER_LOCKS_GUARD = threading.Lock()
+
+
+@contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """One thread of this process at a time writes and reads the dataset folder ``folder``
+    (two fits on the same arrays write the same digest-named folder)."""
+    key = os.path.realpath(folder)
+    with _FOLDER_LOCKS_GUARD:
+        lock = _FOLDER_LOCKS.setdefault(key, threading.Lock())
+    with lock:
+        yield
 
 
 def frames_digest(*frames: Optional[pd.DataFrame], card: Mapping[str, Any]) -> str:

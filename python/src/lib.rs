@@ -21,6 +21,20 @@ pub(crate) fn detached<T: Send + 'static>(py: Python<'_>, f: impl FnOnce() -> T 
     py.detach(move || odegrud::util::stack::with_big_stack(f))
 }
 
+/// Held while a call may build or replace a data cache: the library's cache writer names its
+/// temporary file by the process id, so two threads of one process preparing the same cache
+/// (two `train` calls into one output folder) wrote one temporary file and failed ("unable
+/// to truncate a file which is already open", "No such file or directory"). One at a time,
+/// the second finds the cache the first wrote.
+static DATA_CACHE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// Runs `f` holding [`DATA_CACHE`] (call it without the GIL: the wait may be long).
+pub(crate) fn one_cache_writer<T>(f: impl FnOnce() -> T) -> T {
+    // A panic while another thread held it leaves nothing half-done that the lock protects.
+    let _held = DATA_CACHE.lock().unwrap_or_else(|poisoned| poisoned.into_inner());
+    f()
+}
+
 /// Reads and checks a long-format dataset card and its tables (as `odegrud prepare` does)
 /// and returns a JSON summary: records, channels, tasks, positives per task, folds.
 #[pyfunction]
@@ -86,7 +100,7 @@ fn evaluate(
     detached(py, move || runs.iter().try_for_each(|run| odegrud::train::session::TrainedModel::from_run(run, &candle_core::Device::Cpu).map(|_| ())))
         .map_err(|e| to_py(Step::Model, e))?;
     detached(py, move || -> anyhow::Result<String> {
-        let eval = odegrud::cli::evaluate::score(&args)?;
+        let eval = one_cache_writer(|| odegrud::cli::evaluate::score(&args))?;
         Ok(serde_json::to_string_pretty(&eval)?)
     })
     .map_err(|e| to_py(Step::Evaluate, e))

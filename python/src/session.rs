@@ -29,7 +29,7 @@ use odegrud::train::session::load_data;
 use odegrud::util::stack::BIG_STACK_BYTES;
 use pyo3::prelude::*;
 
-use crate::detached;
+use crate::{detached, one_cache_writer};
 use crate::errors::{to_py, Step, TrainingStopped};
 
 /// What the trainer reports, in the order it happens.
@@ -93,7 +93,7 @@ impl TrainSession {
         // Before the data is prepared, as `odegrud train`: a refused run builds no cache.
         check_can_start(&run, resume).map_err(|e| to_py(Step::Training, e))?;
         let for_data = cfg.clone();
-        let data = detached(py, move || load_data(&for_data, &DataArgs::default())).map_err(|e| to_py(Step::Data, e))?;
+        let data = detached(py, move || one_cache_writer(|| load_data(&for_data, &DataArgs::default()))).map_err(|e| to_py(Step::Data, e))?;
         Ok(Self { cfg, data, run, resume })
     }
 

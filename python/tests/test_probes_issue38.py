@@ -173,3 +173,55 @@ def test_a_bad_label_names_the_row_of_the_outcomes_frame(tmp_path):
     outcomes.iloc[4, 1] = 2
     with pytest.raises(odegrud.DataError, match=r"(?s)outcomes.csv line 6, column \"y\": label \"2(\.0)?\".*line 6 of outcomes.csv is row 4, index 'r4', of the outcomes frame"):
         odegrud.Dataset.from_long(obs, outcomes, path=tmp_path)
+
+
+# --- Two threads at once -------------------------------------------------------------------
+
+
+def test_two_threads_writing_the_same_dataset_at_once_both_read_it(tmp_path):
+    """Was: one thread read the card or a table while the other rewrote it ("dataset card
+    ...: unexpected end of input at line 1, column 1"): from_long of the same frames in two
+    threads (as two Classifier.fit on the same arrays) lands in one folder."""
+    rng = np.random.default_rng(0)
+    n = 3000
+    obs = pd.DataFrame({"id": np.repeat(np.arange(n), 4), "time": np.tile([0.5, 1.0, 2.0, 3.0], n), "variable": ["a", "b"] * (2 * n), "value": rng.normal(size=4 * n)})
+    outcomes = pd.DataFrame({"id": np.arange(n), "y": np.arange(n) % 2})
+    for round in range(3):
+        errors, results = [], []
+        start = threading.Barrier(4)
+
+        def read():
+            start.wait()
+            try:
+                results.append(odegrud.Dataset.from_long(obs, outcomes, path=tmp_path / "shared").records)
+            except Exception as e:  # noqa: BLE001 -- the test reports every failure
+                errors.append(e)
+
+        threads = [threading.Thread(target=read) for _ in range(4)]
+        [t.start() for t in threads]
+        [t.join(timeout=300) for t in threads]
+        assert not errors, f"round {round}: {errors}"
+        assert results == [n] * 4
+    assert not [p.name for p in (tmp_path / "shared").iterdir() if ".tmp" in p.name]
+
+
+def test_two_threads_training_into_one_output_folder_share_its_cache(tmp_path, synthetic_card):
+    """Was: both wrote the data cache through one temporary file (its name is the process id),
+    and one or both failed ("writing HDF5 cache ...: unable to truncate a file which is
+    already open", "No such file or directory")."""
+    cfg = tiny_grud_config(tmp_path, synthetic_card, epochs=1)
+    errors, runs = [], []
+    start = threading.Barrier(3)
+
+    def fit(i):
+        start.wait()
+        try:
+            runs.append(odegrud.train(cfg, set={"output.run_name": f"thread{i}"}, out=tmp_path / "runs", progress=False))
+        except Exception as e:  # noqa: BLE001
+            errors.append(e)
+
+    threads = [threading.Thread(target=fit, args=(i,)) for i in range(3)]
+    [t.start() for t in threads]
+    [t.join(timeout=600) for t in threads]
+    assert not errors, errors
+    assert len({json.dumps(r.summary["test"], sort_keys=True) for r in runs}) == 1, "the same config gives the same result"
