@@ -13,7 +13,7 @@ import pandas as pd
 from . import _frames
 from ._dataset import Dataset
 from ._model import Model
-from ._odegrud import DataError
+from ._odegrud import DataError, TrainingError
 from ._train import Run, train
 
 
@@ -24,7 +24,9 @@ class Classifier:
     fold 0 of its stratified 5-fold split: 3/5 of the samples train, 1/5 is the validation
     split early stopping and model selection use, and 1/5 is held out (its AUROC is in
     :attr:`heldout_metrics_`). Everything is the CLI's: :attr:`run_` is an ordinary run
-    folder, :attr:`model_` an exported model file.
+    folder, :attr:`model_` an exported model file. Each ``fit`` trains a new run folder
+    ``<out>/<kind>-seed<seed>-<random>`` (``out`` default: a new temporary folder), so
+    fitting again, after Ctrl-C, or several clones at once in one ``out`` never collide.
 
     Bad arrays raise :class:`odegrud.DataError` naming the array: a shape other than
     (n, T, D), values that are not real numbers, labels other than 0, 1 or NaN, a sample
@@ -118,7 +120,22 @@ class Classifier:
         }
         dataset = Dataset.from_long(obs, outcomes, card=card)
         out = Path(self.out) if self.out is not None else Path(tempfile.mkdtemp(prefix="odegrud-fit-"))
-        self.run_: Run = train(self._config(dataset, out), progress=self.progress)
+        # Each fit is a new run folder in `out` (claimed by creating it): fitting again, after
+        # Ctrl-C, or clones (GridSearchCV) fitting at once in one `out` never meet a run folder
+        # that holds another fit's checkpoint. The data cache in `out/cache/` is shared.
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            run_dir = Path(tempfile.mkdtemp(prefix=f"{self.kind}-seed{self.seed}-", dir=out))
+        except OSError as e:
+            raise TrainingError(f"out={str(out)!r} cannot hold the run folder: {e.strerror or e}") from None
+        config = self._config(dataset, out)
+        config["output"]["run_name"] = run_dir.name
+        try:
+            self.run_: Run = train(config, progress=self.progress)
+        except BaseException:
+            if not any(run_dir.iterdir()):  # refused before it started: leave no empty folder
+                run_dir.rmdir()
+            raise
         self.model_: Model = self.run_.export(out / f"{self.run_.dir.name}.safetensors")
         self.dataset_ = dataset
         self.tasks_: List[str] = tasks

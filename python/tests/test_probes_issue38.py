@@ -225,3 +225,77 @@ def test_two_threads_training_into_one_output_folder_share_its_cache(tmp_path, s
     [t.join(timeout=600) for t in threads]
     assert not errors, errors
     assert len({json.dumps(r.summary["test"], sort_keys=True) for r in runs}) == 1, "the same config gives the same result"
+
+
+def test_two_classifiers_fitting_at_once_into_one_out_folder(tmp_path):
+    """Was: a DataError from the cache race, or a TrainingError, as both fits wanted one run folder."""
+    X, y = arrays(n=80)
+    errors, fits = [], []
+    start = threading.Barrier(2)
+
+    def fit():
+        start.wait()
+        try:
+            fits.append(odegrud.Classifier("grud", hidden=4, epochs=1, out=str(tmp_path)).fit(X, y))
+        except Exception as e:  # noqa: BLE001
+            errors.append(e)
+
+    threads = [threading.Thread(target=fit) for _ in range(2)]
+    [t.start() for t in threads]
+    [t.join(timeout=600) for t in threads]
+    assert not errors, errors
+    assert fits[0].run_.dir != fits[1].run_.dir
+    assert np.array_equal(fits[0].predict_proba(X), fits[1].predict_proba(X))
+
+
+# --- Fitting again: after a fit, after Ctrl-C -----------------------------------------------
+
+
+def test_a_classifier_fits_again_into_the_same_out_folder(tmp_path):
+    """Was: TrainingError "run folder ... already holds a checkpoint: pass --resume" on the
+    second fit (scikit-learn refits, and GridSearchCV's clones share `out`)."""
+    X, y = arrays()
+    est = odegrud.Classifier("grud", hidden=4, epochs=1, out=str(tmp_path))
+    first = est.fit(X, y).run_.dir
+    second = est.fit(X, y).run_.dir
+    assert first != second and first.parent == second.parent == tmp_path
+    assert (second / "summary.json").is_file()
+
+
+INTERRUPTED_FIT = """
+import os, signal, sys, threading, time
+from pathlib import Path
+import numpy as np, odegrud
+
+out = Path(sys.argv[1])
+rng = np.random.default_rng(0)
+X = rng.normal(size=(600, 24, 3)); y = (np.arange(600) % 2).astype(float); X[:, :, 0] += y[:, None]
+
+def interrupt_after_an_epoch():
+    while not any(p.stat().st_size > 0 for p in out.glob("*/metrics.jsonl")):
+        time.sleep(0.02)
+    os.kill(os.getpid(), signal.SIGINT)
+
+threading.Thread(target=interrupt_after_an_epoch, daemon=True).start()
+est = odegrud.Classifier("grud", hidden=16, epochs=500, patience=500, out=str(out))
+try:
+    est.fit(X, y)
+    print("FINISHED")
+except odegrud.TrainingInterrupted as e:
+    print("INTERRUPTED", e.epochs_done, flush=True)
+est.set_params(epochs=2)
+est.fit(X, y)
+print("REFITTED", est.run_.dir.name, est.predict_proba(X).shape)
+"""
+
+
+def test_ctrl_c_during_fit_then_fit_again_in_the_same_process(tmp_path):
+    """Ctrl-C (SIGINT) during Classifier.fit raises TrainingInterrupted; fit then starts a new
+    run (was: TrainingError, the interrupted run's folder holding a checkpoint)."""
+    out = tmp_path / "out"
+    out.mkdir()
+    done = subprocess.run([sys.executable, "-c", INTERRUPTED_FIT, str(out)], capture_output=True, text=True, cwd=ROOT, timeout=540)
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = done.stdout.splitlines()
+    assert lines[0].startswith("INTERRUPTED"), done.stdout
+    assert lines[1].startswith("REFITTED") and lines[1].endswith("(600, 2)"), done.stdout
