@@ -238,5 +238,15 @@ fn an_online_run_predicts_every_hour_of_every_test_stay() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["problem"], "mortality_online");
     assert_eq!(summary["test"]["tasks"]["in_hospital_death"]["n"].as_u64(), Some(rows.len() as u64), "{summary}");
+
+    // The report draws the online run's AUROC by hour and a few stays' risk over the hours.
+    let html = tmp.path().join("report.html");
+    let report = Command::new(env!("CARGO_BIN_EXE_odegrud")).args(["report", "--bootstrap", "20", "--runs"]).arg(&out).arg("--out").arg(&html).output().unwrap();
+    assert!(report.status.success(), "{}", String::from_utf8_lossy(&report.stderr));
+    let page = std::fs::read_to_string(&html).unwrap();
+    for picture in ["mortality_online-auroc-by-hour", "mortality_online-trajectories"] {
+        assert!(page.contains(&format!("data-picture=\"{picture}\"")), "no {picture} in the report");
+    }
+    assert!(page.contains("(survived)") || page.contains("(died)"), "the trajectories name their stays' outcomes");
     let _ = DType::F32;
 }
