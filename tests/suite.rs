@@ -14,6 +14,7 @@ mod config;
 mod data_cache;
 mod data_real_seta;
 mod data_small;
+mod disk_faults;
 mod docs;
 mod ensemble;
 mod ext_ode_grud_init;

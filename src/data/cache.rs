@@ -215,15 +215,9 @@ fn write_file(d: &PreparedData, path: &Path) -> Result<()> {
 pub fn save(d: &PreparedData, path: &Path) -> Result<()> {
     let dir = path.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new("."));
     std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let fname = path.file_name().with_context(|| format!("{} is not a file path", path.display()))?;
     ensure_replaceable(path)?;
     remove_stale_temps(path);
-    let tmp = dir.join(format!(".{}.tmp-{}", fname.to_string_lossy(), std::process::id()));
-    let r = write_file(d, &tmp).and_then(|_| std::fs::rename(&tmp, path).map_err(Into::into));
-    if r.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    r.with_context(|| format!("writing HDF5 cache {}", path.display()))
+    crate::util::atomic::write_via_temp(path, |tmp| write_file(d, tmp))
 }
 
 /// The first bytes of every HDF5 file (at offset 0 when it has no user block, as ours).
@@ -261,7 +255,7 @@ fn starts_with_signature(path: &Path) -> bool {
     std::fs::File::open(path).and_then(|mut f| f.read_exact(&mut head)).is_ok() && head == HDF5_SIGNATURE
 }
 
-/// Removes the temporary files (`.<name>.tmp-PID`) that killed writers of the cache at
+/// Removes the temporary files (`.<name>.tmp-PID-N`) that killed writers of the cache at
 /// `path` left beside it; a live writer's file is kept. Says on stderr what it removed.
 pub fn remove_stale_temps(path: &Path) {
     for tmp in crate::util::atomic::stale_temps(path) {

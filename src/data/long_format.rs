@@ -299,6 +299,6 @@ pub fn load_or_prepare_card(card: &LoadedCard, cache_path: &Path, settings: &Pre
         }
     }
     let data = prepare_card(card, settings)?;
-    cache::save(&data, cache_path).with_context(|| format!("writing cache {}", cache_path.display()))?;
+    cache::save(&data, cache_path)?; // its error names the cache
     Ok(data)
 }

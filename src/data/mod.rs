@@ -43,7 +43,7 @@ pub use source::{read_records, DataPaths, RecordSet};
 pub use split::FoldSplit;
 pub use tensorize::{sequence_from_record, Carried, Sequence};
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use std::path::Path;
 
 /// Settings that determine the prepared data (all stored in, and checked against, the cache).
@@ -189,7 +189,7 @@ impl PreparedData {
             }
         }
         let data = Self::prepare(records, outcomes, settings)?;
-        data.save_h5(cache).with_context(|| format!("writing cache {}", cache.display()))?;
+        data.save_h5(cache)?; // its error names the cache
         Ok(data)
     }
 

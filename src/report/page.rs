@@ -20,6 +20,7 @@ use crate::plots::training::{curves_svg, CurveMarks};
 use crate::models::ModelKind;
 use crate::train::checkpoint::{load_checkpoint, RunDir};
 use crate::train::metrics::brier;
+use crate::train::online_metrics;
 use crate::train::predictions::Predictions;
 use crate::train::provenance::Provenance;
 use crate::train::report::{mean_std, published};
@@ -260,23 +261,16 @@ fn trajectories(predictions: &Predictions, onset_task: bool) -> Vec<Trajectory> 
     let positive_words = if predictions.tasks.first().is_some_and(|t| t == "in_hospital_death") { ("died", "survived") } else { ("label 1", "label 0") };
     let Some(times) = &predictions.times else { return Vec::new() };
     let (labels, probs) = predictions.task(0);
-    let mut spans: Vec<(u32, std::ops::Range<usize>)> = Vec::new();
-    for (i, &id) in predictions.record_ids.iter().enumerate() {
-        match spans.last_mut() {
-            Some((last, span)) if *last == id => span.end = i + 1,
-            _ => spans.push((id, i..i + 1)),
-        }
-    }
+    let mut spans: Vec<(u32, std::ops::Range<usize>)> =
+        online_metrics::stay_spans(&predictions.record_ids).into_iter().map(|span| (predictions.record_ids[span.start], span)).collect();
     spans.sort_by_key(|(id, _)| *id);
     let last_hour = times.iter().copied().fold(f32::NEG_INFINITY, f32::max);
-    let positive = |span: &std::ops::Range<usize>| {
-        let last = span.end - 1;
-        if onset_task { labels[last] == 1.0 && times[last] < last_hour } else { labels[last] == 1.0 }
-    };
+    let onset_of = |span: &std::ops::Range<usize>| online_metrics::onset_hour(times, &labels, span, last_hour);
+    let positive = |span: &std::ops::Range<usize>| if onset_task { onset_of(span).is_some() } else { labels[span.end - 1] == 1.0 };
     let mut out = Vec::new();
     for want in [true, false] {
         for (id, span) in spans.iter().filter(|(_, span)| positive(span) == want).take(TRAJECTORIES_EACH) {
-            let onset = (want && onset_task).then(|| times[span.end - 1] as f64 + 1.0);
+            let onset = if onset_task { onset_of(span).map(f64::from) } else { None };
             let kind = match (onset_task, want) {
                 (true, true) => format!("onset at {} h", onset.unwrap_or_default()),
                 (true, false) => "no onset in the hours shown".into(),

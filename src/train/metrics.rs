@@ -310,7 +310,7 @@ pub const MIN_BOOTSTRAP: usize = 20;
 pub fn check_bootstrap_count(n: usize, flag: &str) -> anyhow::Result<()> {
     if n < MIN_BOOTSTRAP {
         anyhow::bail!(
-            "{flag} {n} is too few resamples for a 95% interval: give at least {MIN_BOOTSTRAP} (the default, 1000, is what the results use)"
+            "{flag} {n} is too few resamples for a 95% interval: give at least {MIN_BOOTSTRAP} (the committed results use 1000)"
         );
     }
     Ok(())

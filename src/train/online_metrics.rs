@@ -64,8 +64,8 @@ pub fn online_summary(predictions: &Predictions, onset_task: bool, last_hour: f3
     })
 }
 
-/// Row ranges of consecutive rows with the same record id.
-fn stay_spans(ids: &[u32]) -> Vec<std::ops::Range<usize>> {
+/// Row ranges of consecutive rows with the same record id (one stay's label rows).
+pub fn stay_spans(ids: &[u32]) -> Vec<std::ops::Range<usize>> {
     let mut spans = Vec::new();
     let mut start = 0;
     for i in 1..=ids.len() {
@@ -102,16 +102,21 @@ fn alarm_threshold(probs: &[f64], fraction: f64) -> f64 {
     sorted.get(k.min(sorted.len().saturating_sub(1))).copied().unwrap_or(1.0)
 }
 
+/// The onset hour of one stay's label rows `span` of an onset task, or None when no onset
+/// falls inside the labelled hours: an onset stay's label rows end positive at the hour
+/// before its onset (the rows after it are excluded), while a stay that is still positive
+/// at `last_hour` is positive only because its onset lies past the hours labelled.
+pub fn onset_hour(times: &[f32], labels: &[f64], span: &std::ops::Range<usize>, last_hour: f32) -> Option<f32> {
+    let last = span.end - 1;
+    (labels[last] == 1.0 && times[last] < last_hour).then(|| times[last] + 1.0)
+}
+
 fn onset_alarms(times: &[f32], labels: &[f64], probs: &[f64], stays: &[std::ops::Range<usize>], last_hour: f32, fraction: f64) -> OnsetAlarms {
     let threshold = alarm_threshold(probs, fraction);
     let (mut onsets, mut leads) = (0, Vec::new());
     for span in stays {
-        let last = span.end - 1;
-        if labels[last] != 1.0 || times[last] >= last_hour {
-            continue; // no onset inside the labelled hours
-        }
+        let Some(onset) = onset_hour(times, labels, span, last_hour) else { continue };
         onsets += 1;
-        let onset = times[last] + 1.0;
         let first_alarm = span.clone().find(|&i| times[i] >= onset - ALARM_WINDOW_HOURS && probs[i] >= threshold);
         if let Some(i) = first_alarm {
             leads.push((onset - times[i]) as f64);

@@ -41,13 +41,17 @@ pub fn write(path: &Path, keys: &[(i64, i64)], sample_ids: &[u32], labels: Optio
         Arc::new(Float64Array::from(probs.to_vec())),
     ];
     let batch = RecordBatch::try_new(Arc::new(schema()), columns)?;
-    let tmp = path.with_extension("parquet.tmp");
-    let file = std::fs::File::create(&tmp).with_context(|| format!("cannot create {}", tmp.display()))?;
-    let mut writer = ArrowWriter::try_new(file, batch.schema(), None)?;
-    writer.write(&batch)?;
-    writer.close().with_context(|| format!("writing {}", tmp.display()))?;
-    std::fs::rename(&tmp, path).with_context(|| format!("cannot move {} to {}", tmp.display(), path.display()))?;
-    Ok(())
+    crate::util::atomic::write_atomic(path, &parquet_bytes(&batch)?)
+}
+
+/// One record batch as the bytes of a parquet file (built in memory: a predictions file is
+/// small, and the atomic writer then handles the disk's errors as for every other file).
+fn parquet_bytes(batch: &RecordBatch) -> Result<Vec<u8>> {
+    let mut bytes = Vec::new();
+    let mut writer = ArrowWriter::try_new(&mut bytes, batch.schema(), None)?;
+    writer.write(batch)?;
+    writer.close()?;
+    Ok(bytes)
 }
 
 /// True when `path` is a parquet file with the columns of a MEDS predictions file (so
