@@ -1,6 +1,6 @@
 //! Online prediction (issue 36): a prediction at every label time of a stay from one pass.
 //! The causal models' prediction at t is the stay-level prediction on the window that ends
-//! at t; nothing after t reaches it; models that cannot predict online are refused by name;
+//! at t (ODE-RNN's, that window's state evolved to t); nothing after t reaches it; models that cannot predict online are refused by name;
 //! a run on set-a-format data writes one prediction per label time.
 
 use crate::common;
@@ -63,10 +63,11 @@ fn logits_of(inst: &Instance, batch: &Batch) -> Vec<f32> {
     inst.model.forward(batch, &mut ctx).unwrap().logits.flatten_all().unwrap().to_vec1::<f32>().unwrap()
 }
 
-/// The causal kinds and their configs (GRU-D fused and taped, and the GRU baselines).
-fn online_models() -> Vec<(String, ModelConfig)> {
+/// The causal kinds whose prediction at t reads the state after the last step before t
+/// (GRU-D fused and taped, the GRU baselines, ODE-GRU-D fused and taped, Extended).
+fn state_reading_models() -> Vec<(String, ModelConfig)> {
     let mut out = Vec::new();
-    for kind in [ModelKind::Grud, ModelKind::GruMean, ModelKind::GruForward, ModelKind::GruSimple] {
+    for kind in [ModelKind::Grud, ModelKind::GruMean, ModelKind::GruForward, ModelKind::GruSimple, ModelKind::OdeGrud, ModelKind::ExtOdeGrud] {
         out.push((kind.name().to_string(), ModelConfig::plain(kind, 6)));
     }
     let mut taped = ModelConfig::plain(ModelKind::Grud, 6);
@@ -74,6 +75,29 @@ fn online_models() -> Vec<(String, ModelConfig)> {
         c.fused = false;
     }
     out.push(("grud (taped)".into(), taped));
+    let mut taped = ModelConfig::plain(ModelKind::OdeGrud, 6);
+    if let ModelConfig::OdeGrud(c) = &mut taped {
+        c.fused = false;
+    }
+    out.push(("ode_grud (taped)".into(), taped));
+    out
+}
+
+/// ODE-RNN with `hours` per ODE time unit (48 by default), fused or taped.
+fn ode_rnn(time_scale: f64, fused: bool) -> ModelConfig {
+    let mut cfg = ModelConfig::plain(ModelKind::OdeRnn, 6);
+    if let ModelConfig::OdeRnn(c) = &mut cfg {
+        c.time_scale = time_scale;
+        c.fused = fused;
+    }
+    cfg
+}
+
+/// Every causal kind: those above and ODE-RNN, which evolves its state to the label time.
+fn online_models() -> Vec<(String, ModelConfig)> {
+    let mut out = state_reading_models();
+    out.push(("ode_rnn".into(), ode_rnn(48.0, true)));
+    out.push(("ode_rnn (taped)".into(), ode_rnn(48.0, false)));
     out
 }
 
@@ -83,9 +107,13 @@ fn hours(range: std::ops::RangeInclusive<u32>) -> Vec<f32> {
 
 #[test]
 fn the_prediction_at_t_is_the_one_on_the_window_that_ends_at_t() {
+    // ODE-RNN with an ODE time unit of 10^9 hours barely moves between its last step and t,
+    // so it too reads the window's state (its evolution to t is the next test's).
+    let mut models = state_reading_models();
+    models.push(("ode_rnn (time barely moves)".into(), ode_rnn(1e9, true)));
     let seqs = random_sequences(5, 1);
     let times: Vec<Vec<f32>> = (0..seqs.len()).map(|i| hours(1..=34).into_iter().map(|t| t - 0.5 * (i % 2) as f32).collect()).collect();
-    for (name, cfg) in online_models() {
+    for (name, cfg) in models {
         let inst = Instance::new(&cfg, &Dims { channels: 3, tasks: 1 }, 4, &Device::Cpu).unwrap();
         let online = online_logits(&inst, &seqs, &times);
         let mut r = 0;
@@ -105,6 +133,27 @@ fn the_prediction_at_t_is_the_one_on_the_window_that_ends_at_t() {
             }
         }
         assert_eq!(r, online.len());
+    }
+}
+
+#[test]
+fn ode_rnn_evolves_its_state_from_the_last_step_to_the_label_time() {
+    // One observation at hour 0, labels every half hour after it: the window is the same
+    // for every label, so only the evolution over the hours since that step moves the
+    // prediction; with a time unit of 10^9 hours it does not move.
+    let mut seq = Sequence::empty(1, 3);
+    seq.push_step(0.0, [(0, 1.5), (2, -0.5)]);
+    let times = vec![(2..=20).map(|k| k as f32 * 0.5).collect::<Vec<f32>>()];
+    for fused in [true, false] {
+        let logits = |time_scale: f64| {
+            let inst = Instance::new(&ode_rnn(time_scale, fused), &Dims { channels: 3, tasks: 1 }, 8, &Device::Cpu).unwrap();
+            online_logits(&inst, std::slice::from_ref(&seq), &times)
+        };
+        let (moving, still) = (logits(2.0), logits(1e9));
+        let spread = |v: &[f32]| v.iter().fold(f32::NEG_INFINITY, |a, &b| a.max(b)) - v.iter().fold(f32::INFINITY, |a, &b| a.min(b));
+        assert!(spread(&still) < 1e-5, "fused {fused}: {still:?}");
+        assert!(spread(&moving) > 1e-3, "fused {fused}: the state should evolve between 1 h and 10 h: {moving:?}");
+        assert!((moving[0] - still[0]).abs() > 1e-5, "fused {fused}: an hour's evolution moves the first prediction");
     }
 }
 
@@ -190,19 +239,20 @@ fn online_problems_refuse_models_that_cannot_predict_online() {
     let with = |problem: &str, model: &str| format!("data:\n  set: a\n  problem: {problem}\nmodel:\n  kind: {model}\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
     let latent = config_error(&with("aki_online", "latent_ode"));
     assert!(latent.contains("latent_ode") && latent.contains("backwards") && latent.contains("grud"), "{latent}");
-    for kind in ["ode_grud", "ext_ode_grud", "ode_rnn", "gbdt"] {
+    for kind in ["gbdt"] {
         let err = config_error(&with("mortality_online", kind));
-        assert!(err.contains("data.problem = mortality_online") && err.contains(kind) && err.contains("online"), "{kind}: {err}");
+        assert!(err.contains("data.problem = mortality_online") && err.contains("online"), "{kind}: {err}");
     }
     let pooled = config_error("data:\n  set: a\n  problem: aki_online\nmodel:\n  kind: grud\n  readout: pooled\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
     assert!(pooled.contains("readout") && pooled.contains("last"), "{pooled}");
-    for kind in ["grud", "gru_mean", "gru_forward", "gru_simple"] {
+    for kind in ["grud", "gru_mean", "gru_forward", "gru_simple", "ode_rnn", "ode_grud", "ext_ode_grud"] {
         ExperimentConfig::from_yaml(&with("aki_online", kind), "t.yaml", &[]).unwrap_or_else(|e| panic!("{kind}: {e:#}"));
     }
 }
 
 /// `odegrud train` of GRU-D on `mortality_online` (synthetic set-a-format records):
-/// `predictions.csv` has a row per stay and hour, and the metrics are over all of them.
+/// `predictions.csv` has a row per stay and hour, and the metrics are over all of them;
+/// the ODE models' online runs do the same.
 #[test]
 fn an_online_run_predicts_every_hour_of_every_test_stay() {
     let tmp = tempfile::tempdir().unwrap();
@@ -238,6 +288,23 @@ fn an_online_run_predicts_every_hour_of_every_test_stay() {
     let summary: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap();
     assert_eq!(summary["problem"], "mortality_online");
     assert_eq!(summary["test"]["tasks"]["in_hospital_death"]["n"].as_u64(), Some(rows.len() as u64), "{summary}");
+
+    for kind in ["ode_rnn", "ode_grud", "ext_ode_grud"] {
+        let result = Command::new(env!("CARGO_BIN_EXE_odegrud"))
+            .args(["train", "--config"])
+            .arg(&config)
+            .args(["--set", &format!("model.kind={kind}"), "--set", "training.epochs=1", "--records"])
+            .arg(&records)
+            .arg("--outcomes")
+            .arg(&outcomes)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(result.status.success(), "{kind}: {}", String::from_utf8_lossy(&result.stderr));
+        let csv = std::fs::read_to_string(out.join(format!("mortality_online-{kind}-fold0-seed0/predictions.csv"))).unwrap();
+        assert_eq!(csv.lines().count() - 1, rows.len(), "{kind}: one row per test stay and hour, as GRU-D's");
+    }
 
     // The report draws the online run's AUROC by hour and a few stays' risk over the hours.
     let html = tmp.path().join("report.html");

@@ -86,18 +86,24 @@ pub struct LabelPoints {
     pub rows: Vec<usize>,
     pub seen: Vec<usize>,
     pub times: Vec<f32>,
+    /// Hours from the last step a point reads (its time, `seq.times[seen - 1]`) to the
+    /// point's time; 0 where it reads no step. A continuous-time model evolves its state
+    /// over this span to predict at the label time itself (ODE-RNN).
+    pub hours_since_seen: Vec<f32>,
 }
 
 impl LabelPoints {
     /// The points of label times `times[b]` (hours, increasing) of each sequence `seqs[b]`
     /// at a grid of `resolution_minutes`.
     pub fn of(seqs: &[&Sequence], times: &[Vec<f32>], resolution_minutes: u32) -> Self {
-        let mut points = Self { rows: Vec::new(), seen: Vec::new(), times: Vec::new() };
+        let mut points = Self { rows: Vec::new(), seen: Vec::new(), times: Vec::new(), hours_since_seen: Vec::new() };
         for (b, (seq, ts)) in seqs.iter().zip(times).enumerate() {
             for &t in ts {
+                let seen = super::online::steps_seen(seq, t, resolution_minutes);
                 points.rows.push(b);
-                points.seen.push(super::online::steps_seen(seq, t, resolution_minutes));
+                points.seen.push(seen);
                 points.times.push(t);
+                points.hours_since_seen.push(if seen == 0 { 0.0 } else { t - seq.times[seen - 1] });
             }
         }
         points

@@ -89,6 +89,9 @@ pub enum ModelConfig {
     Stack(StackConfig),
 }
 
+/// The model kinds that predict online, as the errors of the others list them.
+pub const ONLINE_KINDS: &str = "grud, gru_mean, gru_forward, gru_simple, ode_rnn, ode_grud or ext_ode_grud";
+
 impl ModelConfig {
     pub fn kind(&self) -> ModelKind {
         match self {
@@ -133,36 +136,28 @@ impl ModelConfig {
         }
     }
 
-    /// Checks the values; the error names the key and a valid range.
     /// Whether the model predicts at label times inside a stay from one pass (an online
     /// problem); `Err` says why not and what to use instead.
     pub fn predicts_online(&self) -> Result<(), String> {
-        let not_yet = |kind: &str| {
-            Err(format!(
-                "model kind {kind} does not predict online yet (its state at a label time needs a solve to that time, \
-                 not built yet); online problems run with grud, gru_mean, gru_forward or gru_simple"
-            ))
-        };
         match self {
             ModelConfig::Grud(c) if c.readout != crate::models::layers::readout::Readout::Last => Err(
                 "model.readout pooled or summary reads the whole stay, so it cannot predict online: use `readout: last`".into(),
             ),
             ModelConfig::Grud(_) | ModelConfig::GruMean(_) | ModelConfig::GruForward(_) | ModelConfig::GruSimple(_) => Ok(()),
+            ModelConfig::OdeGrud(_) | ModelConfig::ExtOdeGrud(_) | ModelConfig::OdeRnn(_) => Ok(()),
             ModelConfig::LatentOde(_) => Err("model kind latent_ode cannot predict online: its encoder reads the stay backwards \
                  from its last observation, so it would see the future of every label time inside the stay; \
-                 use grud or a GRU baseline"
+                 use ode_rnn (its forward-in-time counterpart), grud or a GRU baseline"
                 .into()),
-            ModelConfig::OdeGrud(_) => not_yet("ode_grud"),
-            ModelConfig::ExtOdeGrud(_) => not_yet("ext_ode_grud"),
-            ModelConfig::OdeRnn(_) => not_yet("ode_rnn"),
             ModelConfig::Gbdt(_) | ModelConfig::Stack(_) => Err(format!(
                 "model kind {} does not predict online yet (its per-hour features are not built yet); \
-                 online problems run with grud, gru_mean, gru_forward or gru_simple",
+                 online problems run with {ONLINE_KINDS}",
                 self.kind().name()
             )),
         }
     }
 
+    /// Checks the values; the error names the key and a valid range.
     pub fn validate(&self) -> Result<(), String> {
         match self {
             ModelConfig::Grud(c) => c.validate(),

@@ -257,6 +257,25 @@ pub fn scan_steps_with(
     Ok(state)
 }
 
+/// As [`scan_steps_with`], returning part 0 of the state after every step, (T, B,
+/// widths[0]) (on a sequence's padding steps its last real state), for the label points
+/// of an online batch.
+pub fn scan_steps_states_with(
+    batch: &Batch,
+    widths: &[usize],
+    mut step: impl FnMut(usize, &[Tensor]) -> Result<Vec<Tensor>>,
+) -> Result<Tensor> {
+    let (dtype, dev) = (batch.x[0].dtype(), batch.x[0].device());
+    let mut state = widths.iter().map(|&w| Tensor::zeros((batch.size(), w), dtype, dev)).collect::<Result<Vec<_>>>()?;
+    let mut states = Vec::with_capacity(batch.steps());
+    for t in 0..batch.steps() {
+        let next = step(t, &state)?;
+        state = state.iter().zip(next).map(|(prev, new)| advance(batch, t, prev, new)).collect::<Result<Vec<_>>>()?;
+        states.push(state[0].clone());
+    }
+    Tensor::stack(&states, 0)
+}
+
 /// Which rows step `t` is real for, as a row scale (1 real, 0 padding; none when all are real).
 fn real_rows(batch: &Batch, t: usize) -> RowScale {
     if batch.all_valid(t) {

@@ -39,7 +39,7 @@ use crate::models::layers::activation::softplus;
 use crate::models::layers::decay::decay_from_rate;
 use crate::models::layers::filter_linear::FilterLinear;
 use crate::models::layers::fused_host::{fused_ops_supported, pack};
-use crate::models::layers::gru_cell::{advance, scan_steps_with, CellVelocity, GruCell};
+use crate::models::layers::gru_cell::{advance, scan_steps_states_with, scan_steps_with, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, solve_rows_adjoint, SolveStats, SolverConfig};
@@ -324,6 +324,12 @@ impl ExtOdeGruD {
     }
 
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, SolveStats)> {
+        self.scan(batch, false)
+    }
+
+    /// The hidden state after every step (T, B, H), or after each patient's last step
+    /// (B, H), with the solver statistics: one step rule for both.
+    fn scan(&self, batch: &Batch, every_step: bool) -> Result<(Tensor, SolveStats)> {
         let mut stats = SolveStats::default();
         let width = 2 * self.decay.channels;
         let velocity = CellVelocity::new(&self.cell, self.run.fused, &batch.x[0])?;
@@ -338,7 +344,7 @@ impl ExtOdeGruD {
             None => None,
         };
         let dims = FrontDims { batch: batch.size(), channels: self.decay.channels, hidden: self.hidden };
-        let h = scan_steps_with(batch, &[self.hidden, width], |t, state| {
+        let step = |t: usize, state: &[Tensor]| {
             let (h, rates) = (&state[0], &state[1]);
             let rates = self.decay.advance_rates(batch, t, (t > 0).then_some(rates), params.as_ref(), &self.solver, &self.run, &mut stats)?;
             let (h_hat, inp) = match &front {
@@ -354,14 +360,28 @@ impl ExtOdeGruD {
             let durations = step_durations(batch, t, self.interval, self.run.time_scale)?;
             let h = solve_hidden(&velocity, &self.solver, &inp, &h_hat, &durations, &mut stats)?;
             Ok(vec![h, rates])
-        })?;
-        Ok((h.into_iter().next().expect("scan returns the hidden state first"), stats))
+        };
+        let widths = [self.hidden, width];
+        let h = if every_step {
+            scan_steps_states_with(batch, &widths, step)?
+        } else {
+            scan_steps_with(batch, &widths, step)?.into_iter().next().expect("scan returns the hidden state first")
+        };
+        Ok((h, stats))
     }
 }
 
 impl Classifier for ExtOdeGruD {
+    /// Online, a label point reads the state after the last step before its time, as
+    /// ODE-GRU-D's does (the decay ODEs run over each gap at the step that ends it).
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
-        let (h, stats) = self.encode(batch)?;
+        let (h, stats) = match &batch.label_points {
+            Some(points) => {
+                let (states, stats) = self.scan(batch, true)?;
+                (points.gather_states(&states)?, stats)
+            }
+            None => self.encode(batch)?,
+        };
         Ok(ModelOutput { logits: self.head.forward(&h, ctx)?, aux_loss: None, stats })
     }
 }

@@ -19,7 +19,7 @@ use crate::models::config::{
 };
 use crate::models::grud::grud::GrudFront;
 use crate::models::layers::fused_host::RowScale;
-use crate::models::layers::gru_cell::{scan_steps, CellVelocity, InputPart};
+use crate::models::layers::gru_cell::{scan_steps, scan_steps_states, CellVelocity, InputPart};
 use crate::models::layers::head::Head;
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, solve_rows_adjoint, solve_scaled, SolveStats, SolverConfig};
@@ -160,24 +160,40 @@ impl OdeGruD {
 
     /// The hidden state at each patient's last step (B, H) and the solver statistics.
     pub fn encode(&self, batch: &Batch) -> Result<(Tensor, SolveStats)> {
+        self.scan(batch, false)
+    }
+
+    /// The hidden state after every step (T, B, H), or after each patient's last step
+    /// (B, H), with the solver statistics: one step rule for both.
+    fn scan(&self, batch: &Batch, every_step: bool) -> Result<(Tensor, SolveStats)> {
         let mut stats = SolveStats::default();
         let velocity = CellVelocity::new(&self.front.cell, self.fused, &batch.x[0])?;
         let packed_front = if velocity.is_fused() { Some(self.front.packed()?) } else { None };
-        let h = scan_steps(batch, self.hidden, false, |t, h| {
+        let step = |t: usize, h: &Tensor| {
             let (h_hat, inp) = match &packed_front {
                 Some(p) => self.front.prepare_step_fused(batch, t, h, p)?,
                 None => self.front.prepare_step(batch, t, h)?,
             };
             let durations = step_durations(batch, t, self.interval, self.time_scale)?;
             solve_hidden(&velocity, &self.solver, &inp, &h_hat, &durations, &mut stats)
-        })?;
+        };
+        let h = if every_step { scan_steps_states(batch, self.hidden, step)? } else { scan_steps(batch, self.hidden, false, step)? };
         Ok((h, stats))
     }
 }
 
 impl Classifier for OdeGruD {
+    /// Online, a label point reads the state after the last step before its time: the
+    /// hidden ODE runs at observations (the input held over each solve), and between them
+    /// the state waits for the next step's decay, as GRU-D's does.
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
-        let (h, stats) = self.encode(batch)?;
+        let (h, stats) = match &batch.label_points {
+            Some(points) => {
+                let (states, stats) = self.scan(batch, true)?;
+                (points.gather_states(&states)?, stats)
+            }
+            None => self.encode(batch)?,
+        };
         Ok(ModelOutput { logits: self.head.forward(&h, ctx)?, aux_loss: None, stats })
     }
 }

@@ -11,7 +11,7 @@ use crate::models::config::{
     check_hidden_and_dropout, check_ode_units, check_positive, check_solver, default_dropout, default_fused, default_hidden, default_solver,
 };
 use crate::models::layers::fused_host::RowScale;
-use crate::models::layers::gru_cell::{scan_steps, CellVelocity, GruCell};
+use crate::models::layers::gru_cell::{scan_steps, scan_steps_states, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
 use crate::models::layers::mlp::{MlpRhs, TanhMlp};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
@@ -129,25 +129,53 @@ impl OdeRnnEncoder {
     /// gap[t] before step t; backwards (from each sample's last step to its first),
     /// backwards in time over gap[t + 1] before step t.
     pub fn run(&self, batch: &Batch, inputs: &[Tensor], backwards: bool, stats: &mut SolveStats) -> Result<Tensor> {
-        let steps = batch.steps();
+        let parts = self.parts(batch)?;
+        scan_steps(batch, self.hidden, backwards, |t, h| self.step(&parts, batch, inputs, backwards, t, h, stats))
+    }
+
+    /// The state after every step forwards (T, B, H) (on padding, each sample's last state).
+    pub fn run_states(&self, batch: &Batch, inputs: &[Tensor], stats: &mut SolveStats) -> Result<Tensor> {
+        let parts = self.parts(batch)?;
+        scan_steps_states(batch, self.hidden, |t, h| self.step(&parts, batch, inputs, false, t, h, stats))
+    }
+
+    /// Evolves states `h` (R, H) under the ODE alone for `hours` (R,) each: from a last
+    /// observation to a label time.
+    pub fn evolve(&self, h: &Tensor, hours: &Tensor, stats: &mut SolveStats) -> Result<Tensor> {
+        let rhs = MlpRhs::new(&self.ode_func, self.fused, h)?;
+        evolve_with(&rhs, &self.solver, h, &hours.affine(1.0 / self.time_scale, 0.0)?, stats)
+    }
+
+    fn parts(&self, batch: &Batch) -> Result<(MlpRhs<'_>, CellVelocity<'_>)> {
         let like = &batch.x[0];
-        let rhs = MlpRhs::new(&self.ode_func, self.fused, like)?;
-        let jump = CellVelocity::new(&self.cell, self.fused, like)?;
-        scan_steps(batch, self.hidden, backwards, |t, h| {
-            // Backwards, time runs from s_{t+1} down to s_t: a negative duration.
-            let gap = if !backwards {
-                Some(batch.gap[t].clone())
-            } else if t + 1 < steps {
-                Some(batch.gap[t + 1].neg()?)
-            } else {
-                None
-            };
-            let h_ode = match gap {
-                Some(g) => evolve_with(&rhs, &self.solver, h, &g.affine(1.0 / self.time_scale, 0.0)?, stats)?,
-                None => h.clone(),
-            };
-            jump.step(&inputs[t], &h_ode)
-        })
+        Ok((MlpRhs::new(&self.ode_func, self.fused, like)?, CellVelocity::new(&self.cell, self.fused, like)?))
+    }
+
+    /// One step: the solve over the gap before step `t` (see [`Self::run`]), then the jump.
+    #[allow(clippy::too_many_arguments)]
+    fn step(
+        &self,
+        (rhs, jump): &(MlpRhs<'_>, CellVelocity<'_>),
+        batch: &Batch,
+        inputs: &[Tensor],
+        backwards: bool,
+        t: usize,
+        h: &Tensor,
+        stats: &mut SolveStats,
+    ) -> Result<Tensor> {
+        // Backwards, time runs from s_{t+1} down to s_t: a negative duration.
+        let gap = if !backwards {
+            Some(batch.gap[t].clone())
+        } else if t + 1 < batch.steps() {
+            Some(batch.gap[t + 1].neg()?)
+        } else {
+            None
+        };
+        let h_ode = match gap {
+            Some(g) => evolve_with(rhs, &self.solver, h, &g.affine(1.0 / self.time_scale, 0.0)?, stats)?,
+            None => h.clone(),
+        };
+        jump.step(&inputs[t], &h_ode)
     }
 }
 
@@ -185,9 +213,19 @@ impl Classifier for OdeRnn {
         false
     }
 
+    /// Online, a label point reads the state after the last step before its time,
+    /// evolved by the ODE from that step's time to the label time itself.
     fn forward(&self, batch: &Batch, ctx: &mut ForwardCtx) -> Result<ModelOutput> {
         let mut stats = SolveStats::default();
-        let h = self.encoder.run(batch, &masked_inputs(batch)?, false, &mut stats)?;
+        let inputs = masked_inputs(batch)?;
+        let h = match &batch.label_points {
+            Some(points) => {
+                let states = self.encoder.run_states(batch, &inputs, &mut stats)?;
+                let hours = Tensor::new(points.hours_since_seen.as_slice(), batch.x[0].device())?.to_dtype(batch.x[0].dtype())?;
+                self.encoder.evolve(&points.gather_states(&states)?, &hours, &mut stats)?
+            }
+            None => self.encoder.run(batch, &inputs, false, &mut stats)?,
+        };
         Ok(ModelOutput { logits: self.head.forward(&h, ctx)?, aux_loss: None, stats })
     }
 }
