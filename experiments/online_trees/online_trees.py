@@ -23,10 +23,16 @@ Usage: online_trees.py PROBLEM SET_A_TAR_GZ LABELS_CSV SPLITS_DIR RUNS_DIR ENTRY
   RUNS_DIR holds PROBLEM-ENTRY-fold{K}-seed{S}/predictions.csv (a folder of run folders such as
   checkpoints/) or PROBLEM/ENTRY/fold{K}-seed{S}/predictions.csv.gz (results/online/runs/, the
   committed copies). Writes markdown to stdout.
+  TREES_CACHE (environment, optional): a folder where each booster's test predictions are kept,
+  named by a SHA-256 of everything that determines them (the training, validation and test
+  rows' features and labels, the parameters, the seed, LightGBM's version), so that pairing
+  a second sequence model against the same trees reuses them instead of training again; a
+  changed input gives another name, never a stale file.
 """
 import collections
 import csv
 import gzip
+import hashlib
 import os
 import sys
 import tarfile
@@ -193,6 +199,32 @@ def onset_alarms(times, labels, probs, records, fraction=0.05, window=6.0, last_
     return len(leads) / onsets, (float(np.median(leads)) if leads else float("nan"))
 
 
+def trained_predictions(X, y, names, tr, va, te, seed):
+    """One booster's test predictions and best iteration, trained here or read from
+    TREES_CACHE (see the module's docstring)."""
+    cache = os.environ.get("TREES_CACHE")
+    path = None
+    if cache:
+        h = hashlib.sha256()
+        for a in (X[tr], y[tr], X[va], y[va], X[te]):
+            h.update(np.ascontiguousarray(a).tobytes())
+        h.update(repr((sorted(PARAMS.items()), NUM_ITERATIONS, EARLY_STOPPING, seed, names, lgb.__version__)).encode())
+        path = os.path.join(cache, h.hexdigest() + ".npy")
+        if os.path.exists(path):
+            saved = np.load(path)
+            return saved[1:], int(saved[0])
+    booster = lgb.train(dict(PARAMS, seed=seed), lgb.Dataset(X[tr], y[tr], feature_name=names),
+                        NUM_ITERATIONS, valid_sets=[lgb.Dataset(X[va], y[va], feature_name=names)],
+                        callbacks=[lgb.early_stopping(EARLY_STOPPING, first_metric_only=True, verbose=False)])
+    p = booster.predict(X[te], num_iteration=booster.best_iteration)
+    if path:
+        os.makedirs(cache, exist_ok=True)
+        tmp = f"{path}.tmp-{os.getpid()}.npy"
+        np.save(tmp, np.concatenate([[booster.best_iteration], p]))
+        os.replace(tmp, path)
+    return p, booster.best_iteration
+
+
 def main(problem, tar_path, labels_path, splits_dir, runs_dir, entry, seeds):
     seeds = [int(s) for s in seeds.split()]
     t0 = time.time()
@@ -227,12 +259,9 @@ def main(problem, tar_path, labels_path, splits_dir, runs_dir, entry, seeds):
             fold_of[int(r)] = k
         for s in seeds:
             t1 = time.time()
-            booster = lgb.train(dict(PARAMS, seed=s), lgb.Dataset(X[tr], y[tr], feature_name=names),
-                                NUM_ITERATIONS, valid_sets=[lgb.Dataset(X[va], y[va], feature_name=names)],
-                                callbacks=[lgb.early_stopping(EARLY_STOPPING, first_metric_only=True, verbose=False)])
-            p = booster.predict(X[te], num_iteration=booster.best_iteration)
+            p, best_iteration = trained_predictions(X, y, names, tr, va, te, s)
             trees_seconds += time.time() - t1
-            best_iters.append(booster.best_iteration)
+            best_iters.append(best_iteration)
             trees[s].update(zip(zip(record_of_row[te].tolist(), hour[te].tolist()), p.tolist()))
             seq_run = {}
             with open_predictions(runs_dir, problem, entry, k, s) as f:

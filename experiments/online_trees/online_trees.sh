@@ -9,7 +9,9 @@
 #   copies; or checkpoints/, the run folders of e.g.
 #   SEEDS="0 1 2" scripts/reproduce.sh aki_online grud -- --set training.epochs=60 --set training.patience=10)
 # Environment: PHYSIONET_DIR, ODEGRUD (default target/release/odegrud), VENV (default .venv-online),
-#   RUNS (see above)
+#   RUNS (see above), TREES_CACHE (default checkpoints/online_trees: the boosters' test
+#   predictions, named by a hash of their inputs, so a second ENTRY reuses the same trees),
+#   OUT (default experiments/online_trees/online_trees.md for grud, online_trees_ENTRY.md else)
 # Time: about 40 minutes on 2 busy cores (30 boosters of 100,000 to 150,000 rows, and the bootstrap).
 set -euo pipefail
 cd "$(dirname "$0")/../.."
@@ -20,6 +22,7 @@ source scripts/common.sh
 ODEGRUD=${ODEGRUD:-target/release/odegrud}
 VENV=${VENV:-.venv-online}
 RUNS=${RUNS:-results/online/runs}
+export TREES_CACHE=${TREES_CACHE:-checkpoints/online_trees}
 [ -x "$ODEGRUD" ] || cargo build --release
 [ -x "$VENV/bin/python" ] || { python3 -m venv "$VENV" && "$VENV/bin/pip" install -q lightgbm==4.7.0 numpy; }
 work=$(mktemp -d)
@@ -27,7 +30,8 @@ trap 'rm -rf "$work"' EXIT
 for k in 0 1 2 3 4; do
   "$ODEGRUD" features --config configs/mortality/gbdt.yaml --fold "$k" --out "$work/fold$k.csv" >/dev/null 2>&1
 done
-out=experiments/online_trees/online_trees.md
+if [ "$entry" = grud ]; then default_out=experiments/online_trees/online_trees.md; else default_out=experiments/online_trees/online_trees_$entry.md; fi
+out=${OUT:-$default_out}
 {
   echo "# Online trees (LightGBM on per-hour features, in Python) against odegrud's online $entry"
   echo
