@@ -33,9 +33,11 @@ const OTHER_VALUE_COLUMNS: [&str; 3] = ["integer_value", "float_value", "categor
 /// wrong types, with values in another task kind's column, or two rows with one subject
 /// and prediction time.
 pub fn read_labels(dir: &Path) -> Result<Labels> {
+    // Each row with where it was read (file, row group, row), for the message on a repeat.
     let mut rows = Vec::new();
-    for path in parquet_files(dir, "MEDS label folder")? {
-        let t = ParquetTable::open(&path)?;
+    let files = parquet_files(dir, "MEDS label folder")?;
+    for (f, path) in files.iter().enumerate() {
+        let t = ParquetTable::open(path)?;
         t.require(&["subject_id", "prediction_time", "boolean_value"])?;
         let mut names = vec!["subject_id", "prediction_time", "boolean_value"];
         names.extend(OTHER_VALUE_COLUMNS.iter().filter(|c| t.has_column(c)));
@@ -55,19 +57,23 @@ pub fn read_labels(dir: &Path) -> Result<Labels> {
                     bail!("{} row group {rg}: column `prediction_time` is empty at row {i}; every label needs one", path.display());
                 }
                 let value = (!values.is_null(i)).then(|| values.value(i));
-                rows.push(Label { subject_id: subjects.value(i), prediction_time: times.value(i), value });
+                rows.push((Label { subject_id: subjects.value(i), prediction_time: times.value(i), value }, (f, rg, i)));
             }
         }
     }
-    rows.sort_by_key(|l| (l.subject_id, l.prediction_time));
-    if let Some(w) = rows.windows(2).find(|w| (w[0].subject_id, w[0].prediction_time) == (w[1].subject_id, w[1].prediction_time)) {
+    rows.sort_by_key(|(l, _)| (l.subject_id, l.prediction_time));
+    let key = |l: &Label| (l.subject_id, l.prediction_time);
+    if let Some(w) = rows.windows(2).find(|w| key(&w[0].0) == key(&w[1].0)) {
+        let at = |&(f, rg, i): &(usize, usize, usize)| format!("{} row group {rg} row {i}", files[f].display());
         bail!(
-            "{}: subject {} has two labels at prediction time {}: keep one row per subject and time",
-            dir.display(),
-            w[0].subject_id,
-            super::format_time(w[0].prediction_time)
+            "{}: subject {} has two labels at prediction time {} (this row and {}): keep one row per subject and time",
+            at(&w[1].1),
+            w[0].0.subject_id,
+            super::format_time(w[0].0.prediction_time),
+            at(&w[0].1)
         );
     }
+    let rows: Vec<Label> = rows.into_iter().map(|(l, _)| l).collect();
     if rows.len() > u32::MAX as usize {
         bail!("{}: {} labels; at most {} are supported", dir.display(), rows.len(), u32::MAX);
     }

@@ -42,6 +42,19 @@ impl ParquetTable {
         if meta.schema().fields().is_empty() {
             bail!("{} is empty (a parquet file without columns or rows): write the file again, or remove it", path.display());
         }
+        // Columns are read by name: with two of one name, which one is meant is unknown.
+        let fields = meta.schema().fields();
+        for (j, f) in fields.iter().enumerate() {
+            if let Some(i) = fields[..j].iter().position(|g| g.name() == f.name()) {
+                bail!(
+                    "{}: column `{}` appears twice, as columns {} and {}: rename or remove one copy",
+                    path.display(),
+                    f.name(),
+                    i + 1,
+                    j + 1
+                );
+            }
+        }
         Ok(Self { path: path.to_path_buf(), file, meta })
     }
 
