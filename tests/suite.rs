@@ -19,6 +19,7 @@ mod ensemble;
 mod ext_ode_grud_init;
 mod fast_math;
 mod fuzz_long_format;
+mod fuzz_meds_parquet;
 mod gbdt;
 mod gbdt_bad_input;
 mod grud_fused;
