@@ -32,7 +32,7 @@ fn fold_records(fold: usize) -> (Vec<u32>, Vec<f64>) {
 
 /// A finished run folder `<runs>/mortality-<entry>-fold<k>-seed<s>` whose model
 /// separates the classes with `strength`, trained by `commit`, with `epochs_run` of a cap of 5.
-fn write_run(runs: &Path, entry: &str, fold: usize, seed: u64, strength: f64, commit: &str, epochs_run: usize) -> PathBuf {
+pub(crate) fn write_run(runs: &Path, entry: &str, fold: usize, seed: u64, strength: f64, commit: &str, epochs_run: usize) -> PathBuf {
     let name = format!("mortality-{entry}-fold{fold}-seed{seed}");
     let dir = runs.join(&name);
     std::fs::create_dir_all(&dir).unwrap();
@@ -131,16 +131,16 @@ fn collected(dir: &Path, commit: &str) -> PathBuf {
 
 /// A scratch study: the repository of [`scratch_repo`] with its two commits, and the
 /// records and tables of [`collected`] runs.
-struct Scratch {
-    repo: PathBuf,
-    old: String,
-    mid: String,
-    records: PathBuf,
-    tables: PathBuf,
+pub(crate) struct Scratch {
+    pub(crate) repo: PathBuf,
+    pub(crate) old: String,
+    pub(crate) mid: String,
+    pub(crate) records: PathBuf,
+    pub(crate) tables: PathBuf,
 }
 
 /// A scratch study whose runs were made at the commit `made_at(old, mid)` names, tables written.
-fn scratch_with_tables(dir: &Path, made_at: impl Fn(&str, &str) -> String) -> Scratch {
+pub(crate) fn scratch_with_tables(dir: &Path, made_at: impl Fn(&str, &str) -> String) -> Scratch {
     let (repo, old, mid) = scratch_repo(dir);
     let records = collected(dir, &made_at(&old, &mid));
     let tables = dir.join("study");
@@ -348,7 +348,7 @@ fn collect_is_all_or_nothing() {
 }
 
 /// Rewrites the JSON file at `path` with `edit` applied.
-fn edit_json(path: &Path, edit: impl Fn(&mut serde_json::Value)) {
+pub(crate) fn edit_json(path: &Path, edit: impl Fn(&mut serde_json::Value)) {
     let mut value: serde_json::Value = serde_json::from_str(&std::fs::read_to_string(path).unwrap()).unwrap();
     edit(&mut value);
     std::fs::write(path, serde_json::to_string_pretty(&value).unwrap()).unwrap();

@@ -42,6 +42,7 @@ mod ode_grad;
 mod ode_scaled;
 mod ode_step_policy;
 mod plots_decay;
+mod rechecks;
 mod report_html;
 mod run_folders;
 mod study;
