@@ -9,6 +9,10 @@
 //! a schema change MEDS does not allow is an error (never a silently different dataset),
 //! one it allows gives the same samples; and nothing but the expected cache is written
 //! beside the inputs. Deterministic (`util::rng::Rng`, fixed seeds).
+//!
+//! Seen failing: before the fix in src/data/meds (a column given twice was read silently,
+//! a subject's two labels were named by the label folder only), and with the file's name
+//! dropped from `ParquetTable::open`'s "is not a readable parquet file".
 
 use crate::meds::{cohort, events_batch, labels_batch, write_dataset};
 use arrow_array::{Array, ArrayRef, Int64Array, RecordBatch, StringArray};
