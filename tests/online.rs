@@ -315,5 +315,10 @@ fn an_online_run_predicts_every_hour_of_every_test_stay() {
         assert!(page.contains(&format!("data-picture=\"{picture}\"")), "no {picture} in the report");
     }
     assert!(page.contains("(survived)") || page.contains("(died)"), "the trajectories name their stays' outcomes");
+    // ... with a dot where a stay's new observations arrive (read from the runs' cache).
+    let figure = &page[page.find("data-picture=\"mortality_online-trajectories\"").unwrap()..];
+    let figure = &figure[..figure.find("</figure>").unwrap()];
+    assert!(figure.contains("a dot marks an hour whose prediction reads new observations"), "{figure}");
+    assert!(figure.matches("<circle").count() >= 4, "the synthetic stays observe something in their first hours: {figure}");
     let _ = DType::F32;
 }

@@ -48,7 +48,7 @@ fn the_report_is_one_self_contained_page_with_every_picture() {
 
     let collected = collect_runs(&runs).unwrap();
     assert_eq!(collected.len(), 4);
-    let opts = ReportOptions { source: runs.display().to_string(), bootstrap: 50, data_report: Some(data.report.clone()) };
+    let opts = ReportOptions { source: runs.display().to_string(), bootstrap: 50, data_report: Some(data.report.clone()), observations: None };
     let html = build_report(&collected, &opts).unwrap();
     if let Some(path) = std::env::var_os("ODEGRUD_REPORT_SAMPLE") {
         std::fs::write(path, &html).unwrap();

@@ -7,6 +7,7 @@ use anyhow::Result;
 use crate::data::PrepareReport;
 use crate::report::collect::{collect_runs, RunRecord};
 use crate::report::data_report::read_data_report;
+use crate::report::observations::Observations;
 use crate::report::{build_report, ReportOptions};
 use crate::train::session::cache_path;
 use crate::report::html::is_report;
@@ -50,12 +51,34 @@ fn find_data_report(args: &ReportArgs, runs: &[RunRecord]) -> Result<Option<Prep
     }))
 }
 
+/// The observations of the first online run's data, from the cache its config names (the
+/// stays its trajectories draw come from that run); None without an online run or cache.
+fn find_observations(runs: &[RunRecord]) -> Option<Observations> {
+    let run = runs.iter().find(|r| r.summary.as_ref().is_some_and(|s| s.online.is_some()))?;
+    let path = cache_path(&run.card.config);
+    if !path.exists() {
+        return None;
+    }
+    match crate::data::cache::load(&path) {
+        Ok(data) => Some(Observations::of(&data, run.card.config.data.resolution_minutes)),
+        Err(e) => {
+            eprintln!("warning: the trajectories mark no observations: {} could not be read ({e:#})", path.display());
+            None
+        }
+    }
+}
+
 pub fn run(args: ReportArgs) -> Result<()> {
     crate::train::metrics::check_bootstrap_count(args.bootstrap, "--bootstrap")?;
     ensure_replaceable(&args.out, "a report page", &[], is_report, "--out")?;
     remove_stale_temps(&args.out, "odegrud report");
     let runs = collect_runs(&args.runs)?;
-    let opts = ReportOptions { source: args.runs.display().to_string(), bootstrap: args.bootstrap, data_report: find_data_report(&args, &runs)? };
+    let opts = ReportOptions {
+        source: args.runs.display().to_string(),
+        bootstrap: args.bootstrap,
+        data_report: find_data_report(&args, &runs)?,
+        observations: find_observations(&runs),
+    };
     let html = build_report(&runs, &opts)?;
     if let Some(parent) = args.out.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)?;

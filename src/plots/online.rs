@@ -26,6 +26,9 @@ pub struct Trajectory {
     /// `(hours, probability)`, hours ascending.
     pub points: Vec<(f64, f64)>,
     pub onset: Option<f64>,
+    /// Per point, how many newly observed values its prediction reads (empty: not known);
+    /// drawn as a dot on the line, larger for more values.
+    pub new_values: Vec<usize>,
 }
 
 /// The hour range of every point, widened when it is one hour or none.
@@ -83,7 +86,8 @@ pub fn auroc_by_hour_svg(title: &str, lines: &[HourLine]) -> Result<String> {
 }
 
 /// The predicted risk of each stay over its label times, one colour a stay; a stay's
-/// onset is a dashed vertical line in its colour.
+/// onset is a dashed vertical line in its colour, and a dot marks each label time whose
+/// prediction reads new observations (its area grows with their number).
 pub fn trajectories_svg(title: &str, stays: &[Trajectory]) -> Result<String> {
     let (x0, x1) = hour_range(stays.iter().flat_map(|s| s.points.iter()));
     let x1 = stays.iter().filter_map(|s| s.onset).fold(x1, f64::max);
@@ -91,6 +95,9 @@ pub fn trajectories_svg(title: &str, stays: &[Trajectory]) -> Result<String> {
         let mut chart = hours_chart(root, title, (x0, x1), (0.0, 1.0), "predicted probability")?;
         for (i, stay) in stays.iter().enumerate() {
             draw_line(&mut chart, i, &stay.name, &stay.points)?;
+            let dots = stay.points.iter().zip(&stay.new_values).filter(|(_, &n)| n > 0);
+            let dot = |(&(x, y), &n): (&(f64, f64), &usize)| Circle::new((x, y), 2 + (n as f64).sqrt().round() as i32, colour(i).filled());
+            chart.draw_series(dots.map(dot)).map_err(plot_error)?;
             if let Some(h) = stay.onset {
                 let dashes = (0..20).map(|k| k as f64 / 20.0).map(|y| PathElement::new([(h, y), (h, y + 0.025)], colour(i).stroke_width(2)));
                 chart.draw_series(dashes).map_err(plot_error)?;
@@ -110,11 +117,12 @@ mod tests {
         let svg = auroc_by_hour_svg("aki_online: AUROC by hour", &lines).unwrap();
         assert!(svg.contains("grud") && svg.contains("aki_online: AUROC by hour") && svg.contains("hours since admission"), "{svg}");
         let stays = vec![
-            Trajectory { name: "record 7 (onset at 3 h)".into(), points: vec![(1.0, 0.1), (2.0, 0.6)], onset: Some(3.0) },
-            Trajectory { name: "record 8 (no onset)".into(), points: vec![(1.0, 0.05)], onset: None },
+            Trajectory { name: "record 7 (onset at 3 h)".into(), points: vec![(1.0, 0.1), (2.0, 0.6)], onset: Some(3.0), new_values: vec![4, 0] },
+            Trajectory { name: "record 8 (no onset)".into(), points: vec![(1.0, 0.05)], onset: None, new_values: vec![] },
         ];
         let svg = trajectories_svg("t", &stays).unwrap();
         assert!(svg.contains("record 7 (onset at 3 h)") && svg.contains("record 8 (no onset)"), "{svg}");
+        assert_eq!(svg.matches("<circle").count(), 1, "one dot: the one point that reads new values: {svg}");
         assert!(auroc_by_hour_svg("empty", &[]).unwrap().contains("</svg>"));
         assert!(trajectories_svg("empty", &[]).unwrap().contains("</svg>"));
     }

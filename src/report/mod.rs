@@ -6,11 +6,13 @@
 //! - [`collect`]: reading run folders;
 //! - [`data_report`]: `prepare`'s report from its JSON or from the HDF5 cache;
 //! - [`html`]: escaping and page building blocks;
+//! - [`observations`]: where online test stays' observations arrive, for their trajectories;
 //! - [`page`]: the page itself.
 
 pub mod collect;
 pub mod data_report;
 pub mod html;
+pub mod observations;
 pub mod page;
 
 pub use page::{build_report, ReportOptions};

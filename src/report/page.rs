@@ -9,6 +9,7 @@ use anyhow::Result;
 use candle_core::Device;
 
 use super::collect::RunRecord;
+use super::observations::Observations;
 use super::html::{escape, figure, missing, page, pre, table, REPORT_TITLE};
 use crate::data::PrepareReport;
 use crate::plots::classification::{calibration_svg, pr_svg, roc_svg, Scored, ScoredFigure};
@@ -34,6 +35,9 @@ pub struct ReportOptions {
     pub bootstrap: usize,
     /// `prepare`'s data report, when found.
     pub data_report: Option<PrepareReport>,
+    /// Where the online test stays' observations arrive (from the runs' data cache), for
+    /// the dots on their risk trajectories; None when no cache was found.
+    pub observations: Option<Observations>,
 }
 
 /// Hours the decay pictures span.
@@ -216,7 +220,7 @@ const TRAJECTORIES_EACH: usize = 2;
 /// An online problem's pictures: each entry's AUROC by hour (the mean over its runs) and the
 /// risk trajectories of a few test stays of the first entry's first run. Empty for a
 /// stay-level problem.
-fn online(problem: &str, entries: &[Entry]) -> String {
+fn online(problem: &str, entries: &[Entry], observations: Option<&Observations>) -> String {
     let online_runs = |e: &Entry| e.runs.iter().filter(|r| r.summary.as_ref().is_some_and(|s| s.online.is_some())).count();
     if entries.iter().all(|e| online_runs(e) == 0) {
         return String::new();
@@ -228,9 +232,17 @@ fn online(problem: &str, entries: &[Entry]) -> String {
         Err(e) => out.push_str(&missing(&format!("AUROC by hour: {e:#}"))),
     }
     let first = entries.iter().flat_map(|e| e.runs.iter()).find(|r| r.predictions.as_ref().is_some_and(|p| p.times.is_some()));
-    match first.map(|r| (r, trajectories(r.predictions.as_ref().expect("found with predictions"), problem == "aki_online"))) {
+    let dots = match observations {
+        Some(_) => "; a dot marks an hour whose prediction reads new observations (the larger, the more values)",
+        None => " (no data cache found beside the runs, so the hours where observations arrive are not marked)",
+    };
+    match first.map(|r| (r, trajectories(r.predictions.as_ref().expect("found with predictions"), problem == "aki_online", observations))) {
         Some((r, stays)) if !stays.is_empty() => match trajectories_svg(&format!("predicted risk of {} test stays · {}", stays.len(), r.title()), &stays) {
-            Ok(svg) => out.push_str(&figure(&format!("{problem}-trajectories"), &svg, "Each stay's predicted probability at every label hour; a dashed line marks an onset (the hour the label rows stop)")),
+            Ok(svg) => out.push_str(&figure(
+                &format!("{problem}-trajectories"),
+                &svg,
+                &format!("Each stay's predicted probability at every label hour; a dashed line marks an onset (the hour the label rows stop){dots}"),
+            )),
             Err(e) => out.push_str(&missing(&format!("trajectories: {e:#}"))),
         },
         _ => out.push_str(&missing("no run with online test predictions to draw trajectories from")),
@@ -256,7 +268,7 @@ fn mean_auroc_by_hour(entry: &Entry) -> Vec<(f64, f64)> {
 /// A few stays of online `predictions` (rows in record order, then time order), the lowest
 /// record ids of each kind: for an onset task those whose rows stop on a positive row (the
 /// onset is the next hour) and those without; otherwise positives and negatives.
-fn trajectories(predictions: &Predictions, onset_task: bool) -> Vec<Trajectory> {
+fn trajectories(predictions: &Predictions, onset_task: bool, observations: Option<&Observations>) -> Vec<Trajectory> {
     // The one stay-outcome online task reads best in its own words.
     let positive_words = if predictions.tasks.first().is_some_and(|t| t == "in_hospital_death") { ("died", "survived") } else { ("label 1", "label 0") };
     let Some(times) = &predictions.times else { return Vec::new() };
@@ -278,7 +290,8 @@ fn trajectories(predictions: &Predictions, onset_task: bool) -> Vec<Trajectory> 
                 (false, false) => positive_words.1.into(),
             };
             let points = span.clone().map(|i| (times[i] as f64, probs[i])).collect();
-            out.push(Trajectory { name: format!("record {id} ({kind})"), points, onset });
+            let new_values = observations.and_then(|o| o.new_values_at(*id, &times[span.clone()])).unwrap_or_default();
+            out.push(Trajectory { name: format!("record {id} ({kind})"), points, onset, new_values });
         }
     }
     out
@@ -381,7 +394,7 @@ pub fn build_report(runs: &[RunRecord], opts: &ReportOptions) -> Result<String> 
         let _ = writeln!(body, "<h2 id=\"{problem}\">{problem}</h2>\n<p>tasks: {}</p>", escape(&tasks.join(", ")));
         body.push_str(&comparison(problem, &entries, tasks.first().map_or("", |t| t.as_str())));
         body.push_str(&decays(problem, &entries));
-        body.push_str(&online(problem, &entries));
+        body.push_str(&online(problem, &entries, opts.observations.as_ref()));
         for e in &entries {
             body.push_str(&pooled(problem, e, &tasks, opts.bootstrap));
         }
