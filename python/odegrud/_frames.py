@@ -64,9 +64,13 @@ def _first_bad(df: pd.DataFrame, mask: np.ndarray, column: str, what: str, why: 
         raise DataError(f"{what} row {row} (index {_plain(df.index[row])!r}), column {column!r}: {cell!r} {why}")
 
 
-def numeric_column(df: pd.DataFrame, column: str, what: str) -> np.ndarray:
-    """The column as float64; a cell that is not a number is an error naming its row."""
+def numeric_column(df: pd.DataFrame, column: str, what: str, bools: bool = False) -> np.ndarray:
+    """The column as float64; a cell that is not a number is an error naming its row. With
+    ``bools``, a boolean column (numpy's or pandas' nullable one) reads as 0/1: a label or
+    flag column is naturally boolean, an id, time or value column is not."""
     s = df[column]
+    if bools and pd.api.types.is_bool_dtype(s):
+        return s.astype("Float64").to_numpy(dtype=np.float64, na_value=np.nan)
     if pd.api.types.is_timedelta64_dtype(s):
         return s.dt.total_seconds().to_numpy(dtype=np.float64) / 3600.0
     textual = s.dtype == object or pd.api.types.is_string_dtype(s)
@@ -127,7 +131,7 @@ def write_wide(df: pd.DataFrame, id_name: str, path: Path, what: str) -> None:
     out[id_name] = id_column(df, id_name, what)
     for c in out.columns:
         if c != id_name:
-            out[c] = numeric_column(out, c, what)
+            out[c] = numeric_column(out, c, what, bools=True)
     # Floats in their shortest round-trip form (pandas' default), as a CSV would hold them.
     with replaced(path) as tmp:
         out.to_csv(tmp, index=False, na_rep="")

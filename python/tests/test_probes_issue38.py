@@ -175,6 +175,21 @@ def test_a_bad_label_names_the_row_of_the_outcomes_frame(tmp_path):
         odegrud.Dataset.from_long(obs, outcomes, path=tmp_path)
 
 
+def test_boolean_label_columns_read_as_0_and_1(tmp_path):
+    """Was: "outcomes column 'y' has dtype bool: it must hold numbers"."""
+    obs, outcomes = frames()
+    as_bool = outcomes.assign(y=outcomes["y"].astype(bool))
+    a = odegrud.Dataset.from_long(obs, as_bool, path=tmp_path / "bool")
+    b = odegrud.Dataset.from_long(obs, outcomes, path=tmp_path / "int")
+    assert (tmp_path / "bool" / "outcomes.csv").read_text() == (tmp_path / "int" / "outcomes.csv").read_text()
+    nullable = outcomes.assign(y=outcomes["y"].astype(bool).astype("boolean"))
+    odegrud.Dataset.from_long(obs, nullable, path=tmp_path / "nullable")
+    assert (tmp_path / "nullable" / "outcomes.csv").read_text() == (tmp_path / "int" / "outcomes.csv").read_text()
+    del a, b
+    with pytest.raises(odegrud.DataError, match=r"observations column 'id' has dtype bool"):
+        odegrud.Dataset.from_long(obs.assign(id=obs["id"] > 0), outcomes, path=tmp_path / "boolid")
+
+
 # --- Two threads at once -------------------------------------------------------------------
 
 
