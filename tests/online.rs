@@ -262,18 +262,22 @@ fn an_online_run_predicts_every_hour_of_every_test_stay() {
                 training:\n  epochs: 2\n  batch_size: 16\n";
     std::fs::write(&config, yaml).unwrap();
     let out = tmp.path().join("runs");
-    let result = Command::new(env!("CARGO_BIN_EXE_odegrud"))
-        .args(["train", "--config"])
-        .arg(&config)
-        .arg("--records")
-        .arg(&records)
-        .arg("--outcomes")
-        .arg(&outcomes)
-        .arg("--out")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(result.status.success(), "{}", String::from_utf8_lossy(&result.stderr));
+    let train = |sets: &[String]| {
+        let result = Command::new(env!("CARGO_BIN_EXE_odegrud"))
+            .args(["train", "--config"])
+            .arg(&config)
+            .args(sets.iter().flat_map(|s| ["--set", s.as_str()]))
+            .arg("--records")
+            .arg(&records)
+            .arg("--outcomes")
+            .arg(&outcomes)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert!(result.status.success(), "{sets:?}: {}", String::from_utf8_lossy(&result.stderr));
+    };
+    train(&[]);
     let run = out.join("mortality_online-grud-fold0-seed0");
     let csv = std::fs::read_to_string(run.join("predictions.csv")).unwrap();
     let mut lines = csv.lines();
@@ -290,18 +294,7 @@ fn an_online_run_predicts_every_hour_of_every_test_stay() {
     assert_eq!(summary["test"]["tasks"]["in_hospital_death"]["n"].as_u64(), Some(rows.len() as u64), "{summary}");
 
     for kind in ["ode_rnn", "ode_grud", "ext_ode_grud"] {
-        let result = Command::new(env!("CARGO_BIN_EXE_odegrud"))
-            .args(["train", "--config"])
-            .arg(&config)
-            .args(["--set", &format!("model.kind={kind}"), "--set", "training.epochs=1", "--records"])
-            .arg(&records)
-            .arg("--outcomes")
-            .arg(&outcomes)
-            .arg("--out")
-            .arg(&out)
-            .output()
-            .unwrap();
-        assert!(result.status.success(), "{kind}: {}", String::from_utf8_lossy(&result.stderr));
+        train(&[format!("model.kind={kind}"), "training.epochs=1".into()]);
         let csv = std::fs::read_to_string(out.join(format!("mortality_online-{kind}-fold0-seed0/predictions.csv"))).unwrap();
         assert_eq!(csv.lines().count() - 1, rows.len(), "{kind}: one row per test stay and hour, as GRU-D's");
     }

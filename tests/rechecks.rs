@@ -123,18 +123,7 @@ fn a_live_runs_folder_deleted_stops_the_run_with_a_named_error_and_nothing_is_wr
     let gone = dir.join("gone");
     std::fs::rename(&run, &gone).unwrap();
     let _ = std::fs::remove_dir_all(&gone);
-    let waited = Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            break Some(st);
-        }
-        if waited.elapsed().as_secs() > 60 {
-            child.kill().unwrap();
-            child.wait().unwrap();
-            break None;
-        }
-        std::thread::sleep(Duration::from_millis(50));
-    };
+    let status = common::wait_at_most(&mut child, 60);
     let mut err = String::new();
     std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
     let status = status.unwrap_or_else(|| {

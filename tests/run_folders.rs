@@ -268,19 +268,7 @@ fn a_live_runs_folder_deleted_and_recreated_stops_the_run() {
     let _ = std::fs::remove_dir_all(&gone);
     std::fs::write(run.join("mine.txt"), b"B's file").unwrap();
     std::fs::write(run.join("train.lock"), b"B's lock").unwrap();
-    // A run that does not stop is killed after 60 s, so that the test fails rather than hangs.
-    let waited = std::time::Instant::now();
-    let status = loop {
-        if let Some(st) = child.try_wait().unwrap() {
-            break Some(st);
-        }
-        if waited.elapsed().as_secs() > 60 {
-            child.kill().unwrap();
-            child.wait().unwrap();
-            break None;
-        }
-        std::thread::sleep(std::time::Duration::from_millis(50));
-    };
+    let status = common::wait_at_most(&mut child, 60);
     let mut err = String::new();
     std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
     let status = status.unwrap_or_else(|| panic!("the run kept training after its folder was deleted: {}", err.lines().last().unwrap_or("")));

@@ -254,3 +254,20 @@ pub fn synthetic_configs() -> (std::path::PathBuf, Vec<String>) {
     names.sort();
     (dir, names)
 }
+
+/// Waits for `child` at most `secs` seconds; a child still running then is killed and
+/// `None` returned, so that a test fails rather than hangs.
+pub fn wait_at_most(child: &mut std::process::Child, secs: u64) -> Option<std::process::ExitStatus> {
+    let waited = std::time::Instant::now();
+    loop {
+        if let Some(st) = child.try_wait().unwrap() {
+            return Some(st);
+        }
+        if waited.elapsed().as_secs() > secs {
+            child.kill().unwrap();
+            child.wait().unwrap();
+            return None;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+}
