@@ -37,9 +37,9 @@ impl Observations {
             times
                 .iter()
                 .map(|&t| {
-                    let now = read_by(t);
-                    let new = steps[before..now.max(before)].iter().map(|&(_, n)| n).sum();
-                    before = now.max(before);
+                    let now = read_by(t); // never below `before`: the times ascend
+                    let new = steps[before..now].iter().map(|&(_, n)| n).sum();
+                    before = now;
                     new
                 })
                 .collect(),
