@@ -170,7 +170,7 @@ fn score_run(args: &EvaluateArgs, run: &Path) -> Result<Evaluation> {
 /// where it is now, when it is no longer where `output.dir` says: a run folder moved after
 /// training is scored through the cache that moved with it, and nothing is written at the
 /// old place (which may not exist on this machine). A config naming `data.cache` keeps it.
-fn config_where_run_is(cfg: &ExperimentConfig, run: &Path) -> ExperimentConfig {
+pub(crate) fn config_where_run_is(cfg: &ExperimentConfig, run: &Path) -> ExperimentConfig {
     let mut cfg = cfg.clone();
     let moved = match (cfg.output.dir.join(cfg.run_name()).canonicalize(), run.canonicalize()) {
         (Ok(recorded), Ok(now)) => recorded != now,

@@ -5,6 +5,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 
 use crate::data::PrepareReport;
+use crate::cli::evaluate::config_where_run_is;
 use crate::report::collect::{collect_runs, RunRecord};
 use crate::report::data_report::read_data_report;
 use crate::report::observations::Observations;
@@ -36,7 +37,7 @@ fn find_data_report(args: &ReportArgs, runs: &[RunRecord]) -> Result<Option<Prep
     if let Some(path) = &args.data_report {
         return read_data_report(path).map(Some);
     }
-    let mut candidates: Vec<PathBuf> = runs.iter().map(|r| cache_path(&r.card.config)).collect();
+    let mut candidates: Vec<PathBuf> = runs.iter().map(|r| run_cache(r)).collect();
     if let Ok(dir) = std::fs::read_dir(args.runs.join("cache")) {
         let mut found: Vec<PathBuf> = dir.filter_map(|e| e.ok().map(|e| e.path())).filter(|p| p.extension().is_some_and(|e| e == "h5")).collect();
         found.sort();
@@ -51,11 +52,16 @@ fn find_data_report(args: &ReportArgs, runs: &[RunRecord]) -> Result<Option<Prep
     }))
 }
 
+/// The data cache of `run` where the run folder is now (a moved run's cache moved with it).
+fn run_cache(run: &RunRecord) -> PathBuf {
+    cache_path(&config_where_run_is(&run.card.config, &run.root))
+}
+
 /// The observations of the first online run's data, from the cache its config names (the
 /// stays its trajectories draw come from that run); None without an online run or cache.
 fn find_observations(runs: &[RunRecord]) -> Option<Observations> {
     let run = runs.iter().find(|r| r.summary.as_ref().is_some_and(|s| s.online.is_some()))?;
-    let path = cache_path(&run.card.config);
+    let path = run_cache(run);
     if !path.exists() {
         return None;
     }
