@@ -4,7 +4,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use candle_core::Device;
 
 use crate::data::{long_format, meds};
@@ -12,7 +12,7 @@ use crate::data::parquet_text::is_parquet;
 use crate::data::source::{file_sha256, records_checksum};
 use crate::data::{DataArgs, InputChecksums, PrepSettings, PreparedData};
 use crate::ensemble::{average_evaluations, first_repeated};
-use crate::train::evaluate::{evaluate, unseen_records, Evaluation};
+use crate::train::evaluate::{evaluate, evaluate_online, unseen_records, Evaluation};
 use crate::train::metrics::check_bootstrap_count;
 use crate::train::outputs::ensure_replaceable;
 use crate::train::predictions::{is_predictions_file, Predictions, PREDICTIONS_FILE};
@@ -99,8 +99,28 @@ fn write_meds_predictions(run: &Path, path: &Path, preds: &Predictions) -> Resul
             path.display()
         );
     };
+    if card.is_online() {
+        // Per-time labels: each (sample, row) is one label row of the task's files.
+        let keys = meds::online_keys(&card)?;
+        let rows = online_row_keys(&keys, &preds.record_ids)?;
+        let ids: Vec<u32> = (0..rows.len() as u32).collect();
+        return meds::predictions::write(path, &rows, &ids, Some(&preds.labels), &preds.probs);
+    }
     let keys = meds::sample_keys(&card)?;
     meds::predictions::write(path, &keys, &preds.record_ids, Some(&preds.labels), &preds.probs)
+}
+
+/// The (subject_id, prediction_time) of each online prediction row: `record_ids` name each
+/// row's episode, whose rows come in time order, as `keys[episode]` lists them.
+fn online_row_keys(keys: &[Vec<(i64, i64)>], record_ids: &[u32]) -> Result<Vec<(i64, i64)>> {
+    let mut out = Vec::with_capacity(record_ids.len());
+    for run in record_ids.chunk_by(|a, b| a == b) {
+        let episode = keys.get(run[0] as usize).filter(|k| k.len() == run.len()).with_context(|| {
+            format!("sample {} has {} prediction rows, but the card's labels give it another count: the labels changed", run[0], run.len())
+        })?;
+        out.extend_from_slice(episode);
+    }
+    Ok(out)
 }
 
 /// What `evaluate` scores and prints (the Python package's `Run.evaluate` calls it too):
@@ -193,6 +213,9 @@ fn own_test_fold(args: &EvaluateArgs, run: &Path, model: &TrainedModel, data: &P
         ),
     }
     let fold = model.card.config.training.fold;
+    if model.card.config.data.problem.is_online() {
+        return evaluate_online(model, data, format!("label times of test fold {fold} of {of}"), args.bootstrap);
+    }
     let test = match data.folds.get(fold) {
         Some(f) => f.test.clone(),
         None => anyhow::bail!("the run's fold {fold} is not among the data's {} folds", data.folds.len()),

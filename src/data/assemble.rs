@@ -4,6 +4,7 @@
 
 use super::record::LineIssues;
 use super::report::{self, ChannelReport, PrepareReport, TaskReport};
+use super::online::OnlineLabels;
 use super::{split, FoldSplit, InputChecksums, Normalizer, Outcome, PrepSettings, PreparedData, Sequence};
 use anyhow::{bail, ensure, Context, Result};
 
@@ -25,6 +26,9 @@ pub struct Parts {
     pub static_names: Vec<String>,
     /// PhysioNet outcome rows (N), or empty.
     pub outcomes: Vec<Outcome>,
+    /// A card's per-time labels (`online: true`): N stays' label rows; `labels` then hold
+    /// each stay's any-positive ([`OnlineLabels::stay_labels`]).
+    pub online: Option<OnlineLabels>,
     /// D counts of values dropped as implausible, over all records read.
     pub implausible: Vec<u64>,
     /// D counts of values recorded as "missing" (PhysioNet's -1), over all records read.
@@ -118,6 +122,7 @@ pub fn assemble(mut p: Parts, settings: &PrepSettings, input_checksums: InputChe
         statics: p.statics,
         static_names: p.static_names,
         outcomes: p.outcomes,
+        online: p.online,
         folds,
         normalizers,
         settings,
@@ -226,5 +231,6 @@ fn build_report(p: &Parts, strata: &[bool], settings: &PrepSettings) -> PrepareR
         channels_never_observed: (0..d).filter(|&c| obs_records[c] == 0).map(|c| p.channels[c].clone()).collect(),
         channels_listed_in: p.channels_listed_in.clone(),
         tasks,
+        label_rows: p.online.as_ref().map(|o| report::LabelRowCounts::of(o)),
     }
 }

@@ -9,10 +9,14 @@
 //!   (PhysioNet; (0, 5) for a dataset card). PhysioNet: K = 4, P = 4.
 //! - `channels` (D,), `tasks` (K,), `static_names` (P,), `outcome_names` (5,): UTF-8 strings.
 //! - `folds/<k>/train|val|test` int64 indices; `folds/<k>/mean|std` (D,) f32.
+//! - per-time labels only (a card with `online: true`): `online/offsets` (N+1,) int64 (record
+//!   i's label rows are `offsets[i]..offsets[i+1]`), `online/times` (R,) f32 hours,
+//!   `online/labels` (R, K) f32.
 //! - root attributes: `format`, `format_version`, the settings, `records_sha256`,
 //!   `outcomes_sha256`, `report_json`, `content_sha256` (of the datasets themselves, see
 //!   [`content_sha256`]; checked on every load, so a damaged cache is never used).
 
+use super::online::{LabelRow, OnlineLabels};
 use super::{FoldSplit, Normalizer, Outcome, PrepSettings, PreparedData, PrepareReport};
 use anyhow::{bail, ensure, Context, Result};
 use hdf5::types::VarLenUnicode;
@@ -140,6 +144,17 @@ pub fn content_sha256(d: &PreparedData, report_json: &str) -> String {
         floats(&mut h, &n.mean);
         floats(&mut h, &n.std);
     }
+    if let Some(o) = &d.online {
+        // Absent for every other dataset, so their checksums are those of earlier versions.
+        h.update(b"online\0");
+        for rows in &o.rows {
+            h.update((rows.len() as u64).to_le_bytes());
+            for r in rows {
+                floats(&mut h, &[r.time]);
+                floats(&mut h, &r.labels);
+            }
+        }
+    }
     h.update(report_json.as_bytes());
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
@@ -194,6 +209,9 @@ fn write_file(d: &PreparedData, path: &Path) -> Result<()> {
         write_ds(&g, "mean", &norm.mean, &[dd])?;
         write_ds(&g, "std", &norm.std, &[dd])?;
     }
+    if let Some(o) = &d.online {
+        write_label_rows(&f.create_group("online")?, o)?;
+    }
     attr_str(&f, "format", FORMAT_NAME)?;
     attr(&f, "format_version", &FORMAT_VERSION)?;
     let s = &d.settings;
@@ -209,6 +227,39 @@ fn write_file(d: &PreparedData, path: &Path) -> Result<()> {
     attr_str(&f, "content_sha256", &content_sha256(d, &report_json))?;
     f.flush()?;
     Ok(())
+}
+
+/// The `online/` group: per-time labels as offsets, times and a (R, K) label matrix.
+fn write_label_rows(g: &Group, o: &OnlineLabels) -> Result<()> {
+    let k = o.task_names.len();
+    let mut offsets = vec![0i64];
+    let (mut times, mut labels) = (Vec::new(), Vec::new());
+    for rows in &o.rows {
+        for r in rows {
+            times.push(r.time);
+            labels.extend_from_slice(&r.labels);
+        }
+        offsets.push(times.len() as i64);
+    }
+    write_ds(g, "offsets", &offsets, &[o.rows.len() + 1])?;
+    write_ds(g, "times", &times, &[times.len()])?;
+    write_ds(g, "labels", &labels, &[times.len(), k])
+}
+
+/// The `online/` group of `n` records with tasks `task_names`, when the cache has one.
+fn read_label_rows(f: &hdf5::File, n: usize, task_names: &[String]) -> Result<Option<OnlineLabels>> {
+    let Ok(g) = f.group("online") else { return Ok(None) };
+    let offsets: Vec<i64> = read_ds(&g, "offsets", &[n + 1])?;
+    ensure!(offsets[0] == 0 && offsets.windows(2).all(|w| w[0] <= w[1]), "online/offsets are not increasing from 0");
+    let r = *offsets.last().unwrap_or(&0) as usize;
+    let k = task_names.len();
+    let times: Vec<f32> = read_ds(&g, "times", &[r])?;
+    let labels: Vec<f32> = read_ds(&g, "labels", &[r, k])?;
+    let rows = offsets
+        .windows(2)
+        .map(|w| (w[0] as usize..w[1] as usize).map(|j| LabelRow { time: times[j], labels: labels[j * k..(j + 1) * k].to_vec() }).collect())
+        .collect();
+    Ok(Some(OnlineLabels::from_rows(task_names.to_vec(), rows)))
 }
 
 /// Writes the cache atomically: a temp file beside `path`, then a rename.
@@ -344,6 +395,7 @@ fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
         normalizers.push(Normalizer { mean: read_ds(&g, "mean", &[dd])?, std: read_ds(&g, "std", &[dd])? });
     }
     let report: PrepareReport = serde_json::from_str(&get_attr_str(f, "report_json")?).context("attribute report_json")?;
+    let online = read_label_rows(f, n, &label_names)?;
     Ok(PreparedData {
         channels,
         sequences,
@@ -352,6 +404,7 @@ fn load_inner(f: &hdf5::File) -> Result<PreparedData> {
         statics,
         static_names,
         outcomes,
+        online,
         folds,
         normalizers,
         settings,

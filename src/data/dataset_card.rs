@@ -192,6 +192,12 @@ pub struct DatasetCard {
     pub resolution_minutes: Option<u32>,
     /// Outcome columns that form the problem, in task order (folds are stratified by the first).
     pub labels: Vec<String>,
+    /// Per-time labels: an id's label rows at several times (MEDS: a subject's label rows)
+    /// form one sequence, predicted at every label time from one pass; the config's
+    /// `data.problem` is then `card_online`. The outcomes table gains the time column
+    /// (`columns.time`, in `time_unit`). False: one label row per id (MEDS: per window).
+    #[serde(default)]
+    pub online: bool,
     /// The input channels in this order; omitted: every variable observed in the training
     /// split of every fold, sorted by name (statics-table columns are static).
     #[serde(default)]
@@ -268,6 +274,11 @@ impl LoadedCard {
             let stem = self.path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
             stem.trim_end_matches(".card").to_string()
         })
+    }
+
+    /// Whether the card gives per-time labels (`online: true`).
+    pub fn is_online(&self) -> bool {
+        self.card.online
     }
 
     /// The window end in minutes.

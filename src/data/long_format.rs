@@ -11,7 +11,8 @@
 use super::assemble::{assemble, FoldPlan, Parts};
 use super::dataset_card::{CardVariable, LoadedCard};
 use super::input_coverage::InputCoverage;
-use super::long_tables::{hex, read_outcomes, read_rows, Counts, ReadRows, Row, VariableTable};
+use super::long_tables::{hex, read_outcomes, read_rows, Counts, ReadOutcomes, ReadRows, Row, VariableTable};
+use super::online::{LabelRow, OnlineLabels};
 pub use super::long_tables::VariableSpec;
 use super::record::Observation;
 use super::tensorize::{check_resolution, sequence_from_observations, static_means};
@@ -147,18 +148,12 @@ pub fn prepare_files(
     check_model_inputs(card, observations, &read)?;
     let (outs, outcomes_sha) = read_outcomes(card, outcomes, &read.counts.ids, settings.lenient)?;
     let by_record = rows_by_record(&read.rows, &read.counts.ids);
-    let mut labelled: Vec<u32> = Vec::new();
-    let mut labels: Vec<Vec<f32>> = Vec::new();
-    let mut without_outcome: Vec<u32> = Vec::new();
-    for &id in by_record.keys() {
-        match outs.labels.get(&id) {
-            Some(Some(l)) => {
-                labelled.push(id);
-                labels.push(l.clone());
-            }
-            _ => without_outcome.push(id),
-        }
-    }
+    let (labelled, labels, without_outcome, online) = if card.is_online() {
+        timed_labels(card, outcomes, &outs, &by_record, settings.lenient)?
+    } else {
+        let (labelled, labels, without_outcome) = one_label_per_record(&outs, &by_record);
+        (labelled, labels, without_outcome, None)
+    };
     if labelled.is_empty() {
         bail!("no record in {} has all of the labels {:?} in {}", observations.display(), card.card.labels, outcomes.display());
     }
@@ -195,6 +190,7 @@ pub fn prepare_files(
         statics: static_rows,
         static_names: static_channels.iter().map(|&c| var(c).name.clone()).collect(),
         outcomes: Vec::new(),
+        online: online.map(|rows| OnlineLabels::from_rows(card.card.labels.clone(), rows)),
         implausible: channels.iter().map(|&v| read.implausible[v as usize]).collect(),
         missing: vec![0; channels.len()],
         records_path: observations.display().to_string(),
@@ -210,6 +206,75 @@ pub fn prepare_files(
         channels_listed_in: card.card.variables.as_ref().map(|_| format!("dataset card {}'s `variables`", card.path.display())),
     };
     assemble(parts, settings, InputChecksums { records_sha256, outcomes_sha256: outcomes_sha })
+}
+
+/// The records with all labels and theirs, and those without (one outcome row per id).
+fn one_label_per_record(outs: &ReadOutcomes, by_record: &BTreeMap<u32, &[Row]>) -> (Vec<u32>, Vec<Vec<f32>>, Vec<u32>) {
+    let (mut labelled, mut labels, mut without_outcome) = (Vec::new(), Vec::new(), Vec::new());
+    for &id in by_record.keys() {
+        match outs.labels.get(&id) {
+            Some(Some(l)) => {
+                labelled.push(id);
+                labels.push(l.clone());
+            }
+            _ => without_outcome.push(id),
+        }
+    }
+    (labelled, labels, without_outcome)
+}
+
+/// Records with label rows at times (`online: true`): per record its rows (hours), each
+/// stay's any-positive as its label, and the records without a row. A label time before
+/// the record's first event (statics included) is an error naming the outcomes file and
+/// line (with `lenient`, the row is skipped with a warning): a prediction then would read
+/// nothing. A time after the last event is valid: the prediction uses what was seen.
+#[allow(clippy::type_complexity)]
+fn timed_labels(
+    card: &LoadedCard,
+    outcomes: &Path,
+    outs: &ReadOutcomes,
+    by_record: &BTreeMap<u32, &[Row]>,
+    lenient: bool,
+) -> Result<(Vec<u32>, Vec<Vec<f32>>, Vec<u32>, Option<Vec<Vec<LabelRow>>>)> {
+    let (mut labelled, mut per_record, mut without_outcome) = (Vec::new(), Vec::new(), Vec::new());
+    let hours = |minutes: f64| minutes / 60.0;
+    for (&id, rows) in by_record {
+        let first_event = rows.iter().map(|r| f64::from_bits(r.time_bits)).fold(f64::INFINITY, f64::min);
+        let mut kept = Vec::new();
+        for l in outs.timed.get(&id).into_iter().flatten() {
+            if l.minutes < first_event - 1e-9 {
+                let seen = if first_event.is_finite() { format!("at {} h", hours(first_event)) } else { "it has none".into() };
+                let msg = format!(
+                    "{} {}: the label time {} h of id {id} is before the record's first event ({seen}): a prediction \
+                     then reads nothing; drop the row, or give the record's events from that time on",
+                    outcomes.display(),
+                    l.place,
+                    hours(l.minutes)
+                );
+                if !lenient {
+                    bail!(msg);
+                }
+                eprintln!("warning: {msg}; skipped (--lenient)");
+                continue;
+            }
+            kept.push(LabelRow { time: hours(l.minutes) as f32, labels: l.labels.clone() });
+        }
+        if kept.is_empty() {
+            without_outcome.push(id);
+        } else {
+            labelled.push(id);
+            per_record.push(kept);
+        }
+    }
+    if outs.rows_dropped > 0 {
+        eprintln!(
+            "note: {} label row(s) of {} left out (a missing label, or a time outside the window with drop_outside_window)",
+            outs.rows_dropped,
+            outcomes.display()
+        );
+    }
+    let online = OnlineLabels::from_rows(card.card.labels.clone(), per_record);
+    Ok((labelled, online.stay_labels(), without_outcome, Some(online.rows)))
 }
 
 /// For a trained model's channels (a fixed spec): refuses a table that shares none of

@@ -572,16 +572,57 @@ fn drop_duplicates(rows: &mut Vec<Row>, path: &Path, lenient: bool) -> Result<Li
 
 /// Labels by id, read from the outcomes table.
 pub(super) struct ReadOutcomes {
-    /// id -> K labels, `None` where any of them is missing.
+    /// id -> K labels, `None` where any of them is missing (one row per id).
     pub(super) labels: BTreeMap<u32, Option<Vec<f32>>>,
+    /// A card with `online: true`: id -> its label rows in file order (several per id).
+    pub(super) timed: BTreeMap<u32, Vec<TimedLabel>>,
     pub(super) rows: usize,
     pub(super) unknown_ids: Vec<u32>,
     pub(super) issues: LineIssues,
+    /// Label rows dropped: a missing label, or (`drop_outside_window`) a time outside the window.
+    pub(super) rows_dropped: usize,
 }
 
+/// One label row of per-time labels.
+#[derive(Debug, Clone)]
+pub(super) struct TimedLabel {
+    /// Minutes since the start of the record, as the time column gives them.
+    pub(super) minutes: f64,
+    pub(super) labels: Vec<f32>,
+    /// Where it was read ("line N" or "row N"), for messages.
+    pub(super) place: String,
+}
+
+/// The K label cells of a row: `Ok(None)` when any is missing, `Err((column, reason))` for
+/// a value other than 0, 1 or missing.
+fn label_cells(rec: &csv::ByteRecord, label_cols: &[usize], cols: &[String]) -> std::result::Result<Option<Vec<f32>>, (String, String)> {
+    let mut labels = Some(Vec::with_capacity(label_cols.len()));
+    for &k in label_cols {
+        let cell = String::from_utf8_lossy(&rec[k]);
+        if MISSING_CELLS.contains(&cell.as_ref()) {
+            labels = None;
+            continue;
+        }
+        match cell.parse::<f64>() {
+            Ok(v) if v == 0.0 || v == 1.0 => {
+                if let Some(l) = labels.as_mut() {
+                    l.push(v as f32)
+                }
+            }
+            _ => return Err((cols[k].clone(), format!("label {} must be 0, 1 or empty (missing)", quoted(&cell)))),
+        }
+    }
+    Ok(labels)
+}
+
+/// Reads the outcomes table: one row per id, or with `online: true` rows `id, time,
+/// label...` (several per id, one per time; a repeated `(id, time)` is an error naming both
+/// lines).
 pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>, lenient: bool) -> Result<(ReadOutcomes, String)> {
     let file = path.display().to_string();
-    let text = read_table(path, "outcomes", None)?;
+    let online = card.is_online();
+    let time_col = &card.card.columns.time;
+    let text = read_table(path, "outcomes", online.then_some(time_col.as_str()))?;
     let sha = text.sha.clone();
     let mut problems = Problems::of(&file, lenient, &text);
     let bytes = close_quotes(&text.bytes, &mut problems)?;
@@ -589,10 +630,25 @@ pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>
     let cols = header(&mut r, &file)?;
     let id_col = &card.card.columns.id;
     let ci = column(&cols, id_col, "columns.id", &file, &card.path)?;
+    let ct = if online {
+        let hint = "columns.time (a card with online: true reads each label row's time)";
+        Some(column(&cols, time_col, hint, &file, &card.path)?)
+    } else {
+        None
+    };
     let label_cols: Vec<usize> =
         card.card.labels.iter().map(|l| column(&cols, l, "labels", &file, &card.path)).collect::<Result<_>>()?;
-    let mut out = ReadOutcomes { labels: BTreeMap::new(), rows: 0, unknown_ids: Vec::new(), issues: LineIssues::default() };
+    let mut out = ReadOutcomes {
+        labels: BTreeMap::new(),
+        timed: BTreeMap::new(),
+        rows: 0,
+        unknown_ids: Vec::new(),
+        issues: LineIssues::default(),
+        rows_dropped: 0,
+    };
     let mut lines: HashMap<u32, u64> = HashMap::new();
+    let mut timed_lines: HashMap<(u32, u64), u64> = HashMap::new();
+    let (unit, window) = (card.time_unit(), card.window_minutes());
     let mut rec = csv::ByteRecord::new();
     while r.read_byte_record(&mut rec).with_context(|| format!("{file}: malformed CSV"))? {
         let line = rec.position().map(|p| p.line()).unwrap_or(0);
@@ -613,35 +669,58 @@ pub(super) fn read_outcomes(card: &LoadedCard, path: &Path, known: &HashSet<u32>
             out.unknown_ids.push(id);
             continue;
         }
-        let mut labels = Some(Vec::with_capacity(label_cols.len()));
-        let mut bad = None;
-        for &k in &label_cols {
-            let cell = String::from_utf8_lossy(&rec[k]);
-            if MISSING_CELLS.contains(&cell.as_ref()) {
-                labels = None;
+        let labels = match label_cells(&rec, &label_cols, &cols) {
+            Ok(l) => l,
+            Err((col, e)) => {
+                problems.report(line, Some(&col), e, row_text(&rec))?;
                 continue;
             }
-            match cell.parse::<f64>() {
-                Ok(v) if v == 0.0 || v == 1.0 => {
-                    if let Some(l) = labels.as_mut() {
-                        l.push(v as f32)
-                    }
-                }
-                _ => {
-                    bad = Some((cols[k].clone(), format!("label {} must be 0, 1 or empty (missing)", quoted(&cell))));
-                    break;
-                }
+        };
+        let Some(ct) = ct else {
+            if let Some(prev) = lines.insert(id, line) {
+                bail!("{file} line {line}, column {id_col:?}: id {id} already has an outcome row (line {prev}); \
+                       for several label times per id set `online: true` in the card and give a {time_col:?} column");
             }
-        }
-        if let Some((col, e)) = bad {
-            problems.report(line, Some(&col), e, row_text(&rec))?;
+            out.rows += 1;
+            out.labels.insert(id, labels);
+            continue;
+        };
+        let tcell = String::from_utf8_lossy(&rec[ct]).into_owned();
+        let minutes = match unit.minutes(&tcell) {
+            Ok(t) => t,
+            Err(e) => {
+                problems.report(line, Some(time_col), e, row_text(&rec))?;
+                continue;
+            }
+        };
+        out.rows += 1;
+        if minutes < -1e-9 || minutes > window + 1e-9 {
+            if card.card.drop_outside_window {
+                out.rows_dropped += 1;
+                continue;
+            }
+            let reason = format!(
+                "label time {} is outside the observation window [0, {} h] (window_hours in {})",
+                quoted(&tcell),
+                card.card.window_hours,
+                card.path.display()
+            );
+            problems.report(line, Some(time_col), reason, row_text(&rec))?;
             continue;
         }
-        if let Some(prev) = lines.insert(id, line) {
-            bail!("{file} line {line}, column {id_col:?}: id {id} already has an outcome row (line {prev})");
+        if let Some(prev) = timed_lines.insert((id, minutes.to_bits()), line) {
+            let first = problems.place(prev);
+            bail!(
+                "{file} {}, column {time_col:?}: id {id} already has a label row at time {} ({first}): keep one row per id and time",
+                problems.place(line),
+                quoted(&tcell)
+            );
         }
-        out.rows += 1;
-        out.labels.insert(id, labels);
+        let Some(labels) = labels else {
+            out.rows_dropped += 1;
+            continue;
+        };
+        out.timed.entry(id).or_default().push(TimedLabel { minutes, labels, place: problems.place(line) });
     }
     out.issues = problems.into_issues();
     Ok((out, sha))

@@ -85,6 +85,10 @@ pub struct PreparedData {
     pub static_names: Vec<String>,
     /// N PhysioNet outcome rows; empty for a dataset card (its labels are all there is).
     pub outcomes: Vec<Outcome>,
+    /// A dataset card with `online: true`: each sequence's label rows (times and labels);
+    /// `labels` then holds each stay's any-positive per task. `None` otherwise (set-a's
+    /// online tasks are derived from the data at run time, [`online`]).
+    pub online: Option<online::OnlineLabels>,
     pub folds: Vec<FoldSplit>,
     /// One per fold, fitted on that fold's train indices only.
     pub normalizers: Vec<Normalizer>,
@@ -150,6 +154,7 @@ impl PreparedData {
             statics,
             static_names: channels::STATIC.iter().map(|s| s.to_string()).collect(),
             outcomes,
+            online: None,
             implausible,
             missing,
             records_path: records_path.display().to_string(),

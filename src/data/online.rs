@@ -5,6 +5,8 @@
 //! - [`steps_seen`]: the causal rule, which steps a label at time t may read.
 //! - [`mortality_online`] and [`aki_online`]: set-a's two built-in online tasks
 //!   (docs/online.md gives their definitions and counts).
+//! - [`OnlineLabels::from_rows`]: a dataset card's own label rows (`online: true`; the
+//!   long format's `id,time,label` outcomes, MEDS's label rows grouped per subject).
 
 use anyhow::{bail, Result};
 use serde::{Deserialize, Serialize};
@@ -61,6 +63,26 @@ pub struct OnlineCounts {
 }
 
 impl OnlineLabels {
+    /// The label rows a dataset card gives (none excluded: a stay without rows is not
+    /// among the prepared sequences at all). Each stay's rows are sorted by time.
+    pub fn from_rows(task_names: Vec<String>, mut rows: Vec<Vec<LabelRow>>) -> Self {
+        for r in &mut rows {
+            r.sort_by(|a, b| a.time.total_cmp(&b.time));
+        }
+        let excluded = vec![None; rows.len()];
+        Self { task_names, rows, excluded }
+    }
+
+    /// Per stay, per task, whether any of its rows is positive: the stay's label for the
+    /// folds' strata and the `prepare` report.
+    pub fn stay_labels(&self) -> Vec<Vec<f32>> {
+        let k = self.task_names.len();
+        self.rows
+            .iter()
+            .map(|rs| (0..k).map(|t| if rs.iter().any(|r| r.labels[t] == 1.0) { 1.0 } else { 0.0 }).collect())
+            .collect()
+    }
+
     /// Number of stays with at least one label row.
     pub fn stays_with_rows(&self) -> usize {
         self.rows.iter().filter(|r| !r.is_empty()).count()

@@ -70,6 +70,30 @@ pub struct PrepareReport {
     #[serde(default)]
     pub channels_listed_in: Option<String>,
     pub tasks: Vec<TaskReport>,
+    /// A card's per-time labels (`online: true`): how many label rows, and positive ones
+    /// per task (`tasks` then counts stays with any positive row).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub label_rows: Option<LabelRowCounts>,
+}
+
+/// The label rows of per-time labels, for the report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LabelRowCounts {
+    pub rows: usize,
+    /// Per task, rows labelled 1.
+    pub positive_rows: Vec<usize>,
+    pub max_rows_per_stay: usize,
+}
+
+impl LabelRowCounts {
+    pub fn of(o: &super::online::OnlineLabels) -> Self {
+        let all = || o.rows.iter().flatten();
+        Self {
+            rows: all().count(),
+            positive_rows: (0..o.task_names.len()).map(|t| all().filter(|r| r.labels[t] == 1.0).count()).collect(),
+            max_rows_per_stay: o.rows.iter().map(Vec::len).max().unwrap_or(0),
+        }
+    }
 }
 
 impl PrepareReport {
@@ -124,7 +148,13 @@ impl PrepareReport {
             let listed = self.channels_listed_in.as_ref().map(|l| format!(" (listed in {l})")).unwrap_or_default();
             let _ = writeln!(s, "channels never observed in a labelled record{listed}: {}", self.channels_never_observed.join(", "));
         }
-        let _ = writeln!(s, "label prevalence:");
+        if let Some(r) = &self.label_rows {
+            let _ = writeln!(s, "label rows (per-time labels): {} in all, at most {} per stay", r.rows, r.max_rows_per_stay);
+            for (t, n) in self.tasks.iter().zip(&r.positive_rows) {
+                let _ = writeln!(s, "  {:<26} {:>6} positive rows ({:.2}%)", t.task, n, 100.0 * *n as f64 / r.rows.max(1) as f64);
+            }
+        }
+        let _ = writeln!(s, "label prevalence{}:", if self.label_rows.is_some() { " (stays with a positive row)" } else { "" });
         for t in &self.tasks {
             let _ = writeln!(s, "  {:<26} {:>6} ({:.2}%)", t.task, t.positives, 100.0 * t.prevalence);
         }

@@ -21,6 +21,9 @@ pub enum Problem {
     Multitask,
     /// The labels listed by the dataset card (`data.card`), in its order.
     Card,
+    /// Online: the dataset card's per-time labels (a card with `online: true`), each label
+    /// row predicted from one pass over its stay.
+    CardOnline,
     /// Online: in-hospital death predicted at every hour 1..48 of a stay (K = 1;
     /// [`crate::data::online::mortality_online`]).
     MortalityOnline,
@@ -37,7 +40,7 @@ impl Problem {
         match self {
             Problem::Mortality => vec![crate::data::labels::TASKS[0].into()],
             Problem::Multitask => crate::data::labels::TASKS.map(String::from).to_vec(),
-            Problem::Card => card_labels.to_vec(),
+            Problem::Card | Problem::CardOnline => card_labels.to_vec(),
             Problem::MortalityOnline => vec![crate::data::labels::TASKS[0].into()],
             Problem::AkiOnline => vec!["aki_onset_6h".into()],
         }
@@ -45,7 +48,12 @@ impl Problem {
 
     /// Whether the problem predicts at label times inside a stay (one label row per time).
     pub fn is_online(&self) -> bool {
-        matches!(self, Problem::MortalityOnline | Problem::AkiOnline)
+        matches!(self, Problem::MortalityOnline | Problem::AkiOnline | Problem::CardOnline)
+    }
+
+    /// Whether the problem's labels come from a dataset card.
+    pub fn is_card(&self) -> bool {
+        matches!(self, Problem::Card | Problem::CardOnline)
     }
 
     /// The label rows of an online problem on `data` (`None` for a stay-level problem).
@@ -53,6 +61,14 @@ impl Problem {
         Ok(match self {
             Problem::MortalityOnline => Some(crate::data::online::mortality_online(data)?),
             Problem::AkiOnline => Some(crate::data::online::aki_online(data)?),
+            Problem::CardOnline => Some(data.online.clone().context(
+                "data.problem = card_online needs per-time labels: set `online: true` in the dataset card and give \
+                 its outcomes table a time column (docs/own_data.md, docs/meds.md)",
+            )?),
+            Problem::Card if data.online.is_some() => bail!(
+                "the dataset card sets `online: true` (a label row at each of several times), so data.problem must be \
+                 card_online, not card"
+            ),
             Problem::Mortality | Problem::Multitask | Problem::Card => None,
         })
     }
@@ -62,6 +78,7 @@ impl Problem {
             Problem::Mortality => "mortality",
             Problem::Multitask => "multitask",
             Problem::Card => "card",
+            Problem::CardOnline => "card_online",
             Problem::MortalityOnline => "mortality_online",
             Problem::AkiOnline => "aki_online",
         }
@@ -271,15 +288,16 @@ impl ExperimentConfig {
             ));
         }
         match (&self.data.card, self.data.problem) {
-            (Some(_), Problem::Card) | (None, Problem::Mortality | Problem::Multitask | Problem::MortalityOnline | Problem::AkiOnline) => {}
+            (Some(_), Problem::Card | Problem::CardOnline) | (None, Problem::Mortality | Problem::Multitask | Problem::MortalityOnline | Problem::AkiOnline) => {}
             (Some(_), p) => {
                 return Err(format!(
-                    "data.card is set, so data.problem must be `card` (the card's labels form the problem), not `{}`",
+                    "data.card is set, so data.problem must be `card` (the card's labels form the problem; \
+                     `card_online` for a card with `online: true`), not `{}`",
                     p.name()
                 ))
             }
-            (None, Problem::Card) => {
-                return Err("data.problem = card needs data.card: the path of a dataset card (docs/own_data.md)".into())
+            (None, p @ (Problem::Card | Problem::CardOnline)) => {
+                return Err(format!("data.problem = {} needs data.card: the path of a dataset card (docs/own_data.md)", p.name()))
             }
         }
         if self.data.problem.is_online() {

@@ -7,10 +7,10 @@ use anyhow::{bail, Result};
 use serde::Serialize;
 
 use super::checkpoint::ModelCard;
-use super::metrics::{auprc, auroc, bootstrap_interval, task_metrics, BinaryMetrics, Interval};
+use super::metrics::{auprc, auroc, bootstrap_interval, grouped_bootstrap_interval, task_metrics, BinaryMetrics, Interval};
 use super::predictions::Predictions;
 use super::session::TrainedModel;
-use super::run_data::task_labels;
+use super::run_data::{task_labels, RunData};
 use crate::data::batch::ChannelView;
 use crate::data::{PreparedData, Sequence};
 
@@ -99,8 +99,8 @@ pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored
     let card = &model.card;
     if card.config.data.problem.is_online() {
         bail!(
-            "the model was trained for the online problem {}: `evaluate` scores one prediction per stay; \
-             its run folder's predictions.csv has the test fold's prediction at every label time",
+            "the model was trained for the online problem {}: `evaluate` scores it on its own test fold only \
+             (without --records/--outcomes), at every label time",
             card.config.data.problem.name()
         );
     }
@@ -123,6 +123,34 @@ pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored
     score_predictions(predictions, scored, bootstrap)
 }
 
+/// Scores an online model at every label time of the test stays of its fold (`fold`) in
+/// `data`, which must be its training data: one row per label time, the intervals by
+/// resampling stays.
+pub fn evaluate_online(model: &TrainedModel, data: &PreparedData, scored: String, bootstrap: usize) -> Result<Evaluation> {
+    let card = &model.card;
+    let cfg = &card.config;
+    let rd = RunData::new(cfg, data)?;
+    let view = card_view(card, &data.channels)?;
+    let times = rd.label_times(&rd.test).expect("an online problem has label times");
+    let seqs = rd.seqs(&rd.test);
+    let (k, res) = (card.dims.tasks, cfg.data.resolution_minutes);
+    let probs = model.predict_at_label_times(&seqs, &times, &view, res)?;
+    let labels: Vec<f64> = rd.labels(&rd.test).into_iter().flatten().map(|v| v as f64).collect();
+    let record_ids: Vec<u32> =
+        rd.test.iter().zip(&times).flat_map(|(&i, t)| std::iter::repeat_n(data.sequences[i].record_id, t.len())).collect();
+    let rows = record_ids.len();
+    debug_assert_eq!(rows * k, probs.len());
+    let predictions = Predictions {
+        tasks: card.task_names.clone(),
+        record_ids,
+        folds: vec![Some(cfg.training.fold); rows],
+        labels,
+        probs,
+        times: Some(times.into_iter().flatten().collect()),
+    };
+    score_predictions(predictions, scored, bootstrap)
+}
+
 /// The scores of `predictions` (what was `scored`), each task's with `bootstrap`-resample
 /// 95% intervals: [`evaluate`]'s, and an ensemble's of its members' mean.
 pub fn score_predictions(predictions: Predictions, scored: String, bootstrap: usize) -> Result<Evaluation> {
@@ -136,7 +164,12 @@ pub fn score_predictions(predictions: Predictions, scored: String, bootstrap: us
     for (t, (name, metrics)) in tm.tasks.iter().enumerate() {
         let p: Vec<f64> = probs.iter().skip(t).step_by(k).copied().collect();
         let y: Vec<f64> = labels.iter().skip(t).step_by(k).copied().collect();
-        let ci = |f| bootstrap_interval(&p, &y, f, bootstrap, 0).map_err(|e| anyhow::anyhow!("bootstrap of {name}: {e}"));
+        // Online predictions (label times): the rows of one stay move together.
+        let ci = |f| match &predictions.times {
+            Some(_) => grouped_bootstrap_interval(&p, &y, &predictions.record_ids, f, bootstrap, 0),
+            None => bootstrap_interval(&p, &y, f, bootstrap, 0),
+        }
+        .map_err(|e| anyhow::anyhow!("bootstrap of {name}: {e}"));
         tasks.insert(name.clone(), TaskEvaluation { metrics: metrics.clone(), auroc_ci95: ci(auroc)?, auprc_ci95: ci(auprc)? });
     }
     Ok(Evaluation {

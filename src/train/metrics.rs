@@ -367,11 +367,84 @@ pub fn bootstrap_interval(
     })
 }
 
+/// As [`bootstrap_interval`], but resampling whole groups of rows: `groups[i]` is the
+/// group of row i, rows of one group adjacent (an online run's label rows of one stay).
+/// The rows of one stay are not independent, so resampling rows one by one would give
+/// intervals that are too narrow.
+pub fn grouped_bootstrap_interval(
+    probs: &[f64],
+    labels: &[f64],
+    groups: &[u32],
+    metric: fn(&[f64], &[f64]) -> Result<f64, MetricError>,
+    n_resamples: usize,
+    seed: u64,
+) -> Result<Interval, MetricError> {
+    metric(probs, labels)?;
+    if n_resamples == 0 || groups.len() != labels.len() {
+        return Err(MetricError::Empty);
+    }
+    let mut spans: Vec<std::ops::Range<usize>> = Vec::new();
+    for (i, g) in groups.iter().enumerate() {
+        match spans.last_mut() {
+            Some(r) if groups[r.start] == *g => r.end = i + 1,
+            _ => spans.push(i..i + 1),
+        }
+    }
+    let mut rng = Rng::new(seed);
+    let (mut p, mut y) = (Vec::with_capacity(labels.len()), Vec::with_capacity(labels.len()));
+    let mut values = Vec::with_capacity(n_resamples);
+    let mut redraws = 0;
+    while values.len() < n_resamples {
+        p.clear();
+        y.clear();
+        for _ in 0..spans.len() {
+            let r = spans[rng.below(spans.len())].clone();
+            p.extend_from_slice(&probs[r.clone()]);
+            y.extend_from_slice(&labels[r]);
+        }
+        match metric(&p, &y) {
+            Ok(v) => {
+                values.push(v);
+                redraws = 0;
+            }
+            Err(MetricError::SingleClass { .. }) if redraws < MAX_CONSECUTIVE_REDRAWS => redraws += 1,
+            Err(MetricError::SingleClass { .. }) => return Err(MetricError::BootstrapExhausted { attempts: redraws + 1 }),
+            Err(e) => return Err(e),
+        }
+    }
+    values.sort_by(f64::total_cmp);
+    Ok(Interval { lo: quantile_sorted(&values, 0.025), hi: quantile_sorted(&values, 0.975) })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
 
     const EPS: f64 = 1e-12;
+
+    #[test]
+    fn grouped_bootstrap_resamples_whole_stays() {
+        // 40 stays of 10 identical rows each: rows are copies, so the stay is the unit and the
+        // grouped interval must be wider than the rows-one-by-one interval.
+        let mut rng = Rng::new(3);
+        let (mut p, mut y, mut g) = (Vec::new(), Vec::new(), Vec::new());
+        for stay in 0..40u32 {
+            let label = (stay % 2) as f64;
+            let prob = 0.5 + 0.3 * (label - 0.5) + 0.4 * (rng.uniform() - 0.5);
+            for _ in 0..10 {
+                p.push(prob);
+                y.push(label);
+                g.push(stay);
+            }
+        }
+        let rows = bootstrap_interval(&p, &y, auroc, 400, 0).unwrap();
+        let stays = grouped_bootstrap_interval(&p, &y, &g, auroc, 400, 0).unwrap();
+        assert!(stays.hi - stays.lo > 2.0 * (rows.hi - rows.lo), "stays {stays:?} rows {rows:?}");
+        // One row per group is the plain bootstrap's resampling.
+        let single: Vec<u32> = (0..p.len() as u32).collect();
+        let plain = grouped_bootstrap_interval(&p, &y, &single, auroc, 50, 1).unwrap();
+        assert!(plain.lo <= rows.hi && plain.hi >= rows.lo);
+    }
 
     fn close(a: f64, b: f64) -> bool {
         (a - b).abs() < EPS

@@ -79,13 +79,14 @@ pub fn stay_spans(ids: &[u32]) -> Vec<std::ops::Range<usize>> {
 
 /// AUROC of the rows at each distinct label time, in time order.
 pub fn auroc_by_hour(times: &[f32], labels: &[f64], probs: &[f64]) -> Vec<HourAuroc> {
-    let mut distinct: Vec<f32> = times.to_vec();
-    distinct.sort_by(f32::total_cmp);
-    distinct.dedup();
-    distinct
-        .into_iter()
-        .map(|time| {
-            let rows: Vec<usize> = (0..times.len()).filter(|&i| times[i] == time).collect();
+    // Rows sorted by time once (stable: rows of one time keep their order), then grouped:
+    // a dataset card's label times may be many distinct values.
+    let mut order: Vec<usize> = (0..times.len()).collect();
+    order.sort_by(|&a, &b| times[a].total_cmp(&times[b]));
+    order
+        .chunk_by(|&a, &b| times[a] == times[b])
+        .map(|rows| {
+            let time = times[rows[0]];
             let y: Vec<f64> = rows.iter().map(|&i| labels[i]).collect();
             let p: Vec<f64> = rows.iter().map(|&i| probs[i]).collect();
             let positives = y.iter().filter(|&&v| v == 1.0).count();

@@ -8,7 +8,7 @@ use std::collections::HashMap;
 use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 
-use super::inference::predict;
+use super::inference::{predict, predict_at_label_times};
 use crate::data::batch::ChannelView;
 use crate::data::Sequence;
 use crate::models::gbdt::Gbdt;
@@ -80,6 +80,29 @@ impl Predictor {
                 let p_trees = trees.predict_features(&trees.features.matrix(seqs, view))?;
                 Ok(stacked(*mode, &p_neural, &p_trees, neural_weight))
             }
+        }
+    }
+}
+
+impl Predictor {
+    /// (R, K) probabilities at label times `times[i]` (hours) of each `seqs[i]`, row-major in
+    /// sequence order, then time order: one pass per sequence.
+    #[allow(clippy::too_many_arguments)]
+    pub fn predict_at_label_times(
+        &self,
+        seqs: &[&Sequence],
+        times: &[Vec<f32>],
+        tasks: usize,
+        view: &ChannelView,
+        resolution_minutes: u32,
+        batch_size: usize,
+        device: &Device,
+    ) -> Result<Vec<f64>> {
+        match self {
+            Predictor::Neural(instance) => {
+                predict_at_label_times(instance.model.as_ref(), seqs, times, tasks, view, resolution_minutes, batch_size, device)
+            }
+            Predictor::Trees(_) | Predictor::Stack { .. } => bail!("the tree model and the stack do not predict at label times"),
         }
     }
 }

@@ -120,7 +120,7 @@ impl<'a> RunData<'a> {
 pub fn task_labels(all: &[f32], problem: Problem) -> Vec<f32> {
     match problem {
         Problem::Mortality => vec![all[0]],
-        Problem::Multitask | Problem::Card => all.to_vec(),
+        Problem::Multitask | Problem::Card | Problem::CardOnline => all.to_vec(),
         // A stay's label of an online problem is its last row's; callers that score
         // stays refuse online runs first (`evaluate`, the trees).
         Problem::MortalityOnline => vec![all[0]],

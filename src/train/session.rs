@@ -165,6 +165,19 @@ impl TrainedModel {
     pub fn predict(&self, seqs: &[&crate::data::Sequence], view: &crate::data::batch::ChannelView) -> Result<Vec<f64>> {
         self.predictor.predict(seqs, self.card.dims.tasks, view, self.card.config.training.eval_batch_size, &Device::Cpu)
     }
+
+    /// An online model's (R, K) probabilities at `times[i]` (hours) of each `seqs[i]`, in
+    /// sequence order, then time order.
+    pub fn predict_at_label_times(
+        &self,
+        seqs: &[&crate::data::Sequence],
+        times: &[Vec<f32>],
+        view: &crate::data::batch::ChannelView,
+        resolution_minutes: u32,
+    ) -> Result<Vec<f64>> {
+        let batch = self.card.config.training.eval_batch_size;
+        self.predictor.predict_at_label_times(seqs, times, self.card.dims.tasks, view, resolution_minutes, batch, &Device::Cpu)
+    }
 }
 
 #[cfg(test)]

@@ -106,12 +106,30 @@ struct Order {
     last_time: Option<i64>,
 }
 
+/// How far back each sample's window reaches before its prediction time.
+pub enum Lookback<'a> {
+    /// The same for every sample (the card's `window_hours`).
+    Same(u32),
+    /// Minutes per sample (per-time labels: a subject's sequence reaches back to its first
+    /// label's window). Each subject's windows must start in the order they end.
+    PerSample(&'a [u32]),
+}
+
+impl Lookback<'_> {
+    fn micros(&self, sample: usize) -> i64 {
+        let minutes = match self {
+            Lookback::Same(m) => *m,
+            Lookback::PerSample(m) => m[sample],
+        };
+        minutes as i64 * MICROS_PER_MINUTE
+    }
+}
+
 /// Reads `dataset/data/**/*.parquet` into the windows of `labels` (`usable[i]`: sample i
 /// has a label; others get no rows). Refuses data that breaks MEDS's layout: a missing or
 /// mistyped column, a subject in two shards or not contiguous, times not sorted.
-pub fn read_windows(dataset: &Path, labels: &Labels, usable: &[bool], lookback_minutes: u32) -> Result<WindowedEvents> {
+pub fn read_windows(dataset: &Path, labels: &Labels, usable: &[bool], lookback: Lookback) -> Result<WindowedEvents> {
     let shards = parquet_files(&dataset.join("data"), "MEDS data folder")?;
-    let lookback_us = lookback_minutes as i64 * MICROS_PER_MINUTE;
     let mut keys = KeyTable::default();
     let mut rows = Vec::new();
     let mut counts = EventCounts::default();
@@ -159,18 +177,20 @@ pub fn read_windows(dataset: &Path, labels: &Labels, usable: &[bool], lookback_m
                     }
                     continue;
                 }
-                // Samples whose window [pt - lookback, pt] holds `time`: pt in [time, time + lookback].
+                // Samples whose window [pt - lookback, pt] holds `time`: pt >= time, and (windows
+                // start in the order they end) none after the first that starts past `time`.
                 let lo = samples.partition_point(|l| l.prediction_time < time);
                 let mut inside = false;
                 for (j, l) in samples.iter().enumerate().skip(lo) {
-                    if l.prediction_time > time + lookback_us {
+                    let start = l.prediction_time - lookback.micros(first + j);
+                    if start > time {
                         break;
                     }
                     if !usable[first + j] {
                         continue;
                     }
                     inside = true;
-                    let minute = ((time - (l.prediction_time - lookback_us)) / MICROS_PER_MINUTE) as u16;
+                    let minute = ((time - start) / MICROS_PER_MINUTE) as u16;
                     let kind = if value.is_some() { Kind::Value } else { Kind::Count };
                     let key = keys.key(code, kind);
                     rows.push(EventRow { sample: (first + j) as u32, minute, key, value: value.unwrap_or(1.0) });

@@ -6,6 +6,7 @@
 //! - `parquet_table.rs`: typed columns of a parquet file, errors naming file, row group, column.
 //! - `labels.rs`: the label rows, sorted by subject and prediction time (sample id = index).
 //! - `events.rs`: the data shards streamed into the samples' windows.
+//! - `episodes.rs`: per-time labels (`online: true`): a subject's label rows as sequences.
 //! - here: channels (listed in the card, or the top K of the training split), the samples
 //!   tensorised with the long-format reader's tensoriser, folds grouped by subject, and the
 //!   shared tail (`assemble`): z-scores, cache, report are those of every other dataset.
@@ -15,6 +16,7 @@
 //! `CODE (static count)` (null-time events, at the window's start), and `age (MEDS_BIRTH)`.
 //! A listed variable with `static: true` and a plain name reads the code's static values.
 
+mod episodes;
 mod events;
 mod file_walk;
 mod labels;
@@ -33,7 +35,9 @@ use super::record::Observation;
 use super::tensorize::{check_resolution, sequence_from_observations};
 use super::{FoldSplit, InputChecksums, PrepSettings, PreparedData, Sequence};
 use anyhow::{bail, Context, Result};
-use events::{EventRow, WindowedEvents, BIRTH_CODE};
+use episodes::Episode;
+use events::{EventRow, Lookback, WindowedEvents, BIRTH_CODE};
+use super::online::OnlineLabels;
 use parquet_table::parquet_files;
 use sha2::{Digest, Sha256};
 use std::collections::HashMap;
@@ -149,6 +153,33 @@ pub fn sample_keys(card: &LoadedCard) -> Result<Vec<(i64, i64)>> {
     Ok(read_labels(&labels)?.rows.iter().map(|l| (l.subject_id, l.prediction_time)).collect())
 }
 
+/// A card with `online: true`: its label rows grouped into episodes, and those as the
+/// samples the event reader fills (one per episode, reaching back to its start).
+struct OnlineSamples {
+    episodes: Vec<Episode>,
+    samples: Labels,
+    lookback: Vec<u32>,
+}
+
+impl OnlineSamples {
+    fn of(labels: &Labels, window_minutes: u32) -> Self {
+        let usable: Vec<bool> = labels.rows.iter().map(|l| l.value.is_some()).collect();
+        let episodes = episodes::episodes(labels, &usable, window_minutes);
+        let (samples, lookback) = episodes::as_samples(&episodes, labels);
+        Self { episodes, samples, lookback }
+    }
+}
+
+/// A card with `online: true`: per sample id (episode) the (subject_id, prediction_time) of
+/// each of its label rows, in time order, as the prepared data's label rows are.
+pub fn online_keys(card: &LoadedCard) -> Result<Vec<Vec<(i64, i64)>>> {
+    let (_, labels_dir) = paths(card)?;
+    let labels = read_labels(&labels_dir)?;
+    let online = OnlineSamples::of(&labels, card.window_minutes().round() as u32);
+    let key = |i: usize| (labels.rows[i].subject_id, labels.rows[i].prediction_time);
+    Ok(online.episodes.iter().map(|e| e.labels.iter().map(|&i| key(i)).collect()).collect())
+}
+
 /// One chosen channel: its name, whether it is static, and its plausibility range.
 struct Channel {
     var: CardVariable,
@@ -161,10 +192,14 @@ pub fn prepare(card: &LoadedCard, settings: &PrepSettings) -> Result<PreparedDat
     let settings = &effective_settings(card, settings)?;
     let m = meds_of(card)?;
     let (dataset, labels_dir) = paths(card)?;
-    let labels = read_labels(&labels_dir)?;
-    let usable: Vec<bool> = labels.rows.iter().map(|l| l.value.is_some()).collect();
+    let all_labels = read_labels(&labels_dir)?;
     let window_minutes = (card.window_minutes()).round() as u32;
-    let events = events::read_windows(&dataset, &labels, &usable, window_minutes)?;
+    // A card with `online: true`: the samples are the subjects' episodes, not the label rows.
+    let online = card.is_online().then(|| OnlineSamples::of(&all_labels, window_minutes));
+    let labels = online.as_ref().map_or(&all_labels, |o| &o.samples);
+    let usable: Vec<bool> = labels.rows.iter().map(|l| l.value.is_some()).collect();
+    let lookback = online.as_ref().map_or(Lookback::Same(window_minutes), |o| Lookback::PerSample(&o.lookback));
+    let events = events::read_windows(&dataset, labels, &usable, lookback)?;
     // Samples: a label and a subject with events (others are counted, as outcomes without a record).
     let mut kept: Vec<usize> = Vec::new();
     let (mut without_label, mut without_events) = (Vec::new(), Vec::new());
@@ -226,12 +261,16 @@ pub fn prepare(card: &LoadedCard, settings: &PrepSettings) -> Result<PreparedDat
         statics,
         static_names: static_channels.iter().map(|&c| channels[c].var.name.clone()).collect(),
         outcomes: Vec::new(),
+        online: online.map(|o| {
+            let rows = kept.iter().map(|&i| o.episodes[i].label_rows(&all_labels)).collect();
+            OnlineLabels::from_rows(card.card.labels.clone(), rows)
+        }),
         implausible,
         missing: vec![0; channels.len()],
         records_path: dataset.display().to_string(),
         outcomes_path: labels_dir.display().to_string(),
         record_files: events.shards.len(),
-        outcome_rows: labels.rows.len(),
+        outcome_rows: all_labels.rows.len(),
         without_outcome: without_label,
         without_record: without_events,
         length_of_stay_unknown: 0,
@@ -262,8 +301,15 @@ pub struct MedsSamples {
 pub fn read_samples(card: &LoadedCard, dataset: &Path, labels_dir: &Path, channels: &[String], resolution_minutes: u32) -> Result<MedsSamples> {
     check_resolution(resolution_minutes)?;
     let labels = read_labels(labels_dir)?;
+    if card.is_online() {
+        bail!(
+            "the dataset card {} sets `online: true`: `predict` scores one window per label row; an online model's \
+             predictions at every label time are in its run folder's predictions (the test fold)",
+            card.path.display()
+        );
+    }
     let usable = vec![true; labels.rows.len()];
-    let events = events::read_windows(dataset, &labels, &usable, card.window_minutes().round() as u32)?;
+    let events = events::read_windows(dataset, &labels, &usable, Lookback::Same(card.window_minutes().round() as u32))?;
     let chosen = model_channels(card, channels)?;
     let kept: Vec<usize> = (0..labels.rows.len()).filter(|&i| events.subjects_seen.contains(&labels.rows[i].subject_id)).collect();
     if kept.is_empty() {
