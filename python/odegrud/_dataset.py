@@ -45,6 +45,16 @@ class Dataset:
     folds: int
     _summary: Dict[str, Any] = field(repr=False, default_factory=dict)
 
+    @property
+    def online(self) -> bool:
+        """Whether the labels are per-time (label rows at times; ``data.problem: card_online``)."""
+        return self._summary.get("label_rows") is not None
+
+    @property
+    def label_rows(self) -> Optional[int]:
+        """Per-time labels: how many label rows (``None`` for one label per record)."""
+        return self._summary.get("label_rows")
+
     @classmethod
     def _from_summary(cls, summary: str, card: Optional[Path], dir: Optional[Path], set: str) -> "Dataset":
         s = json.loads(summary)
@@ -83,7 +93,11 @@ class Dataset:
           names in ``card["columns"]``); a NaN value is no observation. Times are numbers in
           ``card["time_unit"]`` (default hours) since the record's start, or timedeltas.
         - ``outcomes``: id and one 0/1 column per task (``card["labels"]``, default every
-          column but the id); NaN is a missing label.
+          column but the id); NaN is a missing label. With a time column (the
+          observations' time column name, ``card["columns"]["time"]``), the labels are
+          per-time: several rows per id, one per label time, each predicted from what was
+          observed before it (the card gets ``online: true``; :meth:`overrides` then sets
+          ``data.problem=card_online``; docs/online.md).
         - ``statics``: optional, id and one column per static variable (entered at time 0).
         - ``card``: the dataset card's keys besides ``files`` (docs/own_data.md):
           ``window_hours`` (default: the last time rounded up), ``labels``, ``variables``,
@@ -108,8 +122,11 @@ class Dataset:
         spec.setdefault("name", "dataframe")
         spec.setdefault("time_unit", "hours")
         id_name = columns["id"]
+        if columns["time"] in outc.columns:
+            spec.setdefault("online", True)
+        label_columns = [c for c in outc.columns if c != id_name and not (spec.get("online") and c == columns["time"])]
         if "labels" not in spec:
-            spec["labels"] = [str(c) for c in outc.columns if c != id_name]
+            spec["labels"] = [str(c) for c in label_columns]
         if "window_hours" not in spec:
             spec["window_hours"] = _default_window(obs, columns["time"], spec["time_unit"])
         if pd.api.types.is_timedelta64_dtype(obs[columns["time"]]) if columns["time"] in obs.columns else False:
@@ -147,7 +164,7 @@ class Dataset:
     def overrides(self) -> List[str]:
         """The ``--set`` overrides that make a config read this dataset."""
         if self.card_path is not None:
-            return [f"data.card={self.card_path}", "data.problem=card"]
+            return [f"data.card={self.card_path}", f"data.problem={'card_online' if self.online else 'card'}"]
         return [f"data.dir={self.physionet_dir}", f"data.set={self.physionet_set}"]
 
 

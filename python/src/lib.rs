@@ -72,6 +72,8 @@ fn data_summary(data: &odegrud::data::PreparedData) -> serde_json::Value {
         "tasks": data.label_names,
         "positives": positives,
         "folds": data.folds.len(),
+        // Per-time labels (a card with `online: true`): how many label rows; null otherwise.
+        "label_rows": data.online.as_ref().map(|o| o.rows.iter().map(Vec::len).sum::<usize>()),
     })
 }
 
