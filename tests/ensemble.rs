@@ -7,6 +7,7 @@
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
+use crate::common::{failed, ok};
 use odegrud::cli::predict::predict_files;
 use odegrud::train::metrics::auroc;
 
@@ -18,15 +19,6 @@ fn odegrud(cwd: &Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_odegrud")).args(args).current_dir(cwd).env_remove("PHYSIONET_DIR").output().unwrap()
 }
 
-fn ok(o: &Output) -> String {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn failed(o: &Output) -> String {
-    assert!(!o.status.success(), "expected a failure, got: {}", String::from_utf8_lossy(&o.stdout));
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// A 2-epoch run of `configs/synthetic/<model>.yaml` (hidden 8) at `fold`, `seed`, in `dir/runs`.
 fn train(dir: &Path, model: &str, fold: usize, seed: u64, extra: &[&str]) -> PathBuf {

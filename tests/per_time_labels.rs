@@ -4,6 +4,7 @@
 //! `data.problem: card_online`, scored at every label time, and written back row by row
 //! (CSV, and for MEDS the meds-evaluation parquet). Bad label rows are named errors.
 
+use crate::common::{failed, ok};
 use crate::meds::{cohort, labels_batch, write_batch, write_dataset, HOUR};
 use arrow_array::{Array, BooleanArray, Float64Array, Int64Array, TimestampMicrosecondArray};
 use odegrud::data::dataset_card::LoadedCard;
@@ -17,15 +18,6 @@ fn odegrud(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_odegrud")).args(args).output().unwrap()
 }
 
-fn ok(o: &Output) -> String {
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn failed(o: &Output) -> String {
-    assert!(!o.status.success(), "expected a failure, got: {}", String::from_utf8_lossy(&o.stdout));
-    String::from_utf8_lossy(&o.stderr).into_owned()
-}
 
 /// `n` stays of 24 hours: HR every hour (at minute 15), climbing before the stay's onset
 /// (a third of the stays have one, at hour 8..16); label rows at hours

@@ -271,3 +271,15 @@ pub fn wait_at_most(child: &mut std::process::Child, secs: u64) -> Option<std::p
         std::thread::sleep(std::time::Duration::from_millis(50));
     }
 }
+
+/// The stdout of a command that must have succeeded (its stderr in the failure message).
+pub fn ok(o: &std::process::Output) -> String {
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// The stderr of a command that must have failed (its stdout in the failure message).
+pub fn failed(o: &std::process::Output) -> String {
+    assert!(!o.status.success(), "expected a failure, got: {}", String::from_utf8_lossy(&o.stdout));
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
