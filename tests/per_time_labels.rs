@@ -128,6 +128,49 @@ fn long_format_label_rows_prepare_round_trip_and_train_at_every_time() {
     assert!(summary["online"]["auroc_by_hour"].as_array().is_some_and(|h| h.len() == 22), "{}", summary["online"]);
     let again = std::fs::read_to_string(tmp.path().join("again.csv")).unwrap();
     assert_eq!(again.lines().count(), csv.lines().count());
+
+    // The exported model predicts at the label times of a table `id,time`: for the test
+    // stays, the run's own predictions.
+    let model = tmp.path().join("m.safetensors");
+    ok(&odegrud(&["export", "--run", run.to_str().unwrap(), "--out", model.to_str().unwrap()]));
+    let (obs, labels) = (tmp.path().join("obs.csv"), tmp.path().join("labels.csv"));
+    let o = odegrud(&["predict", "--model", model.to_str().unwrap(), "--record", obs.to_str().unwrap()]);
+    assert!(failed(&o).contains("--label-times"), "an online model asks for its label times");
+    let printed = ok(&odegrud(&[
+        "predict", "--model", model.to_str().unwrap(), "--record", obs.to_str().unwrap(), "--label-times", labels.to_str().unwrap(), "--json",
+    ]));
+    let all: Vec<serde_json::Value> = printed.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+    assert_eq!(all.len(), rows.len(), "one prediction per row of the label-times table");
+    for r in &predicted {
+        let (id, time, prob): (u64, f64, f64) = (r[0].parse().unwrap(), r[2].parse().unwrap(), r[4].parse().unwrap());
+        let p = all.iter().find(|p| p["record_id"] == id && p["time"].as_f64() == Some(time)).expect("the row is predicted");
+        let got = p["probabilities"]["event"].as_f64().unwrap();
+        assert!((got - prob).abs() < 1e-6, "record {id} at {time} h: predict {got} vs the run's {prob}");
+    }
+
+    // `evaluate --records --outcomes` scores a new cohort in the card's format at every label time.
+    let other = tmp.path().join("other");
+    std::fs::create_dir_all(&other).unwrap();
+    let (_, other_rows) = write_long(&other, 30, "");
+    let shifted = |name: &str| {
+        // New ids (2001, ...): records the run never saw.
+        let text = std::fs::read_to_string(other.join(name)).unwrap();
+        let mut lines = text.lines();
+        let mut out = format!("{}\n", lines.next().unwrap());
+        for l in lines {
+            let (id, rest) = l.split_once(',').unwrap();
+            out.push_str(&format!("{},{rest}\n", 2000 + id.parse::<u32>().unwrap()));
+        }
+        std::fs::write(other.join(name), out).unwrap();
+    };
+    shifted("obs.csv");
+    shifted("labels.csv");
+    let e: serde_json::Value = serde_json::from_str(&ok(&odegrud(&[
+        "evaluate", "--run", run.to_str().unwrap(), "--json", "--bootstrap", "20",
+        "--records", other.join("obs.csv").to_str().unwrap(), "--outcomes", other.join("labels.csv").to_str().unwrap(),
+    ])))
+    .unwrap();
+    assert_eq!(e["n"].as_u64(), Some(other_rows.len() as u64), "every label row of the new cohort");
 }
 
 #[test]

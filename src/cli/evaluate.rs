@@ -213,13 +213,13 @@ fn own_test_fold(args: &EvaluateArgs, run: &Path, model: &TrainedModel, data: &P
         ),
     }
     let fold = model.card.config.training.fold;
-    if model.card.config.data.problem.is_online() {
-        return evaluate_online(model, data, format!("label times of test fold {fold} of {of}"), args.bootstrap);
-    }
     let test = match data.folds.get(fold) {
         Some(f) => f.test.clone(),
         None => anyhow::bail!("the run's fold {fold} is not among the data's {} folds", data.folds.len()),
     };
+    if model.card.config.data.problem.is_online() {
+        return evaluate_online(model, data, &test, Some(fold), format!("label times of test fold {fold} of {of}"), args.bootstrap);
+    }
     let mut eval = evaluate(model, data, &test, format!("test fold {fold} of {of}"), args.bootstrap)?;
     eval.predictions.folds = vec![Some(fold); test.len()];
     Ok(eval)

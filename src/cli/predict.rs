@@ -33,6 +33,11 @@ pub struct PredictArgs {
     /// `meds-evaluation` reads (docs/meds.md).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Models of per-time labels (a card with `online: true`): a table `id, time` in the
+    /// card's outcomes layout (label columns, if any, are ignored): one prediction per row,
+    /// from the record's events before that time.
+    #[arg(long, value_name = "FILE")]
+    pub label_times: Option<PathBuf>,
     /// Skip malformed lines and unreadable files (counted on stderr) instead of failing.
     #[arg(long)]
     pub lenient: bool,
@@ -105,6 +110,13 @@ pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(V
 /// [`predict_files`] with the model file already loaded (from `model_path`, named in messages).
 pub fn predict_with(model: &ModelFile, model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
     let card = &model.lead().card;
+    if card.config.data.problem.is_online() {
+        bail!(
+            "{} predicts at label times (data.problem = {}): give them with --label-times FILE (rows id,time)",
+            model_path.display(),
+            card.config.data.problem.name()
+        );
+    }
     let (seqs, names) = match model_dataset_card(card, &model_path.display().to_string())? {
         // A model trained on a dataset card reads an observations table in the card's format.
         Some(dataset) if dataset.meds().is_some() => anyhow::bail!(
@@ -127,6 +139,39 @@ pub fn predict_with(model: &ModelFile, model_path: &Path, path: &Path, lenient: 
     let k = card.dims.tasks;
     let probs = model.predict(&refs, &names)?;
     let rows = seqs.iter().enumerate().map(|(i, s)| (s.record_id, probs[i * k..(i + 1) * k].to_vec())).collect();
+    Ok((card.task_names.clone(), rows))
+}
+
+/// One prediction at a label time: record id, time (hours) and K probabilities.
+pub type TimedPrediction = (u32, f32, Vec<f64>);
+
+/// An online model's predictions at the label times of `label_times` for the records of the
+/// observation table `path` (a model trained on a long-format card with `online: true`).
+pub fn predict_at_times_with(model: &ModelFile, model_path: &Path, path: &Path, label_times: &Path, lenient: bool) -> Result<(Vec<String>, Vec<TimedPrediction>)> {
+    let card = &model.lead().card;
+    let dataset = model_dataset_card(card, &model_path.display().to_string())?.filter(|c| c.meds().is_none() && c.is_online());
+    let Some(dataset) = dataset else {
+        bail!(
+            "{} does not predict at label times (it was not trained on per-time labels of a long-format card, \
+             online: true): drop --label-times",
+            model_path.display()
+        );
+    };
+    let res = card.config.data.resolution_minutes;
+    let (seqs, times, skipped) = long_format::read_unlabelled_at_times(&dataset, path, label_times, &card.channels, res, lenient)?;
+    if skipped > 0 {
+        eprintln!("skipped {skipped} malformed row(s) (--lenient)");
+    }
+    let refs: Vec<&Sequence> = seqs.iter().collect();
+    let probs = model.predict_at_label_times(&refs, &times, &card.channels)?;
+    let k = card.dims.tasks;
+    let rows = seqs
+        .iter()
+        .zip(&times)
+        .flat_map(|(s, ts)| ts.iter().map(move |&t| (s.record_id, t)))
+        .zip(probs.chunks(k))
+        .map(|((id, t), p)| (id, t, p.to_vec()))
+        .collect();
     Ok((card.task_names.clone(), rows))
 }
 
@@ -190,6 +235,14 @@ pub fn run(args: PredictArgs) -> Result<()> {
         bail!("--out writes MEDS predictions and needs --labels; for other models, redirect the printed table (or --json)");
     }
     let json = args.json;
+    if let Some(times) = args.label_times.clone() {
+        let (names, rows) = with_big_stack(move || {
+            let model = ModelFile::load(&args.model, &Device::Cpu)?;
+            predict_at_times_with(&model, &args.model, &args.record, &times, args.lenient)
+        })?;
+        print_timed(&names, &rows, json);
+        return Ok(());
+    }
     let (names, rows) = with_big_stack(move || predict_files(&args.model, &args.record, args.lenient))?;
     if !json {
         println!("record_id\t{}", names.join("\t"));
@@ -205,4 +258,21 @@ pub fn run(args: PredictArgs) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// Prints predictions at label times as a table (`record_id, time, task...`) or JSON lines.
+fn print_timed(names: &[String], rows: &[TimedPrediction], json: bool) {
+    if !json {
+        println!("record_id\ttime\t{}", names.join("\t"));
+    }
+    for (id, t, p) in rows {
+        if json {
+            let probs: serde_json::Map<String, serde_json::Value> =
+                names.iter().zip(p).map(|(k, v)| (k.clone(), serde_json::json!(v))).collect();
+            println!("{}", serde_json::json!({"record_id": id, "time": t, "probabilities": probs}));
+        } else {
+            let cells: Vec<String> = p.iter().map(|v| format!("{v:.6}")).collect();
+            println!("{id}\t{t}\t{}", cells.join("\t"));
+        }
+    }
 }

@@ -319,18 +319,63 @@ fn report_dropped(card: &LoadedCard, counts: &Counts) {
 /// Tensorised records of an observation file (no outcomes): for `predict`. Channels are
 /// `channels` (a model's inputs, by name); rows of other variables are dropped.
 pub fn read_unlabelled(card: &LoadedCard, observations: &Path, channels: &[String], resolution_minutes: u32, lenient: bool) -> Result<(Vec<Sequence>, usize)> {
-    check_resolution(resolution_minutes)?;
-    let read = read_rows(card, observations, None, fixed_spec(card, channels), lenient)?;
-    report_dropped(card, &read.counts);
-    check_model_inputs(card, observations, &read)?;
-    let n_vars = read.table.vars.len();
+    let (read, n_vars) = read_model_inputs(card, observations, channels, resolution_minutes, lenient)?;
     let channel_of = channel_map(&(0..n_vars as u32).collect::<Vec<_>>(), n_vars);
     let seqs = rows_by_record(&read.rows, &read.counts.ids)
         .into_iter()
         .map(|(id, rows)| tensorise(id, rows, &channel_of, n_vars, resolution_minutes).0)
         .collect();
-    let skipped = read.issues.iter().map(|i| i.count()).sum();
-    Ok((seqs, skipped))
+    Ok((seqs, skipped_rows(&read)))
+}
+
+/// As [`read_unlabelled`], for a model of per-time labels (`online: true`): the records
+/// that `label_times` (the outcomes table's layout, `id, time`; label columns, if any, are
+/// ignored) gives times for, and each one's times in hours, with the checks of training
+/// (a time before the record's first event, two rows of one id at one time, a time outside
+/// the window). Also the count of skipped rows.
+#[allow(clippy::type_complexity)]
+pub fn read_unlabelled_at_times(
+    card: &LoadedCard,
+    observations: &Path,
+    label_times: &Path,
+    channels: &[String],
+    resolution_minutes: u32,
+    lenient: bool,
+) -> Result<(Vec<Sequence>, Vec<Vec<f32>>, usize)> {
+    if !card.is_online() {
+        bail!("dataset card {} has no per-time labels (online: true): predict without label times", card.path.display());
+    }
+    let (read, n_vars) = read_model_inputs(card, observations, channels, resolution_minutes, lenient)?;
+    // The label columns are not read: times only.
+    let mut times_card = card.clone();
+    times_card.card.labels = Vec::new();
+    let (outs, _) = read_outcomes(&times_card, label_times, &read.counts.ids, lenient)?;
+    let by_record = rows_by_record(&read.rows, &read.counts.ids);
+    let (with_times, _, without, rows) = timed_labels(&times_card, label_times, &outs, &by_record, lenient)?;
+    if with_times.is_empty() {
+        bail!("no record of {} has a label time in {}", observations.display(), label_times.display());
+    }
+    if !without.is_empty() {
+        eprintln!("note: {} record(s) of {} have no label time in {} and are not scored", without.len(), observations.display(), label_times.display());
+    }
+    let channel_of = channel_map(&(0..n_vars as u32).collect::<Vec<_>>(), n_vars);
+    let seqs = with_times.iter().map(|id| tensorise(*id, by_record[id], &channel_of, n_vars, resolution_minutes).0).collect();
+    let times = rows.unwrap_or_default().into_iter().map(|r| r.into_iter().map(|l| l.time).collect()).collect();
+    Ok((seqs, times, skipped_rows(&read) + outs.issues.count()))
+}
+
+/// A model's input rows of an observation file, checked against its channels.
+fn read_model_inputs(card: &LoadedCard, observations: &Path, channels: &[String], resolution_minutes: u32, lenient: bool) -> Result<(ReadRows, usize)> {
+    check_resolution(resolution_minutes)?;
+    let read = read_rows(card, observations, None, fixed_spec(card, channels), lenient)?;
+    report_dropped(card, &read.counts);
+    check_model_inputs(card, observations, &read)?;
+    let n_vars = read.table.vars.len();
+    Ok((read, n_vars))
+}
+
+fn skipped_rows(read: &ReadRows) -> usize {
+    read.issues.iter().map(|i| i.count()).sum()
 }
 
 /// A trained model's channels as a [`VariableSpec::Fixed`], with the card's ranges and

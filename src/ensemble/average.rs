@@ -25,7 +25,9 @@ pub fn average_evaluations(members: Vec<Evaluation>, runs: &[PathBuf], bootstrap
     for (eval, run) in members.iter().zip(runs).skip(1) {
         let same = eval.predictions.record_ids == first.predictions.record_ids
             && eval.predictions.tasks == first.predictions.tasks
-            && eval.predictions.labels == first.predictions.labels;
+            && eval.predictions.labels == first.predictions.labels
+            // Online runs: the same label times too (rows are label rows).
+            && eval.predictions.times == first.predictions.times;
         if !same {
             bail!(
                 "{} scored {} and {} scored {}: an ensemble is scored on records every member is scored on; give runs \

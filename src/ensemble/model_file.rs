@@ -83,6 +83,20 @@ impl ModelFile {
             .collect::<Result<Vec<_>>>()?;
         super::average::mean_probabilities(&probs)
     }
+
+    /// An online model's (R, K) probabilities at `times[i]` (hours) of each `seqs[i]`
+    /// (sequence order, then time order), an ensemble's the mean of its members'.
+    pub fn predict_at_label_times(&self, seqs: &[&Sequence], times: &[Vec<f32>], channels: &[String]) -> Result<Vec<f64>> {
+        let probs = self
+            .members
+            .iter()
+            .map(|m| {
+                let res = m.card.config.data.resolution_minutes;
+                m.predict_at_label_times(seqs, times, &card_view(&m.card, channels)?, res)
+            })
+            .collect::<Result<Vec<_>>>()?;
+        super::average::mean_probabilities(&probs)
+    }
 }
 
 /// Refuses members that would read the data differently or predict different tasks;

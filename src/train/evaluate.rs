@@ -3,14 +3,14 @@
 
 use std::collections::BTreeMap;
 
-use anyhow::{bail, Result};
+use anyhow::{bail, Context, Result};
 use serde::Serialize;
 
 use super::checkpoint::ModelCard;
 use super::metrics::{auprc, auroc, bootstrap_interval, grouped_bootstrap_interval, task_metrics, BinaryMetrics, Interval};
 use super::predictions::Predictions;
 use super::session::TrainedModel;
-use super::run_data::{task_labels, RunData};
+use super::run_data::task_labels;
 use crate::data::batch::ChannelView;
 use crate::data::{PreparedData, Sequence};
 
@@ -98,11 +98,7 @@ pub fn unseen_records(model: &TrainedModel, data: &PreparedData, source: &str, e
 pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored: String, bootstrap: usize) -> Result<Evaluation> {
     let card = &model.card;
     if card.config.data.problem.is_online() {
-        bail!(
-            "the model was trained for the online problem {}: `evaluate` scores it on its own test fold only \
-             (without --records/--outcomes), at every label time",
-            card.config.data.problem.name()
-        );
+        return evaluate_online(model, data, idx, None, scored, bootstrap);
     }
     let view = card_view(card, &data.channels)?;
     let seqs: Vec<&Sequence> = idx.iter().map(|&i| &data.sequences[i]).collect();
@@ -123,27 +119,27 @@ pub fn evaluate(model: &TrainedModel, data: &PreparedData, idx: &[usize], scored
     score_predictions(predictions, scored, bootstrap)
 }
 
-/// Scores an online model at every label time of the test stays of its fold (`fold`) in
-/// `data`, which must be its training data: one row per label time, the intervals by
-/// resampling stays.
-pub fn evaluate_online(model: &TrainedModel, data: &PreparedData, scored: String, bootstrap: usize) -> Result<Evaluation> {
+/// Scores an online model at every label time of the sequences `idx` of `data` (those
+/// without a label row are left out): one row per label time, with `fold` in each row, and
+/// intervals by resampling stays. The label rows are the problem's on `data` (set-a's
+/// online tasks derive them from the records; `card_online` reads the card's).
+pub fn evaluate_online(model: &TrainedModel, data: &PreparedData, idx: &[usize], fold: Option<usize>, scored: String, bootstrap: usize) -> Result<Evaluation> {
     let card = &model.card;
     let cfg = &card.config;
-    let rd = RunData::new(cfg, data)?;
+    let online = cfg.data.problem.online_labels(data)?.context("an online problem has label rows")?;
+    let idx: Vec<usize> = idx.iter().copied().filter(|&i| !online.rows[i].is_empty()).collect();
     let view = card_view(card, &data.channels)?;
-    let times = rd.label_times(&rd.test).expect("an online problem has label times");
-    let seqs = rd.seqs(&rd.test);
-    let (k, res) = (card.dims.tasks, cfg.data.resolution_minutes);
-    let probs = model.predict_at_label_times(&seqs, &times, &view, res)?;
-    let labels: Vec<f64> = rd.labels(&rd.test).into_iter().flatten().map(|v| v as f64).collect();
+    let times: Vec<Vec<f32>> = idx.iter().map(|&i| online.rows[i].iter().map(|r| r.time).collect()).collect();
+    let seqs: Vec<&Sequence> = idx.iter().map(|&i| &data.sequences[i]).collect();
+    let probs = model.predict_at_label_times(&seqs, &times, &view, cfg.data.resolution_minutes)?;
+    let labels: Vec<f64> = idx.iter().flat_map(|&i| online.rows[i].iter().flat_map(|r| r.labels.iter().map(|&v| v as f64))).collect();
     let record_ids: Vec<u32> =
-        rd.test.iter().zip(&times).flat_map(|(&i, t)| std::iter::repeat_n(data.sequences[i].record_id, t.len())).collect();
+        idx.iter().zip(&times).flat_map(|(&i, t)| std::iter::repeat_n(data.sequences[i].record_id, t.len())).collect();
     let rows = record_ids.len();
-    debug_assert_eq!(rows * k, probs.len());
     let predictions = Predictions {
         tasks: card.task_names.clone(),
         record_ids,
-        folds: vec![Some(cfg.training.fold); rows],
+        folds: vec![fold; rows],
         labels,
         probs,
         times: Some(times.into_iter().flatten().collect()),
