@@ -46,6 +46,8 @@ class Model:
         self.dataset_card: Optional[Dict[str, Any]] = info["dataset"]
         #: Record ids of the rows of the last :meth:`predict_proba`, in order.
         self.last_ids: Optional[np.ndarray] = None
+        #: The label times (hours) of the rows of the last prediction of a model of per-time labels.
+        self.last_times: Optional[np.ndarray] = None
 
     def __repr__(self) -> str:
         members = f", members={len(self.members)}" if len(self.members) > 1 else ""
@@ -63,7 +65,12 @@ class Model:
     def channels(self) -> List[str]:
         return list(self.card["channels"])
 
-    def predict_proba(self, observations: Any, statics: Any = None, lenient: bool = False) -> np.ndarray:
+    @property
+    def online(self) -> bool:
+        """Whether the model predicts at label times (trained on per-time labels)."""
+        return str(self.card["config"]["data"]["problem"]).endswith("_online")
+
+    def predict_proba(self, observations: Any, statics: Any = None, lenient: bool = False, label_times: Any = None) -> np.ndarray:
         """Probabilities, shape (n_records, n_tasks), rows sorted by record id (in
         :attr:`last_ids`).
 
@@ -72,7 +79,15 @@ class Model:
         model: id, time in hours, variable, value with PhysioNet's parameter names), or a
         path that ``odegrud predict --record`` reads. ``statics``: optional, id and one column
         per static variable, entered at time 0.
+
+        A model of per-time labels (:attr:`online`) needs ``label_times``: a frame (or a
+        path) with the id and time columns of the card, one row per prediction; it returns
+        (n_rows, n_tasks), one row per label time in record order, then time order (ids in
+        :attr:`last_ids`, times in hours in :attr:`last_times`), each from the events before
+        its time (``odegrud predict --label-times``).
         """
+        if self.online or label_times is not None:
+            return self._predict_at_times(observations, statics, lenient, label_times)
         with tempfile.TemporaryDirectory(prefix="odegrud-predict-") as tmp:
             if isinstance(observations, (str, os.PathLike)):
                 if statics is not None:
@@ -86,10 +101,40 @@ class Model:
         self.last_ids = np.asarray(ids, dtype=np.int64)
         return np.asarray(probs, dtype=np.float64).reshape(len(ids), len(self.tasks))
 
-    def predict_frame(self, observations: Any, statics: Any = None, lenient: bool = False) -> pd.DataFrame:
-        """:meth:`predict_proba` as a DataFrame indexed by record id, one column per task."""
-        p = self.predict_proba(observations, statics, lenient)
+    def predict_frame(self, observations: Any, statics: Any = None, lenient: bool = False, label_times: Any = None) -> pd.DataFrame:
+        """:meth:`predict_proba` as a DataFrame indexed by record id (and, for a model of
+        per-time labels, time), one column per task."""
+        p = self.predict_proba(observations, statics, lenient, label_times)
+        if self.online:
+            index = pd.MultiIndex.from_arrays([self.last_ids, self.last_times], names=["record_id", "time"])
+            return pd.DataFrame(p, index=index, columns=self.tasks)
         return pd.DataFrame(p, index=pd.Index(self.last_ids, name="record_id"), columns=self.tasks)
+
+    def _predict_at_times(self, observations: Any, statics: Any, lenient: bool, label_times: Any) -> np.ndarray:
+        if not self.online:
+            raise DataError("label_times= is for a model of per-time labels (trained with data.problem card_online); this one predicts one row per record")
+        if label_times is None:
+            columns = self._columns()
+            raise DataError(f"this model predicts at label times: give label_times=, a frame with columns {columns['id']!r} and {columns['time']!r} (one row per prediction)")
+        with tempfile.TemporaryDirectory(prefix="odegrud-predict-") as tmp:
+            if isinstance(observations, (str, os.PathLike)):
+                if statics is not None:
+                    raise DataError("statics= goes with a DataFrame of observations, not with a path")
+                path = Path(observations)
+            else:
+                path = self._write_card_observations(observations, statics, Path(tmp))
+            if isinstance(label_times, (str, os.PathLike)):
+                times_path = Path(label_times)
+            else:
+                columns = self._columns()
+                frame = _frames.as_pandas(label_times, "label_times")
+                _frames._need_columns(frame, [columns["id"], columns["time"]], "label_times")
+                times_path = Path(tmp) / "label_times.csv"
+                _frames.write_wide(frame[[columns["id"], columns["time"]]], columns["id"], times_path, "label_times")
+            _, ids, times, probs = _odegrud.predict_at_times(str(self.path), str(path), str(times_path), lenient)
+        self.last_ids = np.asarray(ids, dtype=np.int64)
+        self.last_times = np.asarray(times, dtype=np.float64)
+        return np.asarray(probs, dtype=np.float64).reshape(len(ids), len(self.tasks))
 
     def _columns(self) -> Dict[str, str]:
         return {**_frames.DEFAULT_COLUMNS, **(self.dataset_card or {}).get("columns", {})}

@@ -86,17 +86,31 @@ class Classifier:
         if self.dropout is not None:
             model["dropout"] = self.dropout
         return {
-            "data": {"card": str(dataset.card_path), "problem": "card", "resolution_minutes": self.resolution_minutes},
+            "data": {"card": str(dataset.card_path), "problem": "card_online" if dataset.online else "card", "resolution_minutes": self.resolution_minutes},
             "model": model,
             "optimizer": {"lr": self.lr},
             "training": {"epochs": self.epochs, "batch_size": self.batch_size, "patience": self.patience, "seed": self.seed, "fold": 0},
             "output": {"dir": str(out)},
         }
 
-    def fit(self, X: np.ndarray, y: np.ndarray, times: Optional[np.ndarray] = None, channel_names: Optional[Sequence[str]] = None) -> "Classifier":
+    def fit(
+        self,
+        X: np.ndarray,
+        y: np.ndarray,
+        times: Optional[np.ndarray] = None,
+        channel_names: Optional[Sequence[str]] = None,
+        label_times: Optional[np.ndarray] = None,
+    ) -> "Classifier":
         """Trains on ``X`` (n, T, D) with NaN for missing values, binary labels ``y`` (n,) or
         (n, K) for K tasks, and optional ``times`` (n, T) or (T,) in hours (default: step t
-        at hour t)."""
+        at hour t).
+
+        Per-time labels (one task, predicted at several times of each sample from one pass):
+        ``label_times`` (n, L) or (L,) in hours and ``y`` (n, L), the label at each of them;
+        NaN in either is no label row. Each label reads the observations before its time
+        (docs/online.md); the run is ``data.problem: card_online``."""
+        if label_times is not None:
+            return self._fit_at_times(X, y, times, channel_names, label_times)
         X = _frames.sample_array(X)
         labels = _frames.float_array(y, "y")
         given = labels.shape
@@ -118,7 +132,31 @@ class Classifier:
             "labels": tasks,
             "variables": [{"name": n} for n in names],
         }
-        dataset = Dataset.from_long(obs, outcomes, card=card)
+        self.label_times_ = None
+        return self._fit_dataset(Dataset.from_long(obs, outcomes, card=card), tasks, card, names)
+
+    def _fit_at_times(self, X: np.ndarray, y: np.ndarray, times: Optional[np.ndarray], channel_names: Optional[Sequence[str]], label_times: np.ndarray) -> "Classifier":
+        X = _frames.sample_array(X)
+        names = list(channel_names) if channel_names is not None else [f"x{j}" for j in range(X.shape[2])]
+        obs = _frames.long_from_arrays(X, times, names)
+        _frames.check_observed(X)
+        at, labels = _label_rows(X.shape[0], y, label_times)
+        keep = ~(np.isnan(at) | np.isnan(labels))
+        sample, step = np.nonzero(keep)
+        outcomes = pd.DataFrame({"id": sample, "time": at[keep], "y": labels[keep]})
+        last = max(float(obs["time"].max()) if len(obs) else 1.0, float(np.nanmax(at)) if keep.any() else 1.0)
+        card = {
+            "name": "arrays_online",
+            "time_unit": "hours",
+            "window_hours": float(max(1, math.ceil(last))),
+            "labels": ["y"],
+            "variables": [{"name": n} for n in names],
+            "online": True,
+        }
+        self.label_times_ = at
+        return self._fit_dataset(Dataset.from_long(obs, outcomes, card=card), ["y"], card, names)
+
+    def _fit_dataset(self, dataset: Dataset, tasks: List[str], card: Dict[str, Any], names: List[str]) -> "Classifier":
         out = Path(self.out) if self.out is not None else Path(tempfile.mkdtemp(prefix="odegrud-fit-"))
         # Each fit is a new run folder in `out` (claimed by creating it): fitting again, after
         # Ctrl-C, or clones (GridSearchCV) fitting at once in one `out` never meet a run folder
@@ -145,11 +183,17 @@ class Classifier:
         self.heldout_metrics_: Dict[str, Any] = self.run_.summary["test"]
         return self
 
-    def predict_proba(self, X: np.ndarray, times: Optional[np.ndarray] = None) -> np.ndarray:
+    def predict_proba(self, X: np.ndarray, times: Optional[np.ndarray] = None, label_times: Optional[np.ndarray] = None) -> np.ndarray:
         """For one task, scikit-learn's (n, 2) array [P(y=0), P(y=1)]; for K tasks, (n, K)
-        probabilities of each task. Rows follow ``X``'s samples."""
+        probabilities of each task. Rows follow ``X``'s samples.
+
+        Fitted on per-time labels: ``label_times`` (n, L) or (L,) hours is required, and the
+        result is (n, L), the probability of a positive label at each label time (NaN where
+        the label time is NaN), from one pass over each sample."""
         if not hasattr(self, "model_"):
             raise DataError("this Classifier is not fitted yet: call fit(X, y) first")
+        if getattr(self, "label_times_", None) is not None or label_times is not None:
+            return self._predict_at_times(X, times, label_times)
         X = _frames.sample_array(X)
         obs = _frames.long_from_arrays(X, times, self.channel_names_)
         _frames.check_observed(X)
@@ -158,10 +202,51 @@ class Classifier:
         p = p[order]
         return np.column_stack([1.0 - p[:, 0], p[:, 0]]) if p.shape[1] == 1 else p
 
+    def _predict_at_times(self, X: np.ndarray, times: Optional[np.ndarray], label_times: Optional[np.ndarray]) -> np.ndarray:
+        if getattr(self, "label_times_", None) is None:
+            raise DataError("label_times= is for a Classifier fitted on per-time labels (fit(X, y, label_times=...))")
+        if label_times is None:
+            raise DataError("this Classifier was fitted on per-time labels: give label_times= (n, L) or (L,) hours")
+        X = _frames.sample_array(X)
+        obs = _frames.long_from_arrays(X, times, self.channel_names_)
+        _frames.check_observed(X)
+        at = _times_array(X.shape[0], label_times)
+        sample, step = np.nonzero(~np.isnan(at))
+        # Rows sorted by sample, then time: the order the model returns its rows in.
+        order = np.lexsort((at[sample, step], sample))
+        sample, step = sample[order], step[order]
+        frame = pd.DataFrame({"id": sample, "time": at[sample, step]})
+        p = self.model_.predict_proba(obs, label_times=frame)
+        if len(p) != len(frame) or not np.array_equal(self.model_.last_ids, sample):
+            raise DataError(f"{len(frame)} label times given, {len(p)} predicted: every label time needs its sample's observations")
+        out = np.full(at.shape, np.nan)
+        out[sample, step] = p[:, 0]
+        return out
+
     def predict(self, X: np.ndarray, times: Optional[np.ndarray] = None) -> np.ndarray:
         """0/1 predictions at probability 0.5: (n,) for one task, (n, K) for K."""
         p = self.predict_proba(X, times)
         return (p[:, 1] >= 0.5).astype(int) if len(self.tasks_) == 1 else (p >= 0.5).astype(int)
+
+
+def _times_array(n: int, label_times: Any) -> np.ndarray:
+    """Label times as an (n, L) array of hours (NaN: no label row)."""
+    at = _frames.float_array(label_times, "label_times")
+    if at.ndim == 1:
+        at = np.broadcast_to(at, (n, at.shape[0])).copy()
+    if at.ndim != 2 or at.shape[0] != n:
+        raise DataError(f"label_times must have shape ({n}, L) or (L,), not {np.shape(label_times)}")
+    return at
+
+
+def _label_rows(n: int, y: Any, label_times: Any):
+    """Per-time labels as two (n, L) arrays, label times (hours) and labels; NaN is no row."""
+    at = _times_array(n, label_times)
+    labels = _frames.float_array(y, "y")
+    if labels.shape != at.shape:
+        raise DataError(f"y must have shape {at.shape} (one label per label time), not {labels.shape}")
+    _check_labels(labels)
+    return at, labels
 
 
 def _check_labels(labels: np.ndarray) -> None:

@@ -154,6 +154,23 @@ fn predict(py: Python<'_>, model: PathBuf, path: PathBuf, lenient: bool) -> PyRe
     .map_err(|(step, e)| to_py(step, e))
 }
 
+/// `odegrud predict --label-times` of a model of per-time labels: the task names, and per
+/// prediction row its record id, time (hours) and K probabilities (flattened).
+#[pyfunction]
+#[allow(clippy::type_complexity)]
+fn predict_at_times(py: Python<'_>, model: PathBuf, path: PathBuf, label_times: PathBuf, lenient: bool) -> PyResult<(Vec<String>, Vec<u32>, Vec<f32>, Vec<f64>)> {
+    detached(py, move || -> Result<_, (Step, anyhow::Error)> {
+        let loaded = odegrud::ensemble::ModelFile::load(&model, &candle_core::Device::Cpu).map_err(|e| (Step::Model, e))?;
+        let (names, rows) =
+            odegrud::cli::predict::predict_at_times_with(&loaded, &model, &path, &label_times, lenient).map_err(|e| (Step::Predict, e))?;
+        let ids = rows.iter().map(|r| r.0).collect();
+        let times = rows.iter().map(|r| r.1).collect();
+        let probs = rows.into_iter().flat_map(|r| r.2).collect();
+        Ok((names, ids, times, probs))
+    })
+    .map_err(|(step, e)| to_py(step, e))
+}
+
 /// The library's version (the `odegrud --version` of the same build).
 #[pyfunction]
 fn version() -> &'static str {
@@ -172,6 +189,7 @@ fn _odegrud(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(export_ensemble, m)?)?;
     m.add_function(wrap_pyfunction!(model_card, m)?)?;
     m.add_function(wrap_pyfunction!(predict, m)?)?;
+    m.add_function(wrap_pyfunction!(predict_at_times, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
     m.add_function(wrap_pyfunction!(columns::write_observations, m)?)?;
     m.add_class::<session::TrainSession>()?;

@@ -57,3 +57,31 @@ def test_a_stay_level_config_on_per_time_labels_names_the_fix(tmp_path):
     cfg = tiny_grud_config(tmp_path, ds.card_path)
     with pytest.raises(odegrud.OdegrudError, match="card_online"):
         odegrud.train(cfg, set={"data.card": str(ds.card_path)}, out=tmp_path / "runs", progress=False)
+
+
+def test_a_classifier_fits_and_predicts_per_time_labels_on_arrays(tmp_path):
+    obs, outcomes = frames(60)
+    n, hours = 60, np.arange(2, 24, dtype=float)
+    X = np.full((n, 24, 1), np.nan)
+    for row in obs.itertuples():
+        X[row.id - 1, int(row.time), 0] = row.value
+    times = np.broadcast_to(np.arange(24) + 0.25, (n, 24))
+    y = np.full((n, len(hours)), np.nan)
+    for row in outcomes.itertuples():
+        y[row.id - 1, int(row.time) - 2] = row.event
+    clf = odegrud.Classifier(kind="grud", hidden=8, epochs=3, lr=0.01, batch_size=16, out=str(tmp_path / "fit"))
+    clf.fit(X, y, times=times, label_times=hours)
+    assert clf.run_.summary["problem"] == "card_online"
+    p = clf.predict_proba(X, times=times, label_times=hours)
+    assert p.shape == (n, len(hours)) and np.isfinite(p).all() and ((0 <= p) & (p <= 1)).all()
+    # The run's own test predictions are these (sample i is record i).
+    run_rows = pd.read_csv(clf.run_.dir / "predictions.csv")
+    for r in run_rows.itertuples():
+        assert abs(p[r.record_id, int(r.time) - 2] - r.prob_y) < 1e-6, r
+    # A label time NaN is no row: its probability is NaN too.
+    some = hours.copy()
+    some[-1] = np.nan
+    q = clf.predict_proba(X, times=times, label_times=some)
+    assert np.isnan(q[:, -1]).all() and np.allclose(q[:, :-1], p[:, :-1], atol=1e-6)
+    with pytest.raises(odegrud.DataError, match="label_times"):
+        clf.predict_proba(X, times=times)
