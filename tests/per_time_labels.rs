@@ -148,6 +148,12 @@ fn long_format_label_rows_prepare_round_trip_and_train_at_every_time() {
         assert!((got - prob).abs() < 1e-6, "record {id} at {time} h: predict {got} vs the run's {prob}");
     }
 
+    // The report draws the run's AUROC by label time and a few stays' risk.
+    let html = tmp.path().join("report.html");
+    ok(&odegrud(&["report", "--bootstrap", "20", "--runs", run.to_str().unwrap(), "--out", html.to_str().unwrap()]));
+    let page = std::fs::read_to_string(&html).unwrap();
+    assert!(page.contains("data-picture=\"card_online-auroc-by-hour\""), "no AUROC-by-hour picture for card_online");
+
     // `evaluate --records --outcomes` scores a new cohort in the card's format at every label time.
     let other = tmp.path().join("other");
     std::fs::create_dir_all(&other).unwrap();
