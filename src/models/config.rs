@@ -90,7 +90,7 @@ pub enum ModelConfig {
 }
 
 /// The model kinds that predict online, as the errors of the others list them.
-pub const ONLINE_KINDS: &str = "grud, gru_mean, gru_forward, gru_simple, ode_rnn, ode_grud or ext_ode_grud";
+pub const ONLINE_KINDS: &str = "grud, gru_mean, gru_forward, gru_simple, ode_rnn, ode_grud, ext_ode_grud or gbdt";
 
 impl ModelConfig {
     pub fn kind(&self) -> ModelKind {
@@ -149,9 +149,11 @@ impl ModelConfig {
                  from its last observation, so it would see the future of every label time inside the stay; \
                  use ode_rnn (its forward-in-time counterpart), grud or a GRU baseline"
                 .into()),
-            ModelConfig::Gbdt(_) | ModelConfig::Stack(_) => Err(format!(
-                "model kind {} does not predict online yet (its per-hour features are not built yet); \
-                 online problems run with {ONLINE_KINDS}",
+            // The trees read a row of features at each label time (online_features.rs).
+            ModelConfig::Gbdt(_) => Ok(()),
+            ModelConfig::Stack(_) => Err(format!(
+                "model kind {} does not predict online yet (fitting its weight on label rows and an online \
+                 residual member are not built); online problems run with {ONLINE_KINDS}",
                 self.kind().name()
             )),
         }

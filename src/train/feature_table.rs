@@ -1,10 +1,12 @@
 //! The tree model's input as a CSV table (`odegrud features`): for one fold, every
-//! record's summary features beside its split and labels, so that another tool
+//! record's features beside its split and labels, so that another tool
 //! (`scripts/gbdt_reference.py`: Python's LightGBM and XGBoost) trains on exactly the
-//! numbers odegrud's trees see. Columns: `record_id,split,label_<task>...,<feature>...`;
-//! `split` is `train`, `val` or `test`; a missing value is an empty field; values are
-//! f32 written in their shortest round-trip form (read them as float32 to get them back
-//! bit for bit).
+//! numbers odegrud's trees see. Columns: `record_id,split,label_<task>...,<feature>...`
+//! (the stay summaries, one row per stay); on an online problem one row per label row,
+//! `record_id,time,split,label_<task>...,<feature>...` (the features at that time, see
+//! [`crate::models::gbdt::online_features`]). `split` is `train`, `val` or `test`; a
+//! missing value is an empty field; values are f32 written in their shortest round-trip
+//! form (read them as float32 to get them back bit for bit).
 
 use std::fmt::Write as _;
 
@@ -17,12 +19,9 @@ use crate::data::PreparedData;
 
 /// The fold's (`cfg.training.fold`) feature table as CSV text.
 pub fn feature_table_csv(cfg: &ExperimentConfig, data: &PreparedData) -> Result<String> {
-    if cfg.data.problem.is_online() {
-        anyhow::bail!("`features` writes one row per stay; data.problem = {} has a label at every hour (online tree features are not built yet)", cfg.data.problem.name());
-    }
     let rd = RunData::new(cfg, data)?;
     let features = run_features(&rd);
-    let mut out = String::from("record_id,split");
+    let mut out = String::from(if rd.is_online() { "record_id,time,split" } else { "record_id,split" });
     for task in &rd.card.task_names {
         write!(out, ",label_{task}")?;
     }
@@ -31,10 +30,21 @@ pub fn feature_table_csv(cfg: &ExperimentConfig, data: &PreparedData) -> Result<
     }
     out.push('\n');
     for (split, idx) in [("train", &rd.train), ("val", &rd.val), ("test", &rd.test)] {
-        let x = features.matrix(&rd.seqs(idx), &rd.view);
+        let seqs = rd.seqs(idx);
+        // Per row its record and (online) label time.
+        let (x, keys): (Vec<f32>, Vec<(u32, Option<f32>)>) = match rd.label_times(idx) {
+            Some(times) => {
+                let keys = seqs.iter().zip(&times).flat_map(|(s, ts)| ts.iter().map(|&t| (s.record_id, Some(t)))).collect();
+                (features.label_time_matrix(&seqs, &times, &rd.view)?, keys)
+            }
+            None => (features.stay_matrix(&seqs, &rd.view)?, seqs.iter().map(|s| (s.record_id, None)).collect()),
+        };
         let labels = rd.labels(idx);
-        for ((&i, row), y) in idx.iter().zip(x.chunks(features.width())).zip(labels) {
-            write!(out, "{},{split}", data.sequences[i].record_id)?;
+        for (((id, time), row), y) in keys.into_iter().zip(x.chunks(features.width())).zip(labels) {
+            match time {
+                Some(t) => write!(out, "{id},{t},{split}")?,
+                None => write!(out, "{id},{split}")?,
+            }
             for v in y {
                 write!(out, ",{v}")?;
             }

@@ -8,10 +8,10 @@ use std::collections::HashMap;
 use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 
-use super::inference::predict;
+use super::inference::{predict, predict_at_label_times};
 use crate::data::batch::ChannelView;
 use crate::data::Sequence;
-use crate::models::gbdt::Gbdt;
+use crate::models::gbdt::{Gbdt, TreeFeatures};
 use crate::models::stack::StackMode;
 use crate::models::{Dims, Instance, ModelConfig};
 
@@ -74,12 +74,44 @@ impl Predictor {
     pub fn predict(&self, seqs: &[&Sequence], tasks: usize, view: &ChannelView, batch_size: usize, device: &Device) -> Result<Vec<f64>> {
         match self {
             Predictor::Neural(instance) => predict(instance.model.as_ref(), seqs, tasks, view, batch_size, device),
-            Predictor::Trees(trees) => trees.predict_features(&trees.features.matrix(seqs, view)),
+            Predictor::Trees(trees) => trees.predict_features(&trees.features.stay_matrix(seqs, view)?),
             Predictor::Stack { neural, trees, neural_weight, mode } => {
                 let p_neural = predict(neural.model.as_ref(), seqs, tasks, view, batch_size, device)?;
-                let p_trees = trees.predict_features(&trees.features.matrix(seqs, view))?;
+                let p_trees = trees.predict_features(&trees.features.stay_matrix(seqs, view)?)?;
                 Ok(stacked(*mode, &p_neural, &p_trees, neural_weight))
             }
+        }
+    }
+
+    /// An online model's (R, K) probabilities row-major at the label `times` of each
+    /// sequence (sequence order, then time order), for a grid of `resolution_minutes`:
+    /// the neural models' one pass ([`predict_at_label_times`]), the trees' rows of
+    /// online features. A stack, and trees on stay summaries, do not predict online.
+    #[allow(clippy::too_many_arguments)]
+    pub fn predict_at_label_times(
+        &self,
+        seqs: &[&Sequence],
+        times: &[Vec<f32>],
+        tasks: usize,
+        view: &ChannelView,
+        resolution_minutes: u32,
+        batch_size: usize,
+        device: &Device,
+    ) -> Result<Vec<f64>> {
+        match self {
+            Predictor::Neural(instance) => predict_at_label_times(instance.model.as_ref(), seqs, times, tasks, view, resolution_minutes, batch_size, device),
+            Predictor::Trees(trees) => {
+                if let TreeFeatures::Online(f) = &trees.features {
+                    if f.resolution_minutes() != resolution_minutes {
+                        bail!(
+                            "the tree model's online features read steps on a {}-minute grid, the data is binned at {resolution_minutes} minutes",
+                            f.resolution_minutes()
+                        );
+                    }
+                }
+                trees.predict_features(&trees.features.label_time_matrix(seqs, times, view)?)
+            }
+            Predictor::Stack { .. } => bail!("the stack does not predict at label times inside a stay (online) yet"),
         }
     }
 }

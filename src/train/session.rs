@@ -158,6 +158,18 @@ impl TrainedModel {
             );
         }
         let predictor = Predictor::from_weights(&card.config.model, &card.dims, &card.channels, weights, device)?;
+        if let Predictor::Trees(trees) = &predictor {
+            // The features a tree model reads follow from the problem it was trained for.
+            let online = card.config.data.problem.is_online();
+            if trees.features.is_online() != online {
+                anyhow::bail!(
+                    "the tree model's weights {} `online_features` but its card's data.problem = {} is {}: the file is corrupt",
+                    if online { "lack" } else { "hold" },
+                    card.config.data.problem.name(),
+                    if online { "online" } else { "stay-level" }
+                );
+            }
+        }
         Ok(Self { card, predictor })
     }
 

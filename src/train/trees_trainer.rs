@@ -7,6 +7,10 @@
 //! seconds, so there is nothing to resume part way: `--resume` on a finished run
 //! re-scores it, and a killed run starts over.
 //!
+//! On an online problem the trees read [`OnlineFeatures`]: one row per label row of the
+//! training stays (trained on), of the validation stays (early stopping) and of the test
+//! stays (scored through the same [`scored`] as the neural online runs).
+//!
 //! A stack run trains its members as runs of their own inside its folder (`neural/`,
 //! `trees/`; each resumable as usual), then fits the neural weight per task on the
 //! validation split and scores the stack on the test fold. A mixing stack (`mode: mix`)
@@ -34,7 +38,7 @@ use super::logit_offsets::LogitOffsets;
 use super::trainer::train_neural_on;
 use crate::util::rng::Rng;
 use crate::data::PreparedData;
-use crate::models::gbdt::{Gbdt, GbdtConfig, SummaryFeatures, Table};
+use crate::models::gbdt::{Gbdt, GbdtConfig, OnlineFeatures, SummaryFeatures, Table, TreeFeatures};
 use crate::models::config::StackConfig;
 use crate::models::stack::{weight_grid, StackMode};
 use crate::models::ModelConfig;
@@ -51,6 +55,9 @@ pub fn train_trees(cfg: &ExperimentConfig, trees: &GbdtConfig, data: &PreparedDa
     let Some(lock) = open_run(cfg, run, &rd, opts)? else { return Ok(None) };
     if let Some((weights, state, history)) = finished_checkpoint(cfg, run, opts)? {
         let model = Gbdt::from_weights(&weights, &rd.card.channels, rd.card.dims.tasks)?;
+        if model.features.is_online() != rd.is_online() {
+            bail!("{} holds a tree model on {} features for data.problem = {}: the folder is not this run's", run.root.display(), kind_name(&model.features), cfg.data.problem.name());
+        }
         return finish_trees(cfg, run, &rd, &Predictor::Trees(model), &state, &history).map(Some);
     }
     let start = Instant::now();
@@ -165,31 +172,61 @@ fn parse_records(text: &str) -> Result<Vec<EpochRecord>> {
     text.lines().filter(|l| !l.trim().is_empty()).map(|l| serde_json::from_str(l).context("a metrics record does not parse")).collect()
 }
 
-/// The features of the records `idx` and their (N, K) labels.
-fn table_of(rd: &RunData, features: &SummaryFeatures, idx: &[usize]) -> (Vec<f32>, Vec<f32>) {
-    let x = features.matrix(&rd.seqs(idx), &rd.view);
+/// The features of the records `idx` and their (N, K) labels: one row per record, or in
+/// an online run one per label row.
+fn table_of(rd: &RunData, features: &TreeFeatures, idx: &[usize]) -> Result<(Vec<f32>, Vec<f32>)> {
+    let x = match rd.label_times(idx) {
+        Some(times) => features.label_time_matrix(&rd.seqs(idx), &times, &rd.view)?,
+        None => features.stay_matrix(&rd.seqs(idx), &rd.view)?,
+    };
     let y = rd.labels(idx).into_iter().flatten().collect();
-    (x, y)
+    Ok((x, y))
 }
 
-/// The summary features of the run's view: a channel is static when the data lists it
-/// among its static descriptors.
-pub fn run_features(rd: &RunData) -> SummaryFeatures {
+/// The features of the run's view: summary features of the stay, or for an online problem
+/// the features at each label time (on the run's resolution). A channel is static when
+/// the data lists it among its static descriptors.
+pub fn run_features(rd: &RunData) -> TreeFeatures {
     let is_static = rd.card.channels.iter().map(|c| rd.data.static_names.contains(c)).collect();
-    SummaryFeatures::new(rd.card.channels.clone(), is_static)
+    let channels = rd.card.channels.clone();
+    if rd.is_online() {
+        OnlineFeatures::new(channels, is_static, rd.card.config.data.resolution_minutes).into()
+    } else {
+        SummaryFeatures::new(channels, is_static).into()
+    }
+}
+
+fn kind_name(features: &TreeFeatures) -> &'static str {
+    if features.is_online() {
+        "online (per label time)"
+    } else {
+        "stay summary"
+    }
+}
+
+/// The (N, K) probabilities of the records `idx`, or in an online run the (R, K) ones at
+/// their label rows.
+fn predict_rows(cfg: &ExperimentConfig, rd: &RunData, predictor: &Predictor, idx: &[usize]) -> Result<Vec<f64>> {
+    let (seqs, k, batch) = (rd.seqs(idx), rd.card.dims.tasks, cfg.training.eval_batch_size);
+    match rd.label_times(idx) {
+        Some(times) => predictor.predict_at_label_times(&seqs, &times, k, &rd.view, cfg.data.resolution_minutes, batch, &Device::Cpu),
+        None => predictor.predict(&seqs, k, &rd.view, batch, &Device::Cpu),
+    }
 }
 
 /// Boosters for every task on the fold's training split, stopped on its validation split.
 fn fit_trees(cfg: &ExperimentConfig, trees: &GbdtConfig, rd: &RunData) -> Result<Gbdt> {
     let features = run_features(rd);
     let k = rd.card.dims.tasks;
-    let (train_x, train_y) = table_of(rd, &features, &rd.train);
-    let (val_x, val_y) = table_of(rd, &features, &rd.val);
+    let (train_x, train_y) = table_of(rd, &features, &rd.train)?;
+    let (val_x, val_y) = table_of(rd, &features, &rd.val)?;
+    let rows = |y: &[f32]| y.len() / k.max(1);
     eprintln!(
-        "gbdt: {} features of {} training and {} validation records, {} task(s), at most {} trees each",
+        "gbdt: {} features of {} training and {} validation {}, {} task(s), at most {} trees each",
         features.width(),
-        rd.train.len(),
-        rd.val.len(),
+        rows(&train_y),
+        rows(&val_y),
+        if rd.is_online() { "label rows" } else { "records" },
         k,
         trees.num_iterations
     );
@@ -201,10 +238,7 @@ fn fit_trees(cfg: &ExperimentConfig, trees: &GbdtConfig, rd: &RunData) -> Result
 /// Saves a fitted model as the run's `best/` and finished `last/` checkpoints with its
 /// one metrics record (train and validation scores, seconds, memory).
 fn save_fitted(cfg: &ExperimentConfig, run: &RunDir, rd: &RunData, predictor: &Predictor, seconds: f64) -> Result<(TrainerState, Vec<EpochRecord>)> {
-    let score = |idx: &[usize]| -> Result<_> {
-        let probs = predictor.predict(&rd.seqs(idx), rd.card.dims.tasks, &rd.view, cfg.training.eval_batch_size, &Device::Cpu)?;
-        scored(cfg, rd, idx, probs)
-    };
+    let score = |idx: &[usize]| -> Result<_> { scored(cfg, rd, idx, predict_rows(cfg, rd, predictor, idx)?) };
     let (_, train_loss, _) = score(&rd.train)?;
     let (val, val_loss, _) = score(&rd.val)?;
     let record = EpochRecord {
@@ -240,7 +274,7 @@ fn save_fitted(cfg: &ExperimentConfig, run: &RunDir, rd: &RunData, predictor: &P
 
 /// Scores the model on the test fold and writes the run's outcome files.
 fn finish_trees(cfg: &ExperimentConfig, run: &RunDir, rd: &RunData, predictor: &Predictor, state: &TrainerState, history: &[EpochRecord]) -> Result<RunSummary> {
-    let probs = predictor.predict(&rd.seqs(&rd.test), rd.card.dims.tasks, &rd.view, cfg.training.eval_batch_size, &Device::Cpu)?;
+    let probs = predict_rows(cfg, rd, predictor, &rd.test)?;
     let (test, _, predictions) = scored(cfg, rd, &rd.test, probs)?;
     let extras = match predictor {
         Predictor::Trees(t) => SummaryExtras { boosting_rounds: Some(t.rounds()), neural_weight: None },
@@ -269,11 +303,11 @@ fn train_member(member_cfg: &ExperimentConfig, data: &PreparedData, member_run: 
 fn residual_offsets(cfg: &ExperimentConfig, stack: &StackConfig, rd: &RunData, trees: &Gbdt) -> Result<LogitOffsets> {
     let features = run_features(rd);
     let k = rd.card.dims.tasks;
-    let (val_x, val_y) = table_of(rd, &features, &rd.val);
+    let (val_x, val_y) = table_of(rd, &features, &rd.val)?;
     let val_table = Table { x: &val_x, labels: &val_y, tasks: k };
     let mut offsets = LogitOffsets::new(k);
     // The training split's features once; each inner part takes its rows.
-    let (train_x, train_y) = table_of(rd, &features, &rd.train);
+    let (train_x, train_y) = table_of(rd, &features, &rd.train)?;
     let position: HashMap<usize, usize> = rd.train.iter().enumerate().map(|(p, &i)| (i, p)).collect();
     let rows = |idx: &[usize], table: &[f32], width: usize| -> Vec<f32> {
         idx.iter().flat_map(|i| &table[position[i] * width..(position[i] + 1) * width]).copied().collect()
@@ -289,7 +323,7 @@ fn residual_offsets(cfg: &ExperimentConfig, stack: &StackConfig, rd: &RunData, t
     }
     eprintln!("residual stack: out-of-fold tree logits of {} training records from {} inner boosters", rd.train.len(), parts.len());
     for idx in [&rd.val, &rd.test] {
-        offsets.insert_probabilities(idx, &trees.predict_features(&table_of(rd, &features, idx).0)?);
+        offsets.insert_probabilities(idx, &trees.predict_features(&table_of(rd, &features, idx)?.0)?);
     }
     Ok(offsets)
 }

@@ -1,10 +1,14 @@
-//! Gradient-boosted trees on [`SummaryFeatures`]: LightGBM 4.7 (through `lightgbm3`),
-//! one binary booster per task, trained on a fold's training split with early stopping
-//! on its validation split's AUROC (the neural models' rule), the best iteration kept.
+//! Gradient-boosted trees on [`TreeFeatures`] (a stay's [`SummaryFeatures`], or an online
+//! problem's rows at every label time): LightGBM 4.7 (through `lightgbm3`), one binary
+//! booster per task, trained on a fold's training split with early stopping on its
+//! validation split's AUROC (the neural models' rule), the best iteration kept.
 //!
 //! Its "weights" are tensors like every other model's, so checkpoints, `export` and the
 //! exported file's checksums treat it alike: `booster.<k>` (the LightGBM model text of
-//! task k as UTF-8 bytes, u8) and `static_mask` (D,) u8, which channels are static.
+//! task k as UTF-8 bytes, u8), `static_mask` (D,) u8, which channels are static, and for a
+//! model on online features only, `online_features` (1,) u32, the resolution in minutes its
+//! causal rule reads the steps on. A stay-level model has no `online_features`, so its
+//! files are what they were before online trees existed and old files load unchanged.
 
 use std::collections::HashMap;
 
@@ -13,7 +17,9 @@ use candle_core::{Device, Tensor};
 use serde::{Deserialize, Serialize};
 use serde_json::json;
 
+use super::feature_kind::TreeFeatures;
 use super::features::SummaryFeatures;
+use super::online_features::OnlineFeatures;
 use super::lightgbm_train::{boost, Rows};
 use super::model_text::{check_model_text, MAX_LEAVES};
 
@@ -205,9 +211,13 @@ pub fn booster_key(task: usize) -> String {
 /// Name of the static-channel mask among the weights.
 pub const STATIC_MASK_KEY: &str = "static_mask";
 
-/// One booster per task over the features of [`SummaryFeatures`].
+/// Name of the marker of a model on online features among the weights (its value: the
+/// resolution in minutes); absent for a model on stay summaries.
+pub const ONLINE_FEATURES_KEY: &str = "online_features";
+
+/// One booster per task over the features of [`TreeFeatures`].
 pub struct Gbdt {
-    pub features: SummaryFeatures,
+    pub features: TreeFeatures,
     boosters: Vec<lightgbm3::Booster>,
     /// Per task, the model text the booster was loaded from.
     texts: Vec<String>,
@@ -233,7 +243,8 @@ impl<'a> Table<'a> {
 
 impl Gbdt {
     /// Trains one booster per task on `train`, stopping early on `val`.
-    pub fn train(cfg: &GbdtConfig, features: SummaryFeatures, train: &Table, val: &Table, seed: u64, threads: usize) -> Result<Self> {
+    pub fn train(cfg: &GbdtConfig, features: impl Into<TreeFeatures>, train: &Table, val: &Table, seed: u64, threads: usize) -> Result<Self> {
+        let features = features.into();
         if train.rows() == 0 || val.rows() == 0 {
             bail!("the tree model needs training and validation records; the fold has {} and {}", train.rows(), val.rows());
         }
@@ -277,7 +288,7 @@ impl Gbdt {
     }
 
     /// The model of per-task LightGBM model texts.
-    fn from_texts(features: SummaryFeatures, texts: Vec<String>) -> Result<Self> {
+    fn from_texts(features: TreeFeatures, texts: Vec<String>) -> Result<Self> {
         let mut boosters = Vec::with_capacity(texts.len());
         for (t, text) in texts.iter().enumerate() {
             // LightGBM's parser trusts its input: damage is caught here, not by a crash there.
@@ -325,6 +336,9 @@ impl Gbdt {
         let mask: Vec<u8> = self.features.static_mask().iter().map(|&s| s as u8).collect();
         let d = mask.len();
         weights.insert(STATIC_MASK_KEY.into(), Tensor::from_vec(mask, d, &Device::Cpu)?);
+        if let TreeFeatures::Online(f) = &self.features {
+            weights.insert(ONLINE_FEATURES_KEY.into(), Tensor::from_vec(vec![f.resolution_minutes()], 1, &Device::Cpu)?);
+        }
         Ok(weights)
     }
 
@@ -337,7 +351,17 @@ impl Gbdt {
         if mask.len() != channels.len() {
             bail!("the tree model's static_mask has {} channels, its card {}: the file is corrupt", mask.len(), channels.len());
         }
-        let features = SummaryFeatures::new(channels.to_vec(), mask.iter().map(|&m| m != 0).collect());
+        let is_static: Vec<bool> = mask.iter().map(|&m| m != 0).collect();
+        let features = match weights.get(ONLINE_FEATURES_KEY) {
+            None => TreeFeatures::Summary(SummaryFeatures::new(channels.to_vec(), is_static)),
+            Some(t) => {
+                let v: Vec<u32> = t.to_vec1().with_context(|| format!("`{ONLINE_FEATURES_KEY}` is not a u32 vector: the file is corrupt"))?;
+                match v.as_slice() {
+                    &[res] if res > 0 => TreeFeatures::Online(OnlineFeatures::new(channels.to_vec(), is_static, res)),
+                    _ => bail!("`{ONLINE_FEATURES_KEY}` must hold one resolution in minutes above 0, it holds {v:?}: the file is corrupt"),
+                }
+            }
+        };
         let mut texts = Vec::with_capacity(tasks);
         for t in 0..tasks {
             let bytes: Vec<u8> = weights
@@ -346,8 +370,9 @@ impl Gbdt {
                 .to_vec1()?;
             texts.push(String::from_utf8(bytes).with_context(|| format!("`{}` is not LightGBM model text: the file is corrupt", booster_key(t)))?);
         }
-        let expected = tasks + 1;
-        if let Some(extra) = weights.keys().find(|k| !(*k == STATIC_MASK_KEY || (0..tasks).any(|t| **k == booster_key(t)))) {
+        let expected = tasks + 1 + features.is_online() as usize;
+        let known = |k: &str| k == STATIC_MASK_KEY || k == ONLINE_FEATURES_KEY || (0..tasks).any(|t| k == booster_key(t));
+        if let Some(extra) = weights.keys().find(|k| !known(k)) {
             bail!("the tree model's weights hold `{extra}` besides the {expected} it has: they belong to another model");
         }
         Self::from_texts(features, texts)
