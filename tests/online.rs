@@ -239,13 +239,11 @@ fn online_problems_refuse_models_that_cannot_predict_online() {
     let with = |problem: &str, model: &str| format!("data:\n  set: a\n  problem: {problem}\nmodel:\n  kind: {model}\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
     let latent = config_error(&with("aki_online", "latent_ode"));
     assert!(latent.contains("latent_ode") && latent.contains("backwards") && latent.contains("grud"), "{latent}");
-    for kind in ["gbdt"] {
-        let err = config_error(&with("mortality_online", kind));
-        assert!(err.contains("data.problem = mortality_online") && err.contains("online"), "{kind}: {err}");
-    }
+    let stack = config_error("data:\n  set: a\n  problem: mortality_online\nmodel:\n  kind: stack\n  neural: {kind: grud}\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
+    assert!(stack.contains("data.problem = mortality_online") && stack.contains("online") && stack.contains("gbdt"), "{stack}");
     let pooled = config_error("data:\n  set: a\n  problem: aki_online\nmodel:\n  kind: grud\n  readout: pooled\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
     assert!(pooled.contains("readout") && pooled.contains("last"), "{pooled}");
-    for kind in ["grud", "gru_mean", "gru_forward", "gru_simple", "ode_rnn", "ode_grud", "ext_ode_grud"] {
+    for kind in ["grud", "gru_mean", "gru_forward", "gru_simple", "ode_rnn", "ode_grud", "ext_ode_grud", "gbdt"] {
         ExperimentConfig::from_yaml(&with("aki_online", kind), "t.yaml", &[]).unwrap_or_else(|e| panic!("{kind}: {e:#}"));
     }
 }

@@ -34,6 +34,7 @@ mod model_files;
 mod models_grud;
 mod models_latent;
 mod online;
+mod online_trees;
 mod ode_accuracy;
 mod ode_adjoint;
 mod ode_adjoint_models;
