@@ -226,7 +226,7 @@ fn ok(out: &std::process::Output, what: &str) -> String {
 /// the finished run) and its exported file loads as a model on online features.
 #[test]
 fn an_online_tree_run_predicts_every_label_row_and_its_saved_model_again() {
-    let tmp = tempfile::tempdir().unwrap(); eprintln!("TMP {}", tmp.path().display()); let tmp = { let p = tmp.path().to_path_buf(); std::mem::forget(tmp); tempfile::TempDir::new_in(&p).unwrap() };
+    let tmp = tempfile::tempdir().unwrap();
     let (records, outcomes) = write_synthetic_set(tmp.path(), 60, 4);
     let config = tmp.path().join("online-trees.yaml");
     let yaml = "data:\n  set: x\n  problem: mortality_online\nmodel:\n  kind: gbdt\n  num_iterations: 40\n  min_data_in_leaf: 10\n\
