@@ -62,7 +62,7 @@ fn features(res: u32) -> OnlineFeatures {
 /// Label times of a stay: every hour 1..=48 for some stays, irregular ones (whole minutes,
 /// gaps longer than a day, times before any step is seen) for others.
 fn label_times(i: usize, rng: &mut Rng) -> Vec<f32> {
-    if i % 2 == 0 {
+    if i.is_multiple_of(2) {
         return (1..=48).map(|h| h as f32).collect();
     }
     let mut t = 0.0f64;
