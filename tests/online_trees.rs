@@ -286,3 +286,45 @@ fn an_online_tree_run_predicts_every_label_row_and_its_saved_model_again() {
     let predicted = ok(&odegrud(&["predict", "--json", "--model"], &[&model, Path::new("--record"), &record]), "predict");
     assert!(predicted.contains("in_hospital_death"), "{predicted}");
 }
+
+#[test]
+fn a_damaged_online_marker_is_a_named_error() {
+    let res = 60;
+    let seqs = random_sequences(30, res, 8);
+    let refs: Vec<&Sequence> = seqs.iter().collect();
+    let times: Vec<Vec<f32>> = vec![(1..=24).map(|h| h as f32).collect(); seqs.len()];
+    let f = features(res);
+    let x = f.matrix(&refs, &times, &view()).unwrap();
+    let y: Vec<f32> = x.chunks(f.width()).map(|row| (row[1] > 3.0) as u8 as f32).collect();
+    let cfg = GbdtConfig { num_iterations: 5, min_data_in_leaf: 5, ..GbdtConfig::default() };
+    let table = Table { x: &x, labels: &y, tasks: 1 };
+    let trees = Gbdt::train(&cfg, f.clone(), &table, &table, 1, 1).unwrap();
+    let weights = trees.to_weights().unwrap();
+    let channels: Vec<String> = f.names().into_iter().filter(|n| !n.contains('.') && n != "label_hours").collect();
+    assert_eq!(channels, ["Gender", "Age"], "the statics' names are their channels'");
+    let names = ["Gender", "A", "D", "Age", "B", "E"].map(String::from).to_vec();
+    let loaded = Gbdt::from_weights(&weights, &names, 1).unwrap();
+    assert_eq!(loaded.features, trees.features, "the saved model reads the features it was trained on");
+    let with = |t: candle_core::Tensor| {
+        let mut w = weights.clone();
+        w.insert("online_features".into(), t);
+        Gbdt::from_weights(&w, &names, 1).err().map(|e| format!("{e:#}")).unwrap_or_default()
+    };
+    let cpu = candle_core::Device::Cpu;
+    for bad in [
+        candle_core::Tensor::from_vec(vec![0u32], 1, &cpu).unwrap(),
+        candle_core::Tensor::from_vec(vec![60u32, 60], 2, &cpu).unwrap(),
+        candle_core::Tensor::from_vec(vec![60f32], 1, &cpu).unwrap(),
+    ] {
+        let err = with(bad);
+        assert!(err.contains("online_features") && err.contains("corrupt"), "{err}");
+    }
+    // Without its marker the boosters read more columns than stay summaries give: refused.
+    let mut stripped = weights.clone();
+    stripped.remove("online_features");
+    let err = format!("{:#}", Gbdt::from_weights(&stripped, &names, 1).err().expect("refused"));
+    assert!(err.contains("features") && err.contains("damaged"), "{err}");
+    // Label times that do not increase are refused by name, not computed wrongly.
+    let err = format!("{:#}", f.matrix(&refs[..1], &[vec![2.0, 1.0]], &view()).unwrap_err());
+    assert!(err.contains("label times must increase"), "{err}");
+}
