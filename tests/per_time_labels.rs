@@ -134,8 +134,9 @@ fn long_format_label_rows_prepare_round_trip_and_train_at_every_time() {
     let model = tmp.path().join("m.safetensors");
     ok(&odegrud(&["export", "--run", run.to_str().unwrap(), "--out", model.to_str().unwrap()]));
     let (obs, labels) = (tmp.path().join("obs.csv"), tmp.path().join("labels.csv"));
-    let o = odegrud(&["predict", "--model", model.to_str().unwrap(), "--record", obs.to_str().unwrap()]);
-    assert!(failed(&o).contains("--label-times"), "an online model asks for its label times");
+    // Without label times: one row per record, the risk after all it has seen.
+    let now = ok(&odegrud(&["predict", "--model", model.to_str().unwrap(), "--record", obs.to_str().unwrap()]));
+    assert_eq!(now.lines().count(), 1 + 90, "a header and one row per record");
     let printed = ok(&odegrud(&[
         "predict", "--model", model.to_str().unwrap(), "--record", obs.to_str().unwrap(), "--label-times", labels.to_str().unwrap(), "--json",
     ]));

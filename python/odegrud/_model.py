@@ -80,13 +80,14 @@ class Model:
         path that ``odegrud predict --record`` reads. ``statics``: optional, id and one column
         per static variable, entered at time 0.
 
-        A model of per-time labels (:attr:`online`) needs ``label_times``: a frame (or a
-        path) with the id and time columns of the card, one row per prediction; it returns
-        (n_rows, n_tasks), one row per label time in record order, then time order (ids in
-        :attr:`last_ids`, times in hours in :attr:`last_times`), each from the events before
-        its time (``odegrud predict --label-times``).
+        A model of per-time labels (:attr:`online`) takes ``label_times``: a frame (or a
+        path) with the id and time columns of the card, one row per prediction; it then
+        returns (n_rows, n_tasks), one row per label time in record order, then time order
+        (ids in :attr:`last_ids`, times in hours in :attr:`last_times`), each from the events
+        before its time (``odegrud predict --label-times``). Without it, one row per record:
+        the risk after the record's last step.
         """
-        if self.online or label_times is not None:
+        if label_times is not None:
             return self._predict_at_times(observations, statics, lenient, label_times)
         with tempfile.TemporaryDirectory(prefix="odegrud-predict-") as tmp:
             if isinstance(observations, (str, os.PathLike)):
@@ -105,7 +106,7 @@ class Model:
         """:meth:`predict_proba` as a DataFrame indexed by record id (and, for a model of
         per-time labels, time), one column per task."""
         p = self.predict_proba(observations, statics, lenient, label_times)
-        if self.online:
+        if label_times is not None:
             index = pd.MultiIndex.from_arrays([self.last_ids, self.last_times], names=["record_id", "time"])
             return pd.DataFrame(p, index=index, columns=self.tasks)
         return pd.DataFrame(p, index=pd.Index(self.last_ids, name="record_id"), columns=self.tasks)
@@ -113,9 +114,6 @@ class Model:
     def _predict_at_times(self, observations: Any, statics: Any, lenient: bool, label_times: Any) -> np.ndarray:
         if not self.online:
             raise DataError("label_times= is for a model of per-time labels (trained with data.problem card_online); this one predicts one row per record")
-        if label_times is None:
-            columns = self._columns()
-            raise DataError(f"this model predicts at label times: give label_times=, a frame with columns {columns['id']!r} and {columns['time']!r} (one row per prediction)")
         with tempfile.TemporaryDirectory(prefix="odegrud-predict-") as tmp:
             if isinstance(observations, (str, os.PathLike)):
                 if statics is not None:

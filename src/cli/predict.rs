@@ -110,13 +110,6 @@ pub fn predict_files(model_path: &Path, path: &Path, lenient: bool) -> Result<(V
 /// [`predict_files`] with the model file already loaded (from `model_path`, named in messages).
 pub fn predict_with(model: &ModelFile, model_path: &Path, path: &Path, lenient: bool) -> Result<(Vec<String>, Vec<(u32, Vec<f64>)>)> {
     let card = &model.lead().card;
-    if card.config.data.problem.is_online() {
-        bail!(
-            "{} predicts at label times (data.problem = {}): give them with --label-times FILE (rows id,time)",
-            model_path.display(),
-            card.config.data.problem.name()
-        );
-    }
     let (seqs, names) = match model_dataset_card(card, &model_path.display().to_string())? {
         // A model trained on a dataset card reads an observations table in the card's format.
         Some(dataset) if dataset.meds().is_some() => anyhow::bail!(
