@@ -231,6 +231,6 @@ fn build_report(p: &Parts, strata: &[bool], settings: &PrepSettings) -> PrepareR
         channels_never_observed: (0..d).filter(|&c| obs_records[c] == 0).map(|c| p.channels[c].clone()).collect(),
         channels_listed_in: p.channels_listed_in.clone(),
         tasks,
-        label_rows: p.online.as_ref().map(|o| report::LabelRowCounts::of(o)),
+        label_rows: p.online.as_ref().map(report::LabelRowCounts::of),
     }
 }

@@ -44,14 +44,7 @@ impl SummaryFeatures {
 
     /// (F,) column names: `HR.mean`, ..., `Age`, ..., `steps`, `observations`, `span_hours`.
     pub fn names(&self) -> Vec<String> {
-        let mut names = Vec::with_capacity(self.width());
-        for (name, &is_static) in self.channels.iter().zip(&self.is_static) {
-            if is_static {
-                names.push(name.clone());
-            } else {
-                names.extend(SERIES_STATS.iter().map(|s| format!("{name}.{s}")));
-            }
-        }
+        let mut names = channel_columns(&self.channels, &self.is_static, &SERIES_STATS);
         names.extend(STAY_STATS.iter().map(|s| s.to_string()));
         names
     }
@@ -96,6 +89,20 @@ impl SummaryFeatures {
         let span = seq.times.last().copied().unwrap_or(f32::NAN);
         row[col..].copy_from_slice(&[steps as f32, observations as f32, span]);
     }
+}
+
+/// The per-channel column names of a feature table: a static channel's name alone, a
+/// series channel's `NAME.STAT` for each of `stats`, in channel order.
+pub(super) fn channel_columns(channels: &[String], is_static: &[bool], stats: &[&str]) -> Vec<String> {
+    let mut names = Vec::new();
+    for (name, &is_static) in channels.iter().zip(is_static) {
+        if is_static {
+            names.push(name.clone());
+        } else {
+            names.extend(stats.iter().map(|s| format!("{name}.{s}")));
+        }
+    }
+    names
 }
 
 /// For each of the data's `d_all` channels, its position in the view (`None`: not read).

@@ -80,14 +80,7 @@ impl OnlineFeatures {
 
     /// (F,) column names: `HR.count`, ..., `HR.max_24h`, ..., `Age`, ..., `label_hours`.
     pub fn names(&self) -> Vec<String> {
-        let mut names = Vec::with_capacity(self.width());
-        for (name, &is_static) in self.channels.iter().zip(&self.is_static) {
-            if is_static {
-                names.push(name.clone());
-            } else {
-                names.extend(ONLINE_SERIES_STATS.iter().map(|s| format!("{name}.{s}")));
-            }
-        }
+        let mut names = super::features::channel_columns(&self.channels, &self.is_static, &ONLINE_SERIES_STATS);
         names.push(LABEL_HOURS.into());
         names
     }
