@@ -258,6 +258,17 @@ fn an_online_tree_run_predicts_every_label_row_and_its_saved_model_again() {
     train(&["--resume"]);
     assert_eq!(std::fs::read_to_string(run.join("predictions.csv")).unwrap(), csv, "the saved model re-scores to the same predictions");
 
+    // `evaluate` of the run (its own test fold, the data it trained on) scores the same rows
+    // to the same AUROC, with intervals by resampling stays.
+    let eval = ok(
+        &odegrud(&["evaluate", "--json", "--bootstrap", "20", "--run"], &[&run, Path::new("--records"), data[0], Path::new("--outcomes"), data[1]]),
+        "evaluate",
+    );
+    let eval: serde_json::Value = serde_json::from_str(&eval).unwrap();
+    assert_eq!(eval["n"].as_u64(), Some(rows.len() as u64), "{eval}");
+    let (a, b) = (eval["auroc"].as_f64().unwrap(), summary["test"]["tasks"]["in_hospital_death"]["auroc"].as_f64().unwrap());
+    assert!((a - b).abs() < 1e-9, "evaluate {a} vs the run's {b}");
+
     // The feature table of the same fold: one row per label row, with its time.
     let table = ok(&odegrud(&["features", "--config"], &[&config, Path::new("--records"), data[0], Path::new("--outcomes"), data[1]]), "features");
     let mut lines = table.lines();
