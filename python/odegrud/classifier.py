@@ -109,54 +109,32 @@ class Classifier:
         ``label_times`` (n, L) or (L,) in hours and ``y`` (n, L), the label at each of them;
         NaN in either is no label row. Each label reads the observations before its time
         (docs/online.md); the run is ``data.problem: card_online``."""
-        if label_times is not None:
-            return self._fit_at_times(X, y, times, channel_names, label_times)
         X = _frames.sample_array(X)
-        labels = _frames.float_array(y, "y")
-        given = labels.shape
-        if labels.ndim == 1:
-            labels = labels[:, None]
-        if labels.ndim != 2 or labels.shape[0] != X.shape[0]:
-            raise DataError(f"y must have shape ({X.shape[0]},) or ({X.shape[0]}, K) to match X {X.shape}, not {given}")
-        _check_labels(labels)
+        if label_times is None:
+            at, outcomes = None, _stay_outcomes(X.shape, y)
+        else:
+            at, labels = _label_rows(X.shape[0], y, label_times)
+            keep = ~(np.isnan(at) | np.isnan(labels))
+            outcomes = pd.DataFrame({"id": np.nonzero(keep)[0], "time": at[keep], "y": labels[keep]})
+        tasks = [str(c) for c in outcomes.columns if c not in ("id", "time")]
         names = list(channel_names) if channel_names is not None else [f"x{j}" for j in range(X.shape[2])]
         obs = _frames.long_from_arrays(X, times, names)
         _frames.check_observed(X)
-        tasks = ["y"] if labels.shape[1] == 1 else [f"y{k}" for k in range(labels.shape[1])]
-        outcomes = pd.DataFrame({"id": np.arange(X.shape[0]), **{t: labels[:, k] for k, t in enumerate(tasks)}})
+        # The window reaches the last observation, and the last label time of per-time labels.
         last = float(obs["time"].max()) if len(obs) else 1.0
-        card = {
-            "name": "arrays",
+        if at is not None and len(outcomes):
+            last = max(last, float(outcomes["time"].max()))
+        card: Dict[str, Any] = {
+            "name": "arrays" if at is None else "arrays_online",
             "time_unit": "hours",
             "window_hours": float(max(1, math.ceil(last))),
             "labels": tasks,
             "variables": [{"name": n} for n in names],
         }
-        self.label_times_ = None
-        return self._fit_dataset(Dataset.from_long(obs, outcomes, card=card), tasks, card, names)
-
-    def _fit_at_times(self, X: np.ndarray, y: np.ndarray, times: Optional[np.ndarray], channel_names: Optional[Sequence[str]], label_times: np.ndarray) -> "Classifier":
-        X = _frames.sample_array(X)
-        names = list(channel_names) if channel_names is not None else [f"x{j}" for j in range(X.shape[2])]
-        obs = _frames.long_from_arrays(X, times, names)
-        _frames.check_observed(X)
-        at, labels = _label_rows(X.shape[0], y, label_times)
-        keep = ~(np.isnan(at) | np.isnan(labels))
-        sample, step = np.nonzero(keep)
-        outcomes = pd.DataFrame({"id": sample, "time": at[keep], "y": labels[keep]})
-        last = max(float(obs["time"].max()) if len(obs) else 1.0, float(np.nanmax(at)) if keep.any() else 1.0)
-        card = {
-            "name": "arrays_online",
-            "time_unit": "hours",
-            "window_hours": float(max(1, math.ceil(last))),
-            "labels": ["y"],
-            "variables": [{"name": n} for n in names],
-            "online": True,
-        }
+        if at is not None:
+            card["online"] = True
         self.label_times_ = at
-        return self._fit_dataset(Dataset.from_long(obs, outcomes, card=card), ["y"], card, names)
-
-    def _fit_dataset(self, dataset: Dataset, tasks: List[str], card: Dict[str, Any], names: List[str]) -> "Classifier":
+        dataset = Dataset.from_long(obs, outcomes, card=card)
         out = Path(self.out) if self.out is not None else Path(tempfile.mkdtemp(prefix="odegrud-fit-"))
         # Each fit is a new run folder in `out` (claimed by creating it): fitting again, after
         # Ctrl-C, or clones (GridSearchCV) fitting at once in one `out` never meet a run folder
@@ -227,6 +205,21 @@ class Classifier:
         """0/1 predictions at probability 0.5: (n,) for one task, (n, K) for K."""
         p = self.predict_proba(X, times)
         return (p[:, 1] >= 0.5).astype(int) if len(self.tasks_) == 1 else (p >= 0.5).astype(int)
+
+
+def _stay_outcomes(shape: Any, y: Any) -> pd.DataFrame:
+    """One row per sample of X (of ``shape``): ``id`` and its K labels (``y`` (n,) or (n, K);
+    NaN: missing)."""
+    n = shape[0]
+    labels = _frames.float_array(y, "y")
+    given = labels.shape
+    if labels.ndim == 1:
+        labels = labels[:, None]
+    if labels.ndim != 2 or labels.shape[0] != n:
+        raise DataError(f"y must have shape ({n},) or ({n}, K) to match X {shape}, not {given}")
+    _check_labels(labels)
+    tasks = ["y"] if labels.shape[1] == 1 else [f"y{k}" for k in range(labels.shape[1])]
+    return pd.DataFrame({"id": np.arange(n), **{t: labels[:, k] for k, t in enumerate(tasks)}})
 
 
 def _times_array(n: int, label_times: Any) -> np.ndarray:

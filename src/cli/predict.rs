@@ -233,39 +233,35 @@ pub fn run(args: PredictArgs) -> Result<()> {
             let model = ModelFile::load(&args.model, &Device::Cpu)?;
             predict_at_times_with(&model, &args.model, &args.record, &times, args.lenient)
         })?;
-        print_timed(&names, &rows, json);
+        print_rows(&names, rows.iter().map(|(id, t, p)| (*id, Some(*t), p.as_slice())), json);
         return Ok(());
     }
     let (names, rows) = with_big_stack(move || predict_files(&args.model, &args.record, args.lenient))?;
-    if !json {
-        println!("record_id\t{}", names.join("\t"));
-    }
-    for (id, p) in rows {
-        if json {
-            let probs: serde_json::Map<String, serde_json::Value> =
-                names.iter().zip(&p).map(|(k, v)| (k.clone(), serde_json::json!(v))).collect();
-            println!("{}", serde_json::json!({"record_id": id, "probabilities": probs}));
-        } else {
-            let cells: Vec<String> = p.iter().map(|v| format!("{v:.6}")).collect();
-            println!("{id}\t{}", cells.join("\t"));
-        }
-    }
+    print_rows(&names, rows.iter().map(|(id, p)| (*id, None, p.as_slice())), json);
     Ok(())
 }
 
-/// Prints predictions at label times as a table (`record_id, time, task...`) or JSON lines.
-fn print_timed(names: &[String], rows: &[TimedPrediction], json: bool) {
+/// Prints predictions as a table (`record_id`, `time` for predictions at label times, one
+/// column per task) or as JSON lines.
+fn print_rows<'a>(names: &[String], rows: impl Iterator<Item = (u32, Option<f32>, &'a [f64])>, json: bool) {
+    let mut rows = rows.peekable();
+    let timed = rows.peek().is_some_and(|r| r.1.is_some());
     if !json {
-        println!("record_id\ttime\t{}", names.join("\t"));
+        println!("record_id\t{}{}", if timed { "time\t" } else { "" }, names.join("\t"));
     }
-    for (id, t, p) in rows {
+    for (id, time, p) in rows {
         if json {
             let probs: serde_json::Map<String, serde_json::Value> =
                 names.iter().zip(p).map(|(k, v)| (k.clone(), serde_json::json!(v))).collect();
-            println!("{}", serde_json::json!({"record_id": id, "time": t, "probabilities": probs}));
+            let line = match time {
+                Some(t) => serde_json::json!({"record_id": id, "time": t, "probabilities": probs}),
+                None => serde_json::json!({"record_id": id, "probabilities": probs}),
+            };
+            println!("{line}");
         } else {
             let cells: Vec<String> = p.iter().map(|v| format!("{v:.6}")).collect();
-            println!("{id}\t{t}\t{}", cells.join("\t"));
+            let time = time.map(|t| format!("{t}\t")).unwrap_or_default();
+            println!("{id}\t{time}{}", cells.join("\t"));
         }
     }
 }
