@@ -400,7 +400,7 @@ fn a_50_mb_field_in_a_long_table_is_a_named_error_in_seconds_and_bounded_memory(
 
 // (e) A run folder moved after training, then evaluated and exported from the new place.
 // `run_folders::a_moved_run_folder_resumes_and_ends_like_an_unmoved_one` covers --resume.
-// Seen failing before the fix in src/cli/evaluate.rs (`config_where_run_is`): `evaluate
+// Seen failing before the fix (`train::session::config_where_run_is`): `evaluate
 // --data-dir` of the moved run rebuilt the data cache at the old place, `runs/cache/`.
 
 #[test]

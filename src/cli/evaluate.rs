@@ -16,8 +16,7 @@ use crate::train::evaluate::{evaluate, evaluate_online, unseen_records, Evaluati
 use crate::train::metrics::check_bootstrap_count;
 use crate::train::outputs::ensure_replaceable;
 use crate::train::predictions::{is_predictions_file, Predictions, PREDICTIONS_FILE};
-use crate::train::config::ExperimentConfig;
-use crate::train::session::{input_checksums, load_data_with, model_dataset_card, prep_settings, TrainedModel};
+use crate::train::session::{config_where_run_is, input_checksums, load_data_with, model_dataset_card, prep_settings, TrainedModel};
 use crate::util::stack::with_big_stack;
 
 #[derive(Debug, clap::Args)]
@@ -184,22 +183,6 @@ fn score_run(args: &EvaluateArgs, run: &Path) -> Result<Evaluation> {
         }
         _ => anyhow::bail!("--records and --outcomes go together: give both to score another set, or neither for the test fold"),
     }
-}
-
-/// The run's config with its default cache (`<output.dir>/cache/`) beside the run folder
-/// where it is now, when it is no longer where `output.dir` says: a run folder moved after
-/// training is scored through the cache that moved with it, and nothing is written at the
-/// old place (which may not exist on this machine). A config naming `data.cache` keeps it.
-pub(crate) fn config_where_run_is(cfg: &ExperimentConfig, run: &Path) -> ExperimentConfig {
-    let mut cfg = cfg.clone();
-    let moved = match (cfg.output.dir.join(cfg.run_name()).canonicalize(), run.canonicalize()) {
-        (Ok(recorded), Ok(now)) => recorded != now,
-        _ => true,
-    };
-    if moved && cfg.data.cache.is_none() {
-        cfg.output.dir = run.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
-    }
-    cfg
 }
 
 /// The run's test fold, after checking that `data` is what the run was trained on.

@@ -5,12 +5,11 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 
 use crate::data::PrepareReport;
-use crate::cli::evaluate::config_where_run_is;
 use crate::report::collect::{collect_runs, RunRecord};
 use crate::report::data_report::read_data_report;
 use crate::report::observations::Observations;
 use crate::report::{build_report, ReportOptions};
-use crate::train::session::cache_path;
+use crate::train::session::{cache_path, config_where_run_is};
 use crate::report::html::is_report;
 use crate::train::outputs::ensure_replaceable;
 use crate::util::atomic::{remove_stale_temps, write_atomic};

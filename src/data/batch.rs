@@ -33,10 +33,12 @@ impl ChannelView {
     }
 
     /// For each of the data's `d_all` channels, its model input position (`None`: not seen).
-    fn slots(&self, d_all: usize) -> Vec<Option<usize>> {
+    pub fn slots(&self, d_all: usize) -> Vec<Option<usize>> {
         let mut slots = vec![None; d_all];
         for (j, &c) in self.columns.iter().enumerate() {
-            slots[c] = Some(j);
+            if c < d_all {
+                slots[c] = Some(j);
+            }
         }
         slots
     }

@@ -8,6 +8,7 @@ use serde::Serialize;
 
 use super::checkpoint::ModelCard;
 use super::metrics::{auprc, auroc, bootstrap_interval, grouped_bootstrap_interval, task_metrics, BinaryMetrics, Interval};
+use super::online_metrics::stay_spans;
 use super::predictions::Predictions;
 use super::session::TrainedModel;
 use super::run_data::task_labels;
@@ -162,7 +163,7 @@ pub fn score_predictions(predictions: Predictions, scored: String, bootstrap: us
         let y: Vec<f64> = labels.iter().skip(t).step_by(k).copied().collect();
         // Online predictions (label times): the rows of one stay move together.
         let ci = |f| match &predictions.times {
-            Some(_) => grouped_bootstrap_interval(&p, &y, &predictions.record_ids, f, bootstrap, 0),
+            Some(_) => grouped_bootstrap_interval(&p, &y, &stay_spans(&predictions.record_ids), f, bootstrap, 0),
             None => bootstrap_interval(&p, &y, f, bootstrap, 0),
         }
         .map_err(|e| anyhow::anyhow!("bootstrap of {name}: {e}"));

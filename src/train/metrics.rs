@@ -331,77 +331,61 @@ pub fn bootstrap_interval(
 ) -> Result<Interval, MetricError> {
     // Computing the point estimate first reports bad input (lengths, NaN, one class) as such.
     metric(probs, labels)?;
-    if n_resamples == 0 {
-        return Err(MetricError::Empty);
-    }
     let n = labels.len();
-    let mut rng = Rng::new(seed);
-    let (mut p, mut y) = (vec![0.0; n], vec![0.0; n]);
-    let mut values = Vec::with_capacity(n_resamples);
-    let mut redraws = 0;
-    while values.len() < n_resamples {
-        for (pi, yi) in p.iter_mut().zip(y.iter_mut()) {
+    percentile_interval(metric, n_resamples, seed, |rng, p, y| {
+        for _ in 0..n {
             let j = rng.below(n);
-            (*pi, *yi) = (probs[j], labels[j]);
+            p.push(probs[j]);
+            y.push(labels[j]);
         }
-        match metric(&p, &y) {
-            Ok(v) => {
-                values.push(v);
-                redraws = 0;
-            }
-            Err(MetricError::SingleClass { .. }) if redraws < MAX_CONSECUTIVE_REDRAWS => {
-                redraws += 1
-            }
-            Err(MetricError::SingleClass { .. }) => {
-                return Err(MetricError::BootstrapExhausted {
-                    attempts: redraws + 1,
-                })
-            }
-            Err(e) => return Err(e),
-        }
-    }
-    values.sort_by(f64::total_cmp);
-    Ok(Interval {
-        lo: quantile_sorted(&values, 0.025),
-        hi: quantile_sorted(&values, 0.975),
     })
 }
 
-/// As [`bootstrap_interval`], but resampling whole groups of rows: `groups[i]` is the
-/// group of row i, rows of one group adjacent (an online run's label rows of one stay).
-/// The rows of one stay are not independent, so resampling rows one by one would give
-/// intervals that are too narrow.
+/// As [`bootstrap_interval`], but resampling whole groups of rows: `groups` are the row
+/// ranges of the groups (an online run's label rows of each stay,
+/// [`super::online_metrics::stay_spans`]). The rows of one stay are not independent, so
+/// resampling rows one by one would give intervals that are too narrow.
 pub fn grouped_bootstrap_interval(
     probs: &[f64],
     labels: &[f64],
-    groups: &[u32],
+    groups: &[std::ops::Range<usize>],
     metric: fn(&[f64], &[f64]) -> Result<f64, MetricError>,
     n_resamples: usize,
     seed: u64,
 ) -> Result<Interval, MetricError> {
     metric(probs, labels)?;
-    if n_resamples == 0 || groups.len() != labels.len() {
+    if groups.iter().map(|r| r.len()).sum::<usize>() != labels.len() {
         return Err(MetricError::Empty);
     }
-    let mut spans: Vec<std::ops::Range<usize>> = Vec::new();
-    for (i, g) in groups.iter().enumerate() {
-        match spans.last_mut() {
-            Some(r) if groups[r.start] == *g => r.end = i + 1,
-            _ => spans.push(i..i + 1),
+    percentile_interval(metric, n_resamples, seed, |rng, p, y| {
+        for _ in 0..groups.len() {
+            let r = groups[rng.below(groups.len())].clone();
+            p.extend_from_slice(&probs[r.clone()]);
+            y.extend_from_slice(&labels[r]);
         }
+    })
+}
+
+/// The 2.5% and 97.5% points of `metric` over `n_resamples` resamples, each drawn by
+/// `resample` into emptied `(probs, labels)` from [`Rng`] seeded by `seed`; a single-class
+/// resample is redrawn, at most [`MAX_CONSECUTIVE_REDRAWS`] times in a row.
+fn percentile_interval(
+    metric: fn(&[f64], &[f64]) -> Result<f64, MetricError>,
+    n_resamples: usize,
+    seed: u64,
+    mut resample: impl FnMut(&mut Rng, &mut Vec<f64>, &mut Vec<f64>),
+) -> Result<Interval, MetricError> {
+    if n_resamples == 0 {
+        return Err(MetricError::Empty);
     }
     let mut rng = Rng::new(seed);
-    let (mut p, mut y) = (Vec::with_capacity(labels.len()), Vec::with_capacity(labels.len()));
+    let (mut p, mut y) = (Vec::new(), Vec::new());
     let mut values = Vec::with_capacity(n_resamples);
     let mut redraws = 0;
     while values.len() < n_resamples {
         p.clear();
         y.clear();
-        for _ in 0..spans.len() {
-            let r = spans[rng.below(spans.len())].clone();
-            p.extend_from_slice(&probs[r.clone()]);
-            y.extend_from_slice(&labels[r]);
-        }
+        resample(&mut rng, &mut p, &mut y);
         match metric(&p, &y) {
             Ok(v) => {
                 values.push(v);
@@ -428,22 +412,23 @@ mod tests {
         // grouped interval must be wider than the rows-one-by-one interval.
         let mut rng = Rng::new(3);
         let (mut p, mut y, mut g) = (Vec::new(), Vec::new(), Vec::new());
-        for stay in 0..40u32 {
+        for stay in 0..40usize {
             let label = (stay % 2) as f64;
             let prob = 0.5 + 0.3 * (label - 0.5) + 0.4 * (rng.uniform() - 0.5);
+            g.push(p.len()..p.len() + 10);
             for _ in 0..10 {
                 p.push(prob);
                 y.push(label);
-                g.push(stay);
             }
         }
         let rows = bootstrap_interval(&p, &y, auroc, 400, 0).unwrap();
         let stays = grouped_bootstrap_interval(&p, &y, &g, auroc, 400, 0).unwrap();
         assert!(stays.hi - stays.lo > 2.0 * (rows.hi - rows.lo), "stays {stays:?} rows {rows:?}");
         // One row per group is the plain bootstrap's resampling.
-        let single: Vec<u32> = (0..p.len() as u32).collect();
-        let plain = grouped_bootstrap_interval(&p, &y, &single, auroc, 50, 1).unwrap();
-        assert!(plain.lo <= rows.hi && plain.hi >= rows.lo);
+        // One row per group is the plain bootstrap's resampling, draw for draw.
+        let single: Vec<std::ops::Range<usize>> = (0..p.len()).map(|i| i..i + 1).collect();
+        let (a, b) = (grouped_bootstrap_interval(&p, &y, &single, auroc, 50, 1).unwrap(), bootstrap_interval(&p, &y, auroc, 50, 1).unwrap());
+        assert_eq!((a.lo, a.hi), (b.lo, b.hi));
     }
 
     fn close(a: f64, b: f64) -> bool {

@@ -8,6 +8,7 @@ use std::collections::HashMap;
 use anyhow::{bail, Context, Result};
 use candle_core::{Device, Tensor};
 
+use super::config::Problem;
 use super::inference::{predict, predict_at_label_times};
 use crate::data::batch::ChannelView;
 use crate::data::Sequence;
@@ -81,6 +82,21 @@ impl Predictor {
                 Ok(stacked(*mode, &p_neural, &p_trees, neural_weight))
             }
         }
+    }
+
+    /// Refuses a tree model whose features are not `problem`'s: rows at label times for an
+    /// online problem, stay summaries otherwise (`holder` names where the model was read).
+    pub fn ensure_features_of(&self, problem: Problem, holder: &str) -> Result<()> {
+        let Predictor::Trees(trees) = self else { return Ok(()) };
+        if trees.features.is_online() != problem.is_online() {
+            let (has, wants) = if trees.features.is_online() { ("online (per label time)", "stay-level") } else { ("stay summary", "online") };
+            bail!(
+                "{holder} holds a tree model on {has} features, but data.problem = {} is {wants}: the file is corrupt \
+                 or belongs to another run",
+                problem.name()
+            );
+        }
+        Ok(())
     }
 
     /// An online model's (R, K) probabilities row-major at the label `times` of each

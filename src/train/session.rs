@@ -35,6 +35,22 @@ pub fn cache_path(cfg: &ExperimentConfig) -> PathBuf {
     })
 }
 
+/// The run's config with its default cache (`<output.dir>/cache/`) beside the run folder
+/// where it is now, when it is no longer where `output.dir` says: a run folder moved after
+/// training is scored through the cache that moved with it, and nothing is written at the
+/// old place (which may not exist on this machine). A config naming `data.cache` keeps it.
+pub fn config_where_run_is(cfg: &ExperimentConfig, run: &Path) -> ExperimentConfig {
+    let mut cfg = cfg.clone();
+    let moved = match (cfg.output.dir.join(cfg.run_name()).canonicalize(), run.canonicalize()) {
+        (Ok(recorded), Ok(now)) => recorded != now,
+        _ => true,
+    };
+    if moved && cfg.data.cache.is_none() {
+        cfg.output.dir = run.parent().filter(|p| !p.as_os_str().is_empty()).unwrap_or(Path::new(".")).to_path_buf();
+    }
+    cfg
+}
+
 /// The preparation settings a config implies.
 pub fn prep_settings(cfg: &ExperimentConfig) -> PrepSettings {
     PrepSettings {
@@ -158,18 +174,8 @@ impl TrainedModel {
             );
         }
         let predictor = Predictor::from_weights(&card.config.model, &card.dims, &card.channels, weights, device)?;
-        if let Predictor::Trees(trees) = &predictor {
-            // The features a tree model reads follow from the problem it was trained for.
-            let online = card.config.data.problem.is_online();
-            if trees.features.is_online() != online {
-                anyhow::bail!(
-                    "the tree model's weights {} `online_features` but its card's data.problem = {} is {}: the file is corrupt",
-                    if online { "lack" } else { "hold" },
-                    card.config.data.problem.name(),
-                    if online { "online" } else { "stay-level" }
-                );
-            }
-        }
+        // The features a tree model reads follow from the problem it was trained for.
+        predictor.ensure_features_of(card.config.data.problem, "the model's weights")?;
         Ok(Self { card, predictor })
     }
 

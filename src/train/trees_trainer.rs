@@ -54,11 +54,9 @@ pub fn train_trees(cfg: &ExperimentConfig, trees: &GbdtConfig, data: &PreparedDa
     let rd = RunData::new(cfg, data)?;
     let Some(lock) = open_run(cfg, run, &rd, opts)? else { return Ok(None) };
     if let Some((weights, state, history)) = finished_checkpoint(cfg, run, opts)? {
-        let model = Gbdt::from_weights(&weights, &rd.card.channels, rd.card.dims.tasks)?;
-        if model.features.is_online() != rd.is_online() {
-            bail!("{} holds a tree model on {} features for data.problem = {}: the folder is not this run's", run.root.display(), kind_name(&model.features), cfg.data.problem.name());
-        }
-        return finish_trees(cfg, run, &rd, &Predictor::Trees(model), &state, &history).map(Some);
+        let predictor = Predictor::Trees(Gbdt::from_weights(&weights, &rd.card.channels, rd.card.dims.tasks)?);
+        predictor.ensure_features_of(cfg.data.problem, &run.root.display().to_string())?;
+        return finish_trees(cfg, run, &rd, &predictor, &state, &history).map(Some);
     }
     let start = Instant::now();
     let model = fit_trees(cfg, trees, &rd)?;
@@ -193,14 +191,6 @@ pub fn run_features(rd: &RunData) -> TreeFeatures {
         OnlineFeatures::new(channels, is_static, rd.card.config.data.resolution_minutes).into()
     } else {
         SummaryFeatures::new(channels, is_static).into()
-    }
-}
-
-fn kind_name(features: &TreeFeatures) -> &'static str {
-    if features.is_online() {
-        "online (per label time)"
-    } else {
-        "stay summary"
     }
 }
 

@@ -63,7 +63,7 @@ impl SummaryFeatures {
     /// One sequence's (F,) features into `row`.
     fn write_row(&self, seq: &Sequence, view: &ChannelView, row: &mut [f32]) {
         let mut acc = vec![ChannelStats::default(); self.channels.len()];
-        let slot = slots(view, seq.num_channels());
+        let slot = view.slots(seq.num_channels());
         let mut observations = 0usize;
         let mut steps = 0usize;
         for t in 0..seq.len() {
@@ -105,13 +105,3 @@ pub(super) fn channel_columns(channels: &[String], is_static: &[bool], stats: &[
     names
 }
 
-/// For each of the data's `d_all` channels, its position in the view (`None`: not read).
-fn slots(view: &ChannelView, d_all: usize) -> Vec<Option<usize>> {
-    let mut slots = vec![None; d_all];
-    for (j, &c) in view.columns.iter().enumerate() {
-        if c < d_all {
-            slots[c] = Some(j);
-        }
-    }
-    slots
-}

@@ -116,12 +116,7 @@ impl OnlineFeatures {
         if view.width() != self.channels.len() {
             bail!("online features over {} channels, but the view gives {}", self.channels.len(), view.width());
         }
-        let mut slot = vec![None; MAX_CHANNELS];
-        for (j, &c) in view.columns.iter().enumerate() {
-            if c < MAX_CHANNELS {
-                slot[c] = Some(j);
-            }
-        }
+        let slot = view.slots(MAX_CHANNELS);
         let mut column = Vec::with_capacity(self.channels.len());
         let mut col = 0;
         for &s in &self.is_static {
