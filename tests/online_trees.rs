@@ -339,3 +339,73 @@ fn a_damaged_online_marker_is_a_named_error() {
     let err = format!("{:#}", f.matrix(&refs[..1], &[vec![2.0, 1.0]], &view()).unwrap_err());
     assert!(err.contains("label times must increase"), "{err}");
 }
+
+/// The (time, prob) rows of a run's predictions.csv, keyed by record id.
+fn prediction_rows(run: &Path) -> Vec<(String, String, f64)> {
+    let csv = std::fs::read_to_string(run.join("predictions.csv")).unwrap();
+    csv.lines().skip(1).map(|l| {
+        let c: Vec<&str> = l.split(',').collect();
+        (c[0].to_string(), c[2].to_string(), c[4].parse().unwrap())
+    }).collect()
+}
+
+/// A mixing stack on an online problem: its weight is fitted on the validation label
+/// rows (so its validation AUROC is at least either member's, the grid's ends being the
+/// members), every test label row is its members' predictions mixed by its weight, and
+/// `evaluate` scores the run to its AUROC. A residual stack is refused by name.
+#[test]
+fn an_online_stack_mixes_its_members_at_every_label_row() {
+    let tmp = tempfile::tempdir().unwrap();
+    let (records, outcomes) = write_synthetic_set(tmp.path(), 60, 5);
+    let data: [&Path; 2] = [&records, &outcomes];
+    let config = tmp.path().join("online-stack.yaml");
+    let yaml = |model: &str| {
+        format!(
+            "data:\n  set: x\n  problem: mortality_online\nmodel:\n  kind: stack\n{model}  neural: {{kind: grud, hidden: 8}}\n  \
+             trees: {{num_iterations: 30, min_data_in_leaf: 10}}\noptimizer:\n  lr: 0.01\ntraining:\n  epochs: 2\n  batch_size: 16\n"
+        )
+    };
+    let train = |model: &str, name: &str| {
+        std::fs::write(&config, yaml(model)).unwrap();
+        let out = tmp.path().join(name);
+        let args = ["train", "--config", config.to_str().unwrap(), "--out", out.to_str().unwrap(), "--records", records.to_str().unwrap(), "--outcomes", outcomes.to_str().unwrap()];
+        (odegrud(&args, &[]), out.join("mortality_online-stack_grud-fold0-seed0"))
+    };
+    let summary_of = |run: &Path| -> serde_json::Value { serde_json::from_str(&std::fs::read_to_string(run.join("summary.json")).unwrap()).unwrap() };
+
+    let (out, fitted) = train("", "fitted");
+    ok(&out, "train the online stack");
+    let val_auroc = |run: &Path| summary_of(run)["best_val_auroc"].as_f64().unwrap();
+    let (stack_val, members) = (val_auroc(&fitted), [val_auroc(&fitted.join("neural")), val_auroc(&fitted.join("trees"))]);
+    assert!(members.iter().all(|m| stack_val >= m - 1e-9), "validation AUROC: stack {stack_val}, members {members:?}");
+
+    // A fixed weight between the ends, so that the mix below is of both members.
+    let (out, run) = train("  neural_weight: 0.5\n", "fixed");
+    ok(&out, "train the online stack with a fixed weight");
+    let summary = summary_of(&run);
+    assert_eq!(summary["neural_weight"][0].as_f64(), Some(0.5), "{summary}");
+    let (stack, neural, trees) = (prediction_rows(&run), prediction_rows(&run.join("neural")), prediction_rows(&run.join("trees")));
+    assert_eq!(stack.len() % 48, 0, "48 label rows per test stay");
+    assert!(stack.len() >= 5 * 48, "{} test rows", stack.len());
+    assert_eq!((stack.len(), neural.len()), (trees.len(), trees.len()), "the members predict the stack's rows");
+    for ((s, n), t) in stack.iter().zip(&neural).zip(&trees) {
+        assert_eq!((&s.0, &s.1), (&n.0, &n.1), "the members' rows in the stack's order");
+        assert_eq!((&s.0, &s.1), (&t.0, &t.1), "the members' rows in the stack's order");
+        let mixed = odegrud::models::stack::combine(n.2, t.2, 0.5);
+        assert!((s.2 - mixed).abs() < 1e-6, "row {} at {} h: stack {} vs the mix of {} and {} = {mixed}", s.0, s.1, s.2, n.2, t.2);
+    }
+    // The members disagree somewhere, or the identity above shows nothing about the mix.
+    assert!(neural.iter().zip(&trees).any(|(n, t)| (n.2 - t.2).abs() > 1e-3));
+    let eval = ok(
+        &odegrud(&["evaluate", "--json", "--bootstrap", "20", "--run"], &[&run, Path::new("--records"), data[0], Path::new("--outcomes"), data[1]]),
+        "evaluate",
+    );
+    let eval: serde_json::Value = serde_json::from_str(&eval).unwrap();
+    assert_eq!(eval["n"].as_u64(), Some(stack.len() as u64), "{eval}");
+    let (a, b) = (eval["auroc"].as_f64().unwrap(), summary["test"]["tasks"]["in_hospital_death"]["auroc"].as_f64().unwrap());
+    assert!((a - b).abs() < 1e-9, "evaluate {a} vs the run's {b}");
+
+    let (refused, _) = train("  mode: residual\n", "residual");
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success() && err.contains("mode: mix") && err.contains("residual"), "{err}");
+}

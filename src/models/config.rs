@@ -90,7 +90,7 @@ pub enum ModelConfig {
 }
 
 /// The model kinds that predict online, as the errors of the others list them.
-pub const ONLINE_KINDS: &str = "grud, gru_mean, gru_forward, gru_simple, ode_rnn, ode_grud, ext_ode_grud or gbdt";
+pub const ONLINE_KINDS: &str = "grud, gru_mean, gru_forward, gru_simple, ode_rnn, ode_grud, ext_ode_grud, gbdt or a stack in mode mix";
 
 impl ModelConfig {
     pub fn kind(&self) -> ModelKind {
@@ -151,10 +151,12 @@ impl ModelConfig {
                 .into()),
             // The trees read a row of features at each label time (online_features.rs).
             ModelConfig::Gbdt(_) => Ok(()),
+            // A mixing stack combines its members' predictions row by row, so it predicts
+            // online when its neural member does.
+            ModelConfig::Stack(c) if c.mode == StackMode::Mix => c.neural.predicts_online().map_err(|e| format!("the stack's neural member: {e}")),
             ModelConfig::Stack(_) => Err(format!(
-                "model kind {} does not predict online yet (fitting its weight on label rows and an online \
-                 residual member are not built); online problems run with {ONLINE_KINDS}",
-                self.kind().name()
+                "a stack in mode residual does not predict online: its neural member trains on the trees' logit of \
+                 each record, and offsets per label row are not built; use `mode: mix` (online problems run with {ONLINE_KINDS})"
             )),
         }
     }

@@ -87,7 +87,7 @@ impl Predictor {
     /// Refuses a tree model whose features are not `problem`'s: rows at label times for an
     /// online problem, stay summaries otherwise (`holder` names where the model was read).
     pub fn ensure_features_of(&self, problem: Problem, holder: &str) -> Result<()> {
-        let Predictor::Trees(trees) = self else { return Ok(()) };
+        let (Predictor::Trees(trees) | Predictor::Stack { trees, .. }) = self else { return Ok(()) };
         if trees.features.is_online() != problem.is_online() {
             let (has, wants) = if trees.features.is_online() { ("online (per label time)", "stay-level") } else { ("stay summary", "online") };
             bail!(
@@ -102,7 +102,8 @@ impl Predictor {
     /// An online model's (R, K) probabilities row-major at the label `times` of each
     /// sequence (sequence order, then time order), for a grid of `resolution_minutes`:
     /// the neural models' one pass ([`predict_at_label_times`]), the trees' rows of
-    /// online features. A stack, and trees on stay summaries, do not predict online.
+    /// online features, a stack's mix of the two row by row. Trees on stay summaries do
+    /// not predict online.
     #[allow(clippy::too_many_arguments)]
     pub fn predict_at_label_times(
         &self,
@@ -116,20 +117,28 @@ impl Predictor {
     ) -> Result<Vec<f64>> {
         match self {
             Predictor::Neural(instance) => predict_at_label_times(instance.model.as_ref(), seqs, times, tasks, view, resolution_minutes, batch_size, device),
-            Predictor::Trees(trees) => {
-                if let TreeFeatures::Online(f) = &trees.features {
-                    if f.resolution_minutes() != resolution_minutes {
-                        bail!(
-                            "the tree model's online features read steps on a {}-minute grid, the data is binned at {resolution_minutes} minutes",
-                            f.resolution_minutes()
-                        );
-                    }
-                }
-                trees.predict_features(&trees.features.label_time_matrix(seqs, times, view)?)
+            Predictor::Trees(trees) => trees_at_label_times(trees, seqs, times, view, resolution_minutes),
+            Predictor::Stack { neural, trees, neural_weight, mode } => {
+                let p_neural = predict_at_label_times(neural.model.as_ref(), seqs, times, tasks, view, resolution_minutes, batch_size, device)?;
+                let p_trees = trees_at_label_times(trees, seqs, times, view, resolution_minutes)?;
+                Ok(stacked(*mode, &p_neural, &p_trees, neural_weight))
             }
-            Predictor::Stack { .. } => bail!("the stack does not predict at label times inside a stay (online) yet"),
         }
     }
+}
+
+/// The tree model's (R, K) probabilities at the label `times` of each sequence, from its
+/// rows of online features (refused when they read another grid than the data's).
+fn trees_at_label_times(trees: &Gbdt, seqs: &[&Sequence], times: &[Vec<f32>], view: &ChannelView, resolution_minutes: u32) -> Result<Vec<f64>> {
+    if let TreeFeatures::Online(f) = &trees.features {
+        if f.resolution_minutes() != resolution_minutes {
+            bail!(
+                "the tree model's online features read steps on a {}-minute grid, the data is binned at {resolution_minutes} minutes",
+                f.resolution_minutes()
+            );
+        }
+    }
+    trees.predict_features(&trees.features.label_time_matrix(seqs, times, view)?)
 }
 
 /// The stack's (N, K) probabilities from its members' and the (K,) weights.

@@ -9,7 +9,9 @@
 //!
 //! On an online problem the trees read [`OnlineFeatures`]: one row per label row of the
 //! training stays (trained on), of the validation stays (early stopping) and of the test
-//! stays (scored through the same [`scored`] as the neural online runs).
+//! stays (scored through the same [`scored`] as the neural online runs). A mixing stack
+//! there fits its weight on the validation stays' label rows and mixes its members'
+//! predictions row by row; a residual stack is refused (its offsets are per record).
 //!
 //! A stack run trains its members as runs of their own inside its folder (`neural/`,
 //! `trees/`; each resumable as usual), then fits the neural weight per task on the
@@ -73,6 +75,7 @@ pub fn train_stack(cfg: &ExperimentConfig, stack: &StackConfig, data: &PreparedD
     let Some(lock) = open_run(cfg, run, &rd, opts)? else { return Ok(None) };
     if let Some((weights, state, history)) = finished_checkpoint(cfg, run, opts)? {
         let predictor = Predictor::from_weights(&cfg.model, &rd.card.dims, &rd.card.channels, &weights, &Device::Cpu)?;
+        predictor.ensure_features_of(cfg.data.problem, &run.root.display().to_string())?;
         return finish_trees(cfg, run, &rd, &predictor, &state, &history).map(Some);
     }
     let start = Instant::now();
@@ -104,8 +107,14 @@ pub fn train_stack(cfg: &ExperimentConfig, stack: &StackConfig, data: &PreparedD
         None => member_predictor(&trees_run)?,
     };
     let val = rd.seqs(&rd.val);
-    let p_neural = neural.predict(&val, &rd.view)?;
-    let p_trees = trees.predict(&val, &rd.view)?;
+    // Online: the weight is fitted on the validation stays' label rows.
+    let (p_neural, p_trees) = match rd.label_times(&rd.val) {
+        Some(times) => {
+            let res = cfg.data.resolution_minutes;
+            (neural.predict_at_label_times(&val, &times, &rd.view, res)?, trees.predict_at_label_times(&val, &times, &rd.view, res)?)
+        }
+        None => (neural.predict(&val, &rd.view)?, trees.predict(&val, &rd.view)?),
+    };
     let neural_weight = match stack.neural_weight {
         Some(w) => vec![w; rd.card.dims.tasks],
         None => fit_weights(stack.mode, &p_neural, &p_trees, &rd.labels(&rd.val))?,
