@@ -345,13 +345,28 @@ fn meds_label_rows_become_one_sequence_per_subject_and_predictions_go_back_per_r
     // The rows are whole subjects: the test subjects' label rows, all of them.
     let test_subjects: std::collections::HashSet<i64> = (0..b.num_rows()).map(|i| subjects.value(i)).collect();
     assert_eq!(b.num_rows(), labels.iter().filter(|l| test_subjects.contains(&l.0)).count());
-    // `predict` scores windows, one per label row: it refuses the online card by name.
-    ok(&odegrud(&["export", "--run", run.to_str().unwrap(), "--out", tmp.path().join("m.safetensors").to_str().unwrap()]));
+    // `predict` of the exported model on the same dataset and labels: every label row once,
+    // each episode from one pass, and on the test rows the run's own probabilities.
+    let model = tmp.path().join("m.safetensors");
+    ok(&odegrud(&["export", "--run", run.to_str().unwrap(), "--out", model.to_str().unwrap()]));
     write_batch(&dir.join("task2/0.parquet"), &labels_batch(&labels));
-    let o = odegrud(&[
-        "predict", "--model", tmp.path().join("m.safetensors").to_str().unwrap(), "--record", dir.to_str().unwrap(),
-        "--labels", dir.join("task2").to_str().unwrap(),
-    ]);
-    let e = failed(&o);
-    assert!(e.contains("online: true"), "{e}");
+    let out = tmp.path().join("all.parquet");
+    let printed = ok(&odegrud(&[
+        "predict", "--model", model.to_str().unwrap(), "--record", dir.to_str().unwrap(), "--labels", dir.join("task2").to_str().unwrap(),
+        "--out", out.to_str().unwrap(), "--json",
+    ]));
+    assert_eq!(printed.lines().count(), labels.len(), "one prediction per label row");
+    let file = std::fs::File::open(&out).unwrap();
+    let all: Vec<_> = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file).unwrap().build().unwrap().map(|b| b.unwrap()).collect();
+    let a = &all[0];
+    let (a_subjects, a_times) = (a.column(0).as_any().downcast_ref::<Int64Array>().unwrap(), a.column(1).as_any().downcast_ref::<TimestampMicrosecondArray>().unwrap());
+    let a_probs = a.column(4).as_any().downcast_ref::<Float64Array>().unwrap();
+    assert_eq!(a.num_rows(), labels.len());
+    let predicted: std::collections::HashMap<(i64, i64), f64> = (0..a.num_rows()).map(|i| ((a_subjects.value(i), a_times.value(i)), a_probs.value(i))).collect();
+    assert_eq!(predicted.len(), labels.len(), "no label row predicted twice");
+    for i in 0..b.num_rows() {
+        let key = (subjects.value(i), times.value(i));
+        let got = predicted[&key];
+        assert!((got - probs.value(i)).abs() < 1e-6, "{key:?}: predict {got} vs evaluate {}", probs.value(i));
+    }
 }

@@ -26,7 +26,8 @@ pub struct PredictArgs {
     /// trained on a MEDS card, a MEDS dataset root (with --labels).
     #[arg(long)]
     pub record: PathBuf,
-    /// MEDS models: the label folder whose rows (subject, prediction time) are scored.
+    /// MEDS models: the label folder whose rows (subject, prediction time) are scored (a
+    /// card with `online: true`: each subject's rows as episodes, one pass each).
     #[arg(long)]
     pub labels: Option<PathBuf>,
     /// MEDS models: also write the predictions as FILE.parquet in the schema
@@ -142,8 +143,16 @@ pub type TimedPrediction = (u32, f32, Vec<f64>);
 /// observation table `path` (a model trained on a long-format card with `online: true`).
 pub fn predict_at_times_with(model: &ModelFile, model_path: &Path, path: &Path, label_times: &Path, lenient: bool) -> Result<(Vec<String>, Vec<TimedPrediction>)> {
     let card = &model.lead().card;
-    let dataset = model_dataset_card(card, &model_path.display().to_string())?.filter(|c| c.meds().is_none() && c.is_online());
-    let Some(dataset) = dataset else {
+    let dataset = model_dataset_card(card, &model_path.display().to_string())?;
+    if let Some(meds_card) = dataset.as_ref().filter(|c| c.meds().is_some()) {
+        bail!(
+            "{} was trained on the MEDS card {}: its label times are the rows of a label folder; give it as --labels \
+             (with the MEDS dataset root as --record) instead of --label-times",
+            model_path.display(),
+            meds_card.path.display()
+        );
+    }
+    let Some(dataset) = dataset.filter(|c| c.is_online()) else {
         bail!(
             "{} does not predict at label times (it was not trained on per-time labels of a long-format card, \
              online: true): drop --label-times",
@@ -169,7 +178,8 @@ pub fn predict_at_times_with(model: &ModelFile, model_path: &Path, path: &Path, 
 }
 
 /// Scores the label rows of a MEDS dataset with a model trained on a MEDS card: the
-/// samples and one probability per scored sample (its sequence's `record_id` is the sample id).
+/// samples and one probability per scored label row, in [`MedsSamples::scored_rows`]'
+/// order (a card with `online: true`: each episode's rows from one pass).
 pub fn predict_meds(model: &ModelFile, model_path: &Path, dataset: &Path, labels: &Path) -> Result<(MedsSamples, Vec<f64>)> {
     let card = &model.lead().card;
     let Some(meds_card) = model_dataset_card(card, &model_path.display().to_string())?.filter(|c| c.meds().is_some()) else {
@@ -180,7 +190,10 @@ pub fn predict_meds(model: &ModelFile, model_path: &Path, dataset: &Path, labels
     }
     let samples = meds::read_samples(&meds_card, dataset, labels, &card.channels, card.config.data.resolution_minutes)?;
     let refs: Vec<&Sequence> = samples.sequences.iter().collect();
-    let probs = model.predict(&refs, &card.channels)?;
+    let probs = match samples.label_times() {
+        Some(times) => model.predict_at_label_times(&refs, &times, &card.channels)?,
+        None => model.predict(&refs, &card.channels)?,
+    };
     Ok((samples, probs))
 }
 
@@ -193,7 +206,7 @@ fn run_meds(args: &PredictArgs, labels: &Path) -> Result<()> {
     }
     let model = ModelFile::load(&args.model, &Device::Cpu)?;
     let (samples, probs) = predict_meds(&model, &args.model, &args.record, labels)?;
-    let ids: Vec<u32> = samples.sequences.iter().map(|s| s.record_id).collect();
+    let ids: Vec<u32> = samples.scored_rows().into_iter().map(|i| i as u32).collect();
     if let Some(out) = &args.out {
         // The label rows' values go into `boolean_value` so that meds-evaluation scores the
         // file as it is; the column is all or nothing, so one row without a value leaves it null.

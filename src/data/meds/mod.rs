@@ -290,10 +290,30 @@ pub struct MedsSamples {
     pub keys: Vec<(i64, i64)>,
     /// The label of each label row, if any.
     pub labels: Vec<Option<bool>>,
-    /// One sequence per scored sample; `record_id` is the sample id.
+    /// One sequence per scored sample; `record_id` is the sample id (a card with
+    /// `online: true`: the episode's index).
     pub sequences: Vec<Sequence>,
+    /// A card with `online: true`: per sequence, its label rows in time order, each as
+    /// (index into `keys`, hours since the sequence's start).
+    pub online: Option<Vec<Vec<(usize, f32)>>>,
     /// Label rows left out because their subject has no event in the dataset.
     pub without_events: usize,
+}
+
+impl MedsSamples {
+    /// The label rows scored, in prediction order (indices into `keys`): one per sequence,
+    /// or in an online card each sequence's label rows in time order.
+    pub fn scored_rows(&self) -> Vec<usize> {
+        match &self.online {
+            Some(rows) => rows.iter().flatten().map(|&(i, _)| i).collect(),
+            None => self.sequences.iter().map(|s| s.record_id as usize).collect(),
+        }
+    }
+
+    /// An online card's label times of each sequence (hours), as a model predicts at them.
+    pub fn label_times(&self) -> Option<Vec<Vec<f32>>> {
+        self.online.as_ref().map(|rows| rows.iter().map(|r| r.iter().map(|&(_, t)| t).collect()).collect())
+    }
 }
 
 /// Reads `dataset` and `labels_dir` into the samples of a model trained on `card` with
@@ -301,30 +321,39 @@ pub struct MedsSamples {
 pub fn read_samples(card: &LoadedCard, dataset: &Path, labels_dir: &Path, channels: &[String], resolution_minutes: u32) -> Result<MedsSamples> {
     check_resolution(resolution_minutes)?;
     let labels = read_labels(labels_dir)?;
-    if card.is_online() {
-        bail!(
-            "the dataset card {} sets `online: true`: `predict` scores one window per label row; an online model's \
-             predictions at every label time are in its run folder's predictions (the test fold)",
-            card.path.display()
-        );
-    }
+    let window_minutes = card.window_minutes().round() as u32;
+    // A card with `online: true`: every label row is scored (its value may be null), so
+    // the episodes are made of all of them, as training made them of the labelled ones.
     let usable = vec![true; labels.rows.len()];
-    let events = events::read_windows(dataset, &labels, &usable, Lookback::Same(card.window_minutes().round() as u32))?;
+    let episodes = card.is_online().then(|| episodes::episodes(&labels, &usable, window_minutes));
+    let episode_samples = episodes.as_ref().map(|e| episodes::as_samples(e, &labels));
+    let (samples, lookback) = match &episode_samples {
+        Some((samples, lookback)) => (samples, Lookback::PerSample(lookback)),
+        None => (&labels, Lookback::Same(window_minutes)),
+    };
+    let events = events::read_windows(dataset, samples, &vec![true; samples.rows.len()], lookback)?;
     let chosen = model_channels(card, channels)?;
-    let kept: Vec<usize> = (0..labels.rows.len()).filter(|&i| events.subjects_seen.contains(&labels.rows[i].subject_id)).collect();
+    let kept: Vec<usize> = (0..samples.rows.len()).filter(|&i| events.subjects_seen.contains(&samples.rows[i].subject_id)).collect();
     if kept.is_empty() {
         bail!("no label in {} is of a subject with events in {}", labels_dir.display(), dataset.join("data").display());
     }
-    let without_events = labels.rows.len() - kept.len();
+    let without_events = match &episodes {
+        Some(e) => (0..e.len()).filter(|&i| !events.subjects_seen.contains(&samples.rows[i].subject_id)).map(|i| e[i].labels.len()).sum(),
+        None => labels.rows.len() - kept.len(),
+    };
     if without_events > 0 {
         eprintln!("warning: {without_events} label(s) are of subjects with no event in {} and are not scored", dataset.join("data").display());
     }
     report_counts(&events, &chosen);
     let (sequences, _, _) = tensorise(&events, &kept, &chosen, resolution_minutes);
+    let online = episodes.map(|e| {
+        kept.iter().map(|&i| e[i].labels.iter().zip(e[i].label_rows(&labels)).map(|(&row, l)| (row, l.time)).collect()).collect()
+    });
     Ok(MedsSamples {
         keys: labels.rows.iter().map(|l| (l.subject_id, l.prediction_time)).collect(),
         labels: labels.rows.iter().map(|l| l.value).collect(),
         sequences,
+        online,
         without_events,
     })
 }
