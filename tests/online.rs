@@ -239,8 +239,13 @@ fn online_problems_refuse_models_that_cannot_predict_online() {
     let with = |problem: &str, model: &str| format!("data:\n  set: a\n  problem: {problem}\nmodel:\n  kind: {model}\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
     let latent = config_error(&with("aki_online", "latent_ode"));
     assert!(latent.contains("latent_ode") && latent.contains("backwards") && latent.contains("grud"), "{latent}");
-    let stack = config_error("data:\n  set: a\n  problem: mortality_online\nmodel:\n  kind: stack\n  neural: {kind: grud}\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
-    assert!(stack.contains("data.problem = mortality_online") && stack.contains("online") && stack.contains("gbdt"), "{stack}");
+    // A mixing stack predicts online when its neural member does; a residual one does not.
+    let stack = |model: &str| format!("data:\n  set: a\n  problem: mortality_online\nmodel:\n  kind: stack\n{model}optimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
+    ExperimentConfig::from_yaml(&stack("  neural: {kind: grud}\n"), "t.yaml", &[]).unwrap_or_else(|e| panic!("stack: {e:#}"));
+    let residual = config_error(&stack("  mode: residual\n  neural: {kind: grud}\n"));
+    assert!(residual.contains("data.problem = mortality_online") && residual.contains("residual") && residual.contains("mode: mix"), "{residual}");
+    let member = config_error(&stack("  neural: {kind: grud, readout: pooled}\n"));
+    assert!(member.contains("neural member") && member.contains("readout: last"), "{member}");
     let pooled = config_error("data:\n  set: a\n  problem: aki_online\nmodel:\n  kind: grud\n  readout: pooled\noptimizer:\n  lr: 0.001\ntraining:\n  epochs: 1\n");
     assert!(pooled.contains("readout") && pooled.contains("last"), "{pooled}");
     for kind in ["grud", "gru_mean", "gru_forward", "gru_simple", "ode_rnn", "ode_grud", "ext_ode_grud", "gbdt"] {

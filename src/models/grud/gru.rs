@@ -10,6 +10,7 @@ use crate::models::config::{check_hidden_and_dropout, default_dropout, default_f
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::gru_cell::{scan_steps_states, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
+use crate::models::layers::label_gather::gather_label_states;
 
 /// `model:` of kinds `gru_mean`, `gru_forward` and `gru_simple` (one body, so one config).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -82,7 +83,7 @@ impl<I: Imputation> Classifier for ImputedGru<I> {
             // fused scan returns the last state only, so this runs the cell step by step.
             Some(points) => {
                 let states = scan_steps_states(batch, self.cell.hidden_size(), |t, h| gru.step(&self.imputation.input(batch, t)?, h))?;
-                points.gather_states(&states)?
+                gather_label_states(points, &states)?
             }
             None => gru.scan(batch, false, |t| Ok(vec![self.imputation.input(batch, t)?]))?,
         };

@@ -11,6 +11,7 @@ use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::models::layers::decay::{impute_with_decay, HiddenDecay, InputDecay};
 use crate::models::layers::gru_cell::{scan_steps, scan_steps_states, GruCell, InputPart};
 use crate::models::layers::head::Head;
+use crate::models::layers::label_gather::gather_label_states;
 use crate::models::layers::readout::{batch_summary, pool_states, Readout};
 use super::grud_front_fused::{fused_grud_front, FrontDims, FrontStep};
 use super::grud_fused::{fused_grud, fused_grud_states};
@@ -207,7 +208,7 @@ impl GruD {
             candle_core::bail!("GRU-D with a pooled or summary readout cannot predict online: they read the whole stay; use `readout: last`");
         }
         let states = if self.runs_fused(batch) { self.states_fused(batch)? } else { self.states_taped(batch)? };
-        points.gather_states(&states)
+        gather_label_states(points, &states)
     }
 }
 

@@ -41,6 +41,7 @@ use crate::models::layers::filter_linear::FilterLinear;
 use crate::models::layers::fused_host::{fused_ops_supported, pack};
 use crate::models::layers::gru_cell::{advance, scan_steps_states_with, scan_steps_with, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
+use crate::models::layers::label_gather::gather_label_states;
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, solve_rows_adjoint, SolveStats, SolverConfig};
 use super::decay_rate_adjoint::DecayRateAdjoint;
@@ -378,7 +379,7 @@ impl Classifier for ExtOdeGruD {
         let (h, stats) = match &batch.label_points {
             Some(points) => {
                 let (states, stats) = self.scan(batch, true)?;
-                (points.gather_states(&states)?, stats)
+                (gather_label_states(points, &states)?, stats)
             }
             None => self.encode(batch)?,
         };

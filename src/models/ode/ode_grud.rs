@@ -21,6 +21,7 @@ use crate::models::grud::grud::GrudFront;
 use crate::models::layers::fused_host::RowScale;
 use crate::models::layers::gru_cell::{scan_steps, scan_steps_states, CellVelocity, InputPart};
 use crate::models::layers::head::Head;
+use crate::models::layers::label_gather::gather_label_states;
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, solve_rows_adjoint, solve_scaled, SolveStats, SolverConfig};
 
@@ -190,7 +191,7 @@ impl Classifier for OdeGruD {
         let (h, stats) = match &batch.label_points {
             Some(points) => {
                 let (states, stats) = self.scan(batch, true)?;
-                (points.gather_states(&states)?, stats)
+                (gather_label_states(points, &states)?, stats)
             }
             None => self.encode(batch)?,
         };

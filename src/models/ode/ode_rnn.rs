@@ -13,6 +13,7 @@ use crate::models::config::{
 use crate::models::layers::fused_host::RowScale;
 use crate::models::layers::gru_cell::{scan_steps, scan_steps_states, CellVelocity, GruCell};
 use crate::models::layers::head::Head;
+use crate::models::layers::label_gather::gather_label_states;
 use crate::models::layers::mlp::{MlpRhs, TanhMlp};
 use crate::models::{Classifier, Dims, ForwardCtx, ModelOutput};
 use crate::ode::{solve_rows, solve_rows_adjoint, solve_scaled, SolveStats, SolverConfig};
@@ -222,7 +223,7 @@ impl Classifier for OdeRnn {
             Some(points) => {
                 let states = self.encoder.run_states(batch, &inputs, &mut stats)?;
                 let hours = Tensor::new(points.hours_since_seen.as_slice(), batch.x[0].device())?.to_dtype(batch.x[0].dtype())?;
-                self.encoder.evolve(&points.gather_states(&states)?, &hours, &mut stats)?
+                self.encoder.evolve(&gather_label_states(points, &states)?, &hours, &mut stats)?
             }
             None => self.encoder.run(batch, &inputs, false, &mut stats)?,
         };
