@@ -220,6 +220,20 @@ fn ok(out: &std::process::Output, what: &str) -> String {
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
+/// `odegrud evaluate` of an online run on its own data (`data`: records and outcomes):
+/// its test fold's `rows` label rows, to the AUROC of the run's `summary`, with intervals
+/// by resampling stays.
+fn evaluate_scores_the_run(run: &Path, data: [&Path; 2], rows: usize, summary: &serde_json::Value) {
+    let eval = ok(
+        &odegrud(&["evaluate", "--json", "--bootstrap", "20", "--run"], &[run, Path::new("--records"), data[0], Path::new("--outcomes"), data[1]]),
+        "evaluate",
+    );
+    let eval: serde_json::Value = serde_json::from_str(&eval).unwrap();
+    assert_eq!(eval["n"].as_u64(), Some(rows as u64), "{eval}");
+    let (a, b) = (eval["auroc"].as_f64().unwrap(), summary["test"]["tasks"]["in_hospital_death"]["auroc"].as_f64().unwrap());
+    assert!((a - b).abs() < 1e-9, "evaluate {a} vs the run's {b}");
+}
+
 /// `odegrud train` of `gbdt` on `mortality_online` (synthetic set-a-format records): one
 /// prediction per test label row, the online block in the summary; `features` lists one
 /// row per label row; the saved model re-scores to the same predictions (`--resume` of
@@ -260,14 +274,7 @@ fn an_online_tree_run_predicts_every_label_row_and_its_saved_model_again() {
 
     // `evaluate` of the run (its own test fold, the data it trained on) scores the same rows
     // to the same AUROC, with intervals by resampling stays.
-    let eval = ok(
-        &odegrud(&["evaluate", "--json", "--bootstrap", "20", "--run"], &[&run, Path::new("--records"), data[0], Path::new("--outcomes"), data[1]]),
-        "evaluate",
-    );
-    let eval: serde_json::Value = serde_json::from_str(&eval).unwrap();
-    assert_eq!(eval["n"].as_u64(), Some(rows.len() as u64), "{eval}");
-    let (a, b) = (eval["auroc"].as_f64().unwrap(), summary["test"]["tasks"]["in_hospital_death"]["auroc"].as_f64().unwrap());
-    assert!((a - b).abs() < 1e-9, "evaluate {a} vs the run's {b}");
+    evaluate_scores_the_run(&run, data, rows.len(), &summary);
 
     // The feature table of the same fold: one row per label row, with its time.
     let table = ok(&odegrud(&["features", "--config"], &[&config, Path::new("--records"), data[0], Path::new("--outcomes"), data[1]]), "features");
@@ -396,14 +403,7 @@ fn an_online_stack_mixes_its_members_at_every_label_row() {
     }
     // The members disagree somewhere, or the identity above shows nothing about the mix.
     assert!(neural.iter().zip(&trees).any(|(n, t)| (n.2 - t.2).abs() > 1e-3));
-    let eval = ok(
-        &odegrud(&["evaluate", "--json", "--bootstrap", "20", "--run"], &[&run, Path::new("--records"), data[0], Path::new("--outcomes"), data[1]]),
-        "evaluate",
-    );
-    let eval: serde_json::Value = serde_json::from_str(&eval).unwrap();
-    assert_eq!(eval["n"].as_u64(), Some(stack.len() as u64), "{eval}");
-    let (a, b) = (eval["auroc"].as_f64().unwrap(), summary["test"]["tasks"]["in_hospital_death"]["auroc"].as_f64().unwrap());
-    assert!((a - b).abs() < 1e-9, "evaluate {a} vs the run's {b}");
+    evaluate_scores_the_run(&run, data, stack.len(), &summary);
 
     let (refused, _) = train("  mode: residual\n", "residual");
     let err = String::from_utf8_lossy(&refused.stderr);
