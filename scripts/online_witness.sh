@@ -37,14 +37,21 @@ train() {
   "$bin" train --config "$cfg" --set "output.dir=$dir" >"$dir.log" 2>&1 || { echo "online_witness: training $entry failed, see $dir.log" >&2; exit 1; }
 }
 
+# run_in DIR: the one run folder train wrote in DIR (beside the data cache).
+run_in() {
+  local summary
+  summary=$(ls "$1"/*/summary.json 2>/dev/null | head -n 1)
+  [ -n "$summary" ] || { echo "online_witness: no finished run in $1" >&2; exit 1; }
+  dirname "$summary"
+}
+
 for entry in "${entries[@]}"; do
   echo "online witness: $entry" >&2
-  run_name=$(sed -n 's/^  run_name: *//p' "$records/$entry/fold0-seed0/config.yaml")
   train "$ODEGRUD" "$entry" "$OUT/witness/$entry"
-  witness=$OUT/witness/$entry/$run_name
+  witness=$(run_in "$OUT/witness/$entry")
   if [ -n "${BASELINE_ODEGRUD:-}" ]; then
     train "$BASELINE_ODEGRUD" "$entry" "$OUT/baseline/$entry"
-    against=$OUT/baseline/$entry/$run_name
+    against=$(run_in "$OUT/baseline/$entry")
     against_name=baseline
   else
     against=$records/$entry/fold0-seed0
