@@ -106,15 +106,9 @@ pub fn train_stack(cfg: &ExperimentConfig, stack: &StackConfig, data: &PreparedD
         Some(trees) => trees,
         None => member_predictor(&trees_run)?,
     };
-    let val = rd.seqs(&rd.val);
-    // Online: the weight is fitted on the validation stays' label rows.
-    let (p_neural, p_trees) = match rd.label_times(&rd.val) {
-        Some(times) => {
-            let res = cfg.data.resolution_minutes;
-            (neural.predict_at_label_times(&val, &times, &rd.view, res)?, trees.predict_at_label_times(&val, &times, &rd.view, res)?)
-        }
-        None => (neural.predict(&val, &rd.view)?, trees.predict(&val, &rd.view)?),
-    };
+    // Online, the weight is fitted on the validation stays' label rows.
+    let p_neural = predict_rows(cfg, &rd, &neural.predictor, &rd.val)?;
+    let p_trees = predict_rows(cfg, &rd, &trees.predictor, &rd.val)?;
     let neural_weight = match stack.neural_weight {
         Some(w) => vec![w; rd.card.dims.tasks],
         None => fit_weights(stack.mode, &p_neural, &p_trees, &rd.labels(&rd.val))?,

@@ -337,10 +337,11 @@ pub fn read_samples(card: &LoadedCard, dataset: &Path, labels_dir: &Path, channe
     if kept.is_empty() {
         bail!("no label in {} is of a subject with events in {}", labels_dir.display(), dataset.join("data").display());
     }
-    let without_events = match &episodes {
-        Some(e) => (0..e.len()).filter(|&i| !events.subjects_seen.contains(&samples.rows[i].subject_id)).map(|i| e[i].labels.len()).sum(),
-        None => labels.rows.len() - kept.len(),
+    let scored: usize = match &episodes {
+        Some(e) => kept.iter().map(|&i| e[i].labels.len()).sum(),
+        None => kept.len(),
     };
+    let without_events = labels.rows.len() - scored;
     if without_events > 0 {
         eprintln!("warning: {without_events} label(s) are of subjects with no event in {} and are not scored", dataset.join("data").display());
     }
